@@ -1,0 +1,120 @@
+"""``agc-air``: emulated XBee 802.15.4 radios on ptys, sharing one emulated air.
+
+Prints one JSON object per radio on stdout (name, addresses, the pty to open), runs until
+SIGINT or SIGTERM, then closes the pcap and prints the link statistics as one JSON object
+on stdout (and a one-line summary on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+
+from link.air import LossModel
+from link.atparams import BAUD_BY_BD
+from link.clock import WallClock
+from link.site import RadioSite, RadioSpec, run_wall_clock
+
+BD_BY_BAUD = {baud: bd for bd, baud in BAUD_BY_BD.items()}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one clear line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _int(text: str) -> int:
+    return int(text, 0)
+
+
+def _radio(text: str) -> RadioSpec:
+    name, sep, addr = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=ADDR16 (e.g. gs=0x0001), got {text!r}")
+    try:
+        addr16 = int(addr, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"bad 16-bit address {addr!r} for radio {name!r}") from None
+    if not 0 <= addr16 <= 0xFFFE:
+        raise argparse.ArgumentTypeError(
+            f"16-bit address of {name!r} must be 0x0000-0xFFFE (0xFFFE: 64-bit only)")
+    return RadioSpec(name, addr16)
+
+
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="agc-air", description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--radio", action="append", type=_radio, required=True, metavar="NAME=ADDR16",
+                   help="a radio and its 16-bit address MY (repeat for each radio; "
+                        "0xFFFE sends with the 64-bit address)")
+    p.add_argument("--pcap", metavar="FILE", help="write the air to FILE (link type 195)")
+    p.add_argument("--loss", type=_probability, default=0.0, metavar="P",
+                   help="packet error rate on every frame (data and ACK), 0..1")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    p.add_argument("--api-mode", type=int, choices=(1, 2), default=2, help="initial AP")
+    p.add_argument("--baud", type=int, default=115200, choices=sorted(BD_BY_BAUD),
+                   help="UART rate the radios model (BD); 9600 cannot carry 50 Hz waypoints")
+    p.add_argument("--channel", type=_int, default=0x0C, help="802.15.4 channel CH, 0x0B-0x1A")
+    p.add_argument("--pan", type=_int, default=0x3332, help="PAN ID")
+    return p
+
+
+def _check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    names = [r.name for r in args.radio]
+    if len(set(names)) != len(names):
+        parser.error(f"radio names must be unique, got {names}")
+    shorts = [r.addr16 for r in args.radio if r.addr16 < 0xFFFE]
+    if len(set(shorts)) != len(shorts):
+        parser.error("two radios have the same 16-bit address")
+    if not 0x0B <= args.channel <= 0x1A:
+        parser.error(f"channel must be 0x0B-0x1A, got 0x{args.channel:X}")
+    if not 0 <= args.pan <= 0xFFFF:
+        parser.error("PAN ID must be 0x0000-0xFFFF")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _check(args, parser)
+    clock = WallClock()
+    try:
+        pcap_stream = open(args.pcap, "wb") if args.pcap else None  # noqa: SIM115
+    except OSError as exc:
+        parser.error(f"cannot write pcap {args.pcap}: {exc.strerror}")
+    site = RadioSite(args.radio, seed=args.seed, loss=LossModel(args.loss),
+                     pcap_stream=pcap_stream, pcap_epoch_s=clock.epoch_s,
+                     api_mode=args.api_mode, bd=BD_BY_BAUD[args.baud], channel=args.channel,
+                     pan_id=args.pan)
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    for line in site.describe():
+        print(json.dumps(line), flush=True)
+    try:
+        run_wall_clock(site, clock.now_s, lambda: stop["signal"] is not None)
+    finally:
+        stats = site.stats()
+        site.close()
+    print(json.dumps({"stats": stats, "air_time_s": round(site.events.now_s, 6)}), flush=True)
+    print(f"agc-air: {stats['sent']} sent, {stats['delivered']} delivered, {stats['lost']} lost, "
+          f"{stats['retries']} retries, {stats['cca_failures']} CCA failures, "
+          f"{stats['no_ack']} without ACK", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

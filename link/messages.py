@@ -1,0 +1,179 @@
+"""Application messages carried in the radio payload. No I/O. Layout in ``docs/protocol.md``.
+
+Every message starts with a type byte and a version byte; fields follow little-endian, with
+real quantities as IEEE-754 float32 in SI units. A receiver decodes with ``MessageReceiver``,
+which returns ``None`` for a bad message and counts why in ``rejected``; ``decode`` itself
+raises ``MessageError`` carrying that reason.
+
+Not here yet: authentication tags and counters (the trust issue adds them as a new version).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import Counter
+from dataclasses import dataclass, fields
+from enum import IntFlag
+
+TYPE_WAYPOINT = 0x01
+TYPE_TELEMETRY = 0x02
+TYPE_FORMATION = 0x03
+VERSION = 1
+
+
+class MessageError(ValueError):
+    """A payload that is not a valid message; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+class WaypointFlags(IntFlag):
+    NONE = 0
+    LAST = 0x01
+    """This waypoint is the last of the queue: stop there."""
+    HOLD = 0x02
+    """Operator pause: stay stopped; d and alpha are informative only."""
+
+
+class RobotState(IntFlag):
+    NONE = 0
+    MOVING = 0x01
+    WAYPOINT_REACHED = 0x02
+    TARGET_LOST = 0x04
+    WATCHDOG_STOP = 0x08
+
+
+@dataclass(frozen=True)
+class WaypointCommand:
+    """Ground station -> leader, at 50 Hz: the next waypoint seen from the leader's axle centre.
+
+    ``alpha_rad`` is counter-clockwise from the leader's heading (robot frame X forward, Y left).
+    ``t_ms`` is the sender's clock in milliseconds, modulo 2**32.
+    """
+
+    seq: int
+    t_ms: int
+    waypoint_id: int
+    flags: WaypointFlags
+    d_m: float
+    alpha_rad: float
+
+    TYPE = TYPE_WAYPOINT
+    LAYOUT = "<HIHBff"
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """Robot -> ground station. Followers fill z, theta, K and the formation; the leader
+    sends NaN there. ``robot_id`` is the robot's number in its config (leader 0)."""
+
+    robot_id: int
+    seq: int
+    t_ms: int
+    state: RobotState
+    waypoint_id: int
+    x_m: float
+    y_m: float
+    heading_rad: float
+    u_mps: float
+    r_radps: float
+    z_m: float
+    theta_rad: float
+    gain_k_per_s: float
+    z0_m: float
+    theta0_rad: float
+    overruns: int
+    missed_periods: int
+
+    TYPE = TYPE_TELEMETRY
+    LAYOUT = "<BHIBHffffffffffHH"
+
+
+@dataclass(frozen=True)
+class FormationCommand:
+    """Ground station -> one follower: its new desired range ``z0_m`` and bearing ``theta0_rad``
+    (positive = on the leader's right, as PAPER-NOTES fixes). The follower echoes both in its
+    telemetry, which is the acknowledgement."""
+
+    seq: int
+    t_ms: int
+    robot_id: int
+    z0_m: float
+    theta0_rad: float
+
+    TYPE = TYPE_FORMATION
+    LAYOUT = "<HIBff"
+
+
+Message = WaypointCommand | Telemetry | FormationCommand
+_BY_TYPE: dict[int, type] = {cls.TYPE: cls for cls in (WaypointCommand, Telemetry,
+                                                        FormationCommand)}
+_FLAG_FIELDS = {"flags": WaypointFlags, "state": RobotState}
+
+
+def encode(msg: Message) -> bytes:
+    """Payload bytes of ``msg``. Raises ``struct.error`` for a value outside its field."""
+    values = [getattr(msg, f.name) for f in fields(msg)]
+    values = [int(v) if isinstance(v, IntFlag) else v for v in values]
+    values = [v & 0xFFFFFFFF if f.name == "t_ms" else v for f, v in zip(fields(msg), values,
+                                                                       strict=True)]
+    return bytes((msg.TYPE, VERSION)) + struct.pack(msg.LAYOUT, *values)
+
+
+def decode(payload: bytes) -> Message:
+    """Message from payload bytes. Raises ``MessageError`` with reason ``empty``,
+    ``unknown_type``, ``bad_version``, ``bad_length`` or ``bad_value``."""
+    if len(payload) < 2:
+        raise MessageError("empty", f"{len(payload)} bytes, need type and version")
+    cls = _BY_TYPE.get(payload[0])
+    if cls is None:
+        raise MessageError("unknown_type", f"type 0x{payload[0]:02X}")
+    if payload[1] != VERSION:
+        raise MessageError("bad_version", f"{cls.__name__} version {payload[1]}")
+    expected = 2 + struct.calcsize(cls.LAYOUT)
+    if len(payload) != expected:
+        raise MessageError("bad_length",
+                           f"{cls.__name__} is {expected} bytes, got {len(payload)}")
+    values = struct.unpack_from(cls.LAYOUT, payload, 2)
+    kwargs = {}
+    for f, v in zip(fields(cls), values, strict=True):
+        if f.name in _FLAG_FIELDS:
+            v = _FLAG_FIELDS[f.name](v)
+        kwargs[f.name] = v
+    msg = cls(**kwargs)
+    _validate(msg)
+    return msg
+
+
+def _validate(msg: Message) -> None:
+    if isinstance(msg, WaypointCommand):
+        if not (math.isfinite(msg.d_m) and math.isfinite(msg.alpha_rad)):
+            raise MessageError("bad_value", "waypoint d or alpha is not finite")
+        if msg.d_m < 0 or abs(msg.alpha_rad) > math.pi + 1e-6:
+            raise MessageError("bad_value", f"waypoint d={msg.d_m} alpha={msg.alpha_rad}")
+    elif isinstance(msg, FormationCommand):
+        if not (math.isfinite(msg.z0_m) and math.isfinite(msg.theta0_rad)):
+            raise MessageError("bad_value", "formation z0 or theta0 is not finite")
+        if msg.z0_m <= 0 or abs(msg.theta0_rad) > math.pi / 2:
+            raise MessageError("bad_value", f"formation z0={msg.z0_m} theta0={msg.theta0_rad}")
+
+
+class MessageReceiver:
+    """Decodes payloads for a receiving process, never raising: a bad payload gives ``None``
+    and one count under its reason in ``rejected``; ``accepted`` counts by message type."""
+
+    def __init__(self) -> None:
+        self.rejected: Counter[str] = Counter()
+        self.accepted: Counter[str] = Counter()
+
+    def accept(self, payload: bytes) -> Message | None:
+        try:
+            msg = decode(payload)
+        except MessageError as exc:
+            self.rejected[exc.reason] += 1
+            return None
+        self.accepted[type(msg).__name__] += 1
+        return msg

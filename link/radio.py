@@ -1,0 +1,267 @@
+"""An emulated XBee Series 1 (802.15.4 firmware) module, as its host sees it on its UART.
+
+The host writes API frames (``from_host``); the module answers AT commands, turns TX requests
+into 802.15.4 frames on the ``Air`` (CSMA-CA, ACK, retries) with an honest TX status, and
+turns frames heard on the air into RX frames for the host (``to_host`` callback). Both UART
+directions take the time their bytes need at the configured baud rate (10 bits a byte), so a
+reply never reaches the host before its request could have been sent.
+
+Not modelled: transparent mode (AP=0), the Digi header of MM=0 (frames on the air are plain
+802.15.4, as with MM=2), encryption (EE=1 is stored only), sleep, I/O lines, CTS/RTS flow
+control and the module's buffer sizes; remote AT commands are answered out of band by the
+addressed module (they are not put on the air or in the pcap).
+"""
+
+from __future__ import annotations
+
+import random
+import zlib
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+from link import air as phy
+from link import mac, xbee
+from link.atparams import ACTIONS, AtParameters, baud_of
+from link.csma import MacTransmitter, TxJob
+from link.events import EventQueue
+
+MAX_PAYLOAD_BYTES = 100  # Series 1
+RESET_TIME_S = 0.1
+REMOTE_AT_ROUND_TRIP_S = 0.005
+REMOTE_AT_FAIL_S = 0.02
+UART_BITS_PER_BYTE = 10
+
+
+def default_serial_low(name: str) -> int:
+    """A stable, per-name 32-bit SL (the low half of the 64-bit address)."""
+    return 0x40000000 | (zlib.crc32(name.encode()) & 0x00FFFFFF)
+
+
+@dataclass
+class RadioStats:
+    tx_requests: int = 0
+    payload_too_large: int = 0
+    rx_delivered: int = 0
+    rx_duplicates: int = 0
+    rx_not_for_us: int = 0
+    acks_sent: int = 0
+    unexpected_host_frames: int = 0
+
+
+class EmulatedXBee:
+    """One module on one ``Air``. Runs on the air's event queue; not thread-safe."""
+
+    def __init__(self, name: str, medium: phy.Air, events: EventQueue, rng: random.Random,
+                 to_host: Callable[[bytes], None], *, addr16: int, serial_low: int | None = None,
+                 api_mode: int = 2, bd: int = 7, channel: int | None = None,
+                 pan_id: int | None = None, node_id: str | None = None) -> None:
+        self.name = name
+        self.air, self.events = medium, events
+        self._to_host = to_host
+        overrides: dict[str, int | str] = {
+            "MY": addr16, "AP": api_mode, "BD": bd, "NI": node_id if node_id is not None else name,
+            "SL": default_serial_low(name) if serial_low is None else serial_low,
+        }
+        if channel is not None:
+            overrides["CH"] = channel
+        if pan_id is not None:
+            overrides["ID"] = pan_id
+        self._initial = overrides
+        self.params = AtParameters(**overrides)
+        self.decoder = xbee.XBeeDecoder(api_mode)
+        self.stats = RadioStats()
+        self.tx = MacTransmitter(name, medium, events, rng, lambda: self.channel,
+                                 lambda: self.params.get("RN"), lambda: self.params.get("RR"))
+        self._dsn = rng.randrange(256)
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._uart_in_free_s = self._uart_out_free_s = 0.0
+        medium.attach(self)
+
+    # -- identity --------------------------------------------------------------------------
+    @property
+    def channel(self) -> int:
+        return self.params.get("CH")
+
+    @property
+    def addr16(self) -> int:
+        return self.params.get("MY")
+
+    @property
+    def addr64(self) -> int:
+        return (self.params.get("SH") << 32) | self.params.get("SL")
+
+    @property
+    def byte_time_s(self) -> float:
+        return UART_BITS_PER_BYTE / baud_of(self.params.get("BD"))
+
+    def describe(self) -> dict:
+        return {"name": self.name, "addr16": f"0x{self.addr16:04X}",
+                "addr64": f"{self.addr64:016X}", "channel": self.channel,
+                "pan_id": f"0x{self.params.get('ID'):04X}", "api_mode": self.params.get("AP"),
+                "baud": baud_of(self.params.get("BD"))}
+
+    def stats_dict(self) -> dict:
+        out = asdict(self.stats) | {f"tx_{k}": v for k, v in asdict(self.tx.stats).items()}
+        out["uart_errors"] = dict(self.decoder.errors)
+        return out
+
+    # -- UART ------------------------------------------------------------------------------
+    def from_host(self, data: bytes) -> None:
+        """Bytes the host wrote, as of ``events.now_s``; they finish arriving a UART time later."""
+        start_s = max(self.events.now_s, self._uart_in_free_s)
+        self._uart_in_free_s = start_s + len(data) * self.byte_time_s
+        self.events.at(self._uart_in_free_s, self._uart_received, data)
+
+    def _uart_received(self, data: bytes) -> None:
+        for frame in self.decoder.feed(data):
+            self._host_frame(frame)
+
+    def _send_host(self, frame: xbee.Frame) -> None:
+        data = xbee.encode(frame, self.params.get("AP"))
+        start_s = max(self.events.now_s, self._uart_out_free_s)
+        self._uart_out_free_s = start_s + len(data) * self.byte_time_s
+        self.events.at(self._uart_out_free_s, self._to_host, data)
+
+    # -- frames from the host --------------------------------------------------------------
+    def _host_frame(self, frame: xbee.Frame) -> None:
+        match frame:
+            case xbee.TxRequest16() | xbee.TxRequest64():
+                self._tx_request(frame)
+            case xbee.AtCommand():
+                self._at_command(frame)
+            case xbee.RemoteAtRequest():
+                self._remote_at(frame)
+            case _:
+                self.stats.unexpected_host_frames += 1
+
+    def _tx_request(self, req: xbee.TxRequest16 | xbee.TxRequest64) -> None:
+        self.stats.tx_requests += 1
+        if len(req.data) > MAX_PAYLOAD_BYTES:
+            self.stats.payload_too_large += 1
+            self._tx_status(req.frame_id, xbee.TX_PAYLOAD_TOO_LARGE)
+            return
+        if isinstance(req, xbee.TxRequest16):
+            dest_mode, dest = mac.AddrMode.SHORT, req.dest16
+        elif req.dest64 == xbee.BROADCAST_64:
+            dest_mode, dest = mac.AddrMode.SHORT, mac.BROADCAST_SHORT
+        else:
+            dest_mode, dest = mac.AddrMode.LONG, req.dest64
+        broadcast = dest_mode == mac.AddrMode.SHORT and dest == mac.BROADCAST_SHORT
+        ack = not broadcast and not req.options & xbee.TX_OPT_DISABLE_ACK
+        ack = ack and self.params.get("MM") != 1
+        pan = self.params.get("ID")
+        dest_pan = mac.BROADCAST_PAN if req.options & xbee.TX_OPT_BROADCAST_PAN else pan
+        if self.addr16 < 0xFFFE:
+            src_mode, src = mac.AddrMode.SHORT, self.addr16
+        else:
+            src_mode, src = mac.AddrMode.LONG, self.addr64
+        self._dsn = (self._dsn + 1) & 0xFF
+        frame = mac.data_frame(self._dsn, pan, dest, dest_mode, src, src_mode, req.data, ack,
+                               dest_pan=dest_pan)
+        self.tx.submit(TxJob(frame, lambda status: self._tx_done(req.frame_id, status)))
+
+    def _tx_done(self, frame_id: int, status: int) -> None:
+        self.params.values["EC"] = min(0xFFFF, self.tx.stats.cca_failures)
+        self.params.values["EA"] = min(0xFFFF, self.tx.stats.no_ack)
+        self._tx_status(frame_id, status)
+
+    def _tx_status(self, frame_id: int, status: int) -> None:
+        if frame_id:
+            self._send_host(xbee.TxStatus(frame_id, status))
+
+    def _at_command(self, cmd: xbee.AtCommand) -> None:
+        status, value = self._run_at(cmd.command.upper(), cmd.value, queued=cmd.queued)
+        old_ap = self.decoder.api_mode
+        if cmd.frame_id:
+            self._send_host(xbee.AtResponse(cmd.frame_id, cmd.command, status, value))
+        if self.params.get("AP") != old_ap:
+            self.decoder = xbee.XBeeDecoder(self.params.get("AP"))
+
+    def _run_at(self, name: str, value: bytes, queued: bool) -> tuple[int, bytes]:
+        """(status, value) of one AT command on this module: query, set, or action."""
+        if name in ACTIONS:
+            self._action(name)
+            return xbee.AT_OK, b""
+        if not value:
+            return self.params.query(name)
+        status = self.params.check(name, value)
+        if status == xbee.AT_OK:
+            if queued:
+                self.params.pending[name] = value
+            else:
+                self.params.apply(name, value)
+        return status, b""
+
+    def _action(self, name: str) -> None:
+        if name == "AC":
+            for key, value in self.params.pending.items():
+                self.params.apply(key, value)
+            self.params.pending.clear()
+        elif name == "RE":
+            self.params = AtParameters(**{k: v for k, v in self._initial.items()
+                                          if k in ("SL", "AP", "BD")})
+        elif name == "FR":
+            self.params.pending.clear()
+            self.events.after(RESET_TIME_S, self._send_host,
+                              xbee.ModemStatus(xbee.MODEM_WATCHDOG_RESET))
+        # WR: nothing lasting to write in an emulator.
+
+    def _remote_at(self, req: xbee.RemoteAtRequest) -> None:
+        target = self._find_peer(req.dest64, req.dest16)
+        if target is None:
+            self.events.after(REMOTE_AT_FAIL_S, self._send_host, xbee.RemoteAtResponse(
+                req.frame_id, req.dest64, req.dest16, req.command, xbee.AT_NO_RESPONSE))
+            return
+        status, value = target._run_at(req.command.upper(), req.value, queued=not req.options & 2)
+        resp = xbee.RemoteAtResponse(req.frame_id, target.addr64, target.addr16, req.command,
+                                     status, value)
+        if req.frame_id:
+            self.events.after(REMOTE_AT_ROUND_TRIP_S, self._send_host, resp)
+
+    def _find_peer(self, dest64: int, dest16: int) -> EmulatedXBee | None:
+        for peer in self.air.radios.values():
+            if (peer is self or not isinstance(peer, EmulatedXBee) or peer.channel != self.channel
+                    or peer.params.get("ID") != self.params.get("ID")):
+                continue
+            if dest64 == peer.addr64 or (dest64 == 0xFFFFFFFFFFFFFFFF and dest16 == peer.addr16
+                                         and dest16 < 0xFFFE):
+                return peer
+        return None
+
+    # -- frames from the air ---------------------------------------------------------------
+    def on_air_frame(self, frame: mac.MacFrame, rssi_dbm: float) -> None:
+        if frame.frame_type == mac.FRAME_ACK:
+            self.tx.on_ack(frame.seq)
+            return
+        if not self._for_us(frame):
+            self.stats.rx_not_for_us += 1
+            return
+        if frame.ack_request and not frame.is_broadcast:
+            self.stats.acks_sent += 1
+            self.air.transmit(self.name, self.channel, mac.ack_frame(frame.seq),
+                              self.events.now_s + phy.TURNAROUND_S)
+        key = (int(frame.src_mode), frame.src_addr or 0)
+        if self._last_seq.get(key) == frame.seq:
+            self.stats.rx_duplicates += 1
+            return
+        self._last_seq[key] = frame.seq
+        self.stats.rx_delivered += 1
+        rssi = max(0, min(0xFF, round(-rssi_dbm)))
+        self.params.values["DB"] = rssi
+        options = xbee.RX_OPT_ADDRESS_BROADCAST if frame.is_broadcast else 0
+        if frame.dest_pan == mac.BROADCAST_PAN:
+            options |= xbee.RX_OPT_PAN_BROADCAST
+        if frame.src_mode == mac.AddrMode.SHORT:
+            self._send_host(xbee.Rx16(frame.src_addr, rssi, options, frame.payload))
+        else:
+            self._send_host(xbee.Rx64(frame.src_addr, rssi, options, frame.payload))
+
+    def _for_us(self, frame: mac.MacFrame) -> bool:
+        if frame.dest_pan not in (self.params.get("ID"), mac.BROADCAST_PAN):
+            return False
+        if frame.dest_mode == mac.AddrMode.SHORT:
+            return frame.dest_addr == mac.BROADCAST_SHORT or (
+                frame.dest_addr == self.addr16 and self.addr16 < 0xFFFE)
+        return frame.dest_mode == mac.AddrMode.LONG and frame.dest_addr == self.addr64
+
+

@@ -1,0 +1,49 @@
+"""In-process radios on one air, with hosts that record what their radio sent them."""
+
+from __future__ import annotations
+
+import random
+
+from link import xbee
+from link.air import Air, LossModel
+from link.events import EventQueue
+from link.radio import EmulatedXBee
+
+
+class Host:
+    """The host side of one radio's UART: decodes and timestamps what the radio writes."""
+
+    def __init__(self, events: EventQueue, api_mode: int = 2) -> None:
+        self.events = events
+        self.decoder = xbee.XBeeDecoder(api_mode)
+        self.received: list[tuple[float, xbee.Frame]] = []
+        self.radio: EmulatedXBee | None = None
+
+    def on_bytes(self, data: bytes) -> None:
+        for frame in self.decoder.feed(data):
+            self.received.append((self.events.now_s, frame))
+
+    def send(self, frame: xbee.Frame) -> None:
+        assert self.radio is not None
+        self.radio.from_host(xbee.encode(frame, self.radio.params.get("AP")))
+
+    def frames(self, kind: type) -> list:
+        return [f for _, f in self.received if isinstance(f, kind)]
+
+
+class Team:
+    def __init__(self, addrs: dict[str, int], seed: int = 1, loss: float = 0.0,
+                 **radio_kw) -> None:
+        self.events = EventQueue()
+        self.air = Air(self.events, random.Random(seed), LossModel(loss))
+        self.hosts: dict[str, Host] = {}
+        self.radios: dict[str, EmulatedXBee] = {}
+        for name, addr in addrs.items():
+            host = Host(self.events, radio_kw.get("api_mode", 2))
+            radio = EmulatedXBee(name, self.air, self.events, random.Random(f"{seed}{name}"),
+                                 host.on_bytes, addr16=addr, **radio_kw)
+            host.radio = radio
+            self.hosts[name], self.radios[name] = host, radio
+
+    def run(self, seconds: float) -> None:
+        self.events.run_until(self.events.now_s + seconds)

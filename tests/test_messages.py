@@ -1,0 +1,72 @@
+"""Application messages: layouts, round trips, rejection by counted reason."""
+
+import math
+import struct
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from link import messages as m
+
+WAYPOINT = m.WaypointCommand(seq=513, t_ms=123456, waypoint_id=3, flags=m.WaypointFlags.LAST,
+                             d_m=1.5, alpha_rad=-0.25)
+TELEMETRY = m.Telemetry(robot_id=1, seq=9, t_ms=2**32 - 1, state=m.RobotState.MOVING
+                        | m.RobotState.TARGET_LOST, waypoint_id=0, x_m=1.0, y_m=-2.0,
+                        heading_rad=0.5, u_mps=0.25, r_radps=-0.125, z_m=0.75, theta_rad=0.5,
+                        gain_k_per_s=0.5, z0_m=0.75, theta0_rad=0.5, overruns=2,
+                        missed_periods=1)
+FORMATION = m.FormationCommand(seq=1, t_ms=0, robot_id=2, z0_m=0.75, theta0_rad=-0.5)
+
+
+def test_waypoint_layout_is_documented_one():
+    raw = m.encode(WAYPOINT)
+    assert raw[:2] == bytes((m.TYPE_WAYPOINT, 1))
+    assert len(raw) == 19
+    assert raw[2:] == struct.pack("<HIHBff", 513, 123456, 3, 1, 1.5, -0.25)
+
+
+def test_round_trips():
+    for msg in (WAYPOINT, TELEMETRY, FORMATION):
+        assert m.decode(m.encode(msg)) == msg
+
+
+def test_every_message_fits_a_series1_payload():
+    assert max(len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION)) <= 100
+
+
+def test_leader_telemetry_carries_nan_for_follower_fields():
+    leader = TELEMETRY.__class__(**{**TELEMETRY.__dict__, "z_m": math.nan})
+    assert math.isnan(m.decode(m.encode(leader)).z_m)
+
+
+def test_rejections_are_counted_by_reason():
+    rx = m.MessageReceiver()
+    raw = m.encode(WAYPOINT)
+    bad_inputs = [
+        b"", b"\x01", b"\x7f\x01", bytes((m.TYPE_WAYPOINT, 2)) + raw[2:], raw[:-1], raw + b"\0",
+        m.encode(m.WaypointCommand(1, 0, 0, m.WaypointFlags.NONE, math.nan, 0.0)),
+        m.encode(m.WaypointCommand(1, 0, 0, m.WaypointFlags.NONE, -1.0, 0.0)),
+        m.encode(m.FormationCommand(1, 0, 1, 0.8, 2.0)),
+    ]
+    assert [rx.accept(b) for b in bad_inputs] == [None] * len(bad_inputs)
+    assert rx.rejected == {"empty": 2, "unknown_type": 1, "bad_version": 1, "bad_length": 2,
+                           "bad_value": 3}
+    assert rx.accept(raw) == WAYPOINT
+    assert rx.accept(m.encode(FORMATION)) == FORMATION
+    assert rx.accepted == {"WaypointCommand": 1, "FormationCommand": 1}
+
+
+@given(st.binary(max_size=120))
+def test_property_receiver_never_raises(data):
+    rx = m.MessageReceiver()
+    result = rx.accept(data)
+    assert (result is None) == (sum(rx.rejected.values()) == 1)
+
+
+@given(st.integers(0, 0xFFFF), st.integers(0, 2**40), st.integers(0, 0xFFFF),
+       st.floats(0, 1000, width=32), st.floats(-3.0, 3.0, width=32))
+def test_property_waypoint_round_trip(seq, t_ms, wp, d, alpha):
+    msg = m.WaypointCommand(seq, t_ms, wp, m.WaypointFlags.NONE, d, alpha)
+    back = m.decode(m.encode(msg))
+    assert back.t_ms == t_ms % 2**32
+    assert (back.seq, back.waypoint_id, back.d_m, back.alpha_rad) == (seq, wp, d, alpha)
