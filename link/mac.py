@@ -138,8 +138,8 @@ class _Reader:
 
 def decode(psdu: bytes) -> MacFrame:
     """Parse PSDU bytes (with FCS). Raises ``MacFrameError`` on a bad FCS or layout."""
-    if len(psdu) < 3 + FCS_LEN:
-        raise MacFrameError(f"{len(psdu)} bytes is too short for a MAC frame")
+    if not 3 + FCS_LEN <= len(psdu) <= MAX_PSDU_LEN:
+        raise MacFrameError(f"{len(psdu)} bytes is not a MAC frame length (5-127)")
     body, (fcs,) = psdu[:-FCS_LEN], struct.unpack("<H", psdu[-FCS_LEN:])
     if crc16_kermit(body) != fcs:
         raise MacFrameError("bad FCS")

@@ -1,0 +1,59 @@
+"""Fixtures that start ``agc-air`` as a user would, as a separate process."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+
+import pytest
+
+START_TIMEOUT_S = 20
+
+
+class AirProcess:
+    """A running ``agc-air``; ``radios`` maps each name to the JSON line it printed."""
+
+    def __init__(self, args: list[str], tmp_path) -> None:
+        self.stderr_path = tmp_path / "agc-air.stderr"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "link.cli", *args], stdout=subprocess.PIPE,
+            stderr=self.stderr_path.open("wb"), text=True)
+        n = args.count("--radio")
+        self.radios: dict[str, dict] = {}
+        for _ in range(n):
+            line = self.proc.stdout.readline()
+            if not line:
+                raise RuntimeError(f"agc-air exited: {self.stderr_path.read_text()}")
+            info = json.loads(line)
+            self.radios[info["name"]] = info
+        self.stats: dict | None = None
+
+    def port(self, name: str) -> str:
+        return self.radios[name]["port"]
+
+    def stop(self) -> dict:
+        """SIGINT, as Ctrl-C would; returns the statistics it printed."""
+        if self.stats is None:
+            self.proc.send_signal(signal.SIGINT)
+            out, _ = self.proc.communicate(timeout=START_TIMEOUT_S)
+            assert self.proc.returncode == 0, self.stderr_path.read_text()
+            self.stats = json.loads(out.strip().splitlines()[-1])["stats"]
+        return self.stats
+
+
+@pytest.fixture
+def agc_air(tmp_path):
+    started: list[AirProcess] = []
+
+    def start(*args: str) -> AirProcess:
+        proc = AirProcess(list(args), tmp_path)
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        if proc.proc.poll() is None:
+            proc.proc.kill()
+            proc.proc.wait()

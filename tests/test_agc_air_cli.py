@@ -1,0 +1,99 @@
+"""``agc-air`` as a process: ptys a pyserial host can open, statistics on SIGINT, bad args."""
+
+import subprocess
+import sys
+
+import pytest
+import serial
+
+from link import messages, xbee
+from link.pcap import read_records
+
+pytestmark = pytest.mark.slow
+
+
+def _read_frames(port: serial.Serial, decoder: xbee.XBeeDecoder, n: int) -> list:
+    """Block (up to the port's timeout per read) until ``n`` frames have arrived."""
+    frames: list = []
+    while len(frames) < n:
+        data = port.read(1)
+        if not data:
+            raise TimeoutError(f"got {len(frames)} of {n} frames: {frames}")
+        frames.extend(decoder.feed(data + port.read(port.in_waiting)))
+    return frames
+
+
+def test_two_hosts_exchange_waypoints_over_ptys(agc_air, tmp_path):
+    pcap = tmp_path / "air.pcap"
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010", "--pcap", str(pcap))
+    assert set(air.radios) == {"gs", "leader"}
+    assert air.radios["gs"]["addr16"] == "0x0001"
+    assert air.radios["gs"]["addr64"].startswith("0013A200")
+    gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=5)
+    leader = serial.serial_for_url(air.port("leader"), baudrate=115200, timeout=5)
+    wp = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 2.0, 0.5)
+    for i in range(10):
+        gs.write(xbee.encode(xbee.TxRequest16(i + 1, 0x0010, 0, messages.encode(wp))))
+    got = _read_frames(leader, xbee.XBeeDecoder(2), 10)
+    assert [messages.decode(f.data) for f in got] == [wp] * 10
+    assert all(f.src16 == 0x0001 for f in got)
+    status = _read_frames(gs, xbee.XBeeDecoder(2), 10)
+    assert status == [xbee.TxStatus(i + 1, 0) for i in range(10)]
+    stats = air.stop()
+    assert (stats["sent"], stats["delivered"], stats["lost"]) == (10, 10, 0)
+    records = read_records(pcap.read_bytes())
+    assert len(records) == 20  # ten data frames, ten ACKs
+    gs.close()
+    leader.close()
+
+
+def test_host_may_close_and_reopen_its_port(agc_air):
+    air = agc_air("--radio", "gs=0x0001")
+    for attempt in range(2):
+        port = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=5)
+        port.write(xbee.encode(xbee.AtCommand(attempt + 1, "MY")))
+        (resp,) = _read_frames(port, xbee.XBeeDecoder(2), 1)
+        assert resp == xbee.AtResponse(attempt + 1, "MY", 0, b"\x00\x01")
+        port.close()
+    air.stop()
+
+
+def test_loss_shows_in_statistics(agc_air):
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010", "--loss", "0.3",
+                  "--seed", "4")
+    gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=5)
+    n = 100
+    for i in range(n):
+        gs.write(xbee.encode(xbee.TxRequest16(i % 250 + 1, 0x0010, 0, bytes(19))))
+        _read_frames(gs, xbee.XBeeDecoder(2), 1)  # one at a time, as a host awaiting status
+    stats = air.stop()
+    assert stats["sent"] == n
+    assert stats["retries"] > 0.2 * n and stats["lost"] > 0.2 * n
+    assert stats["delivered"] >= n - stats["no_ack"] - 1
+    gs.close()
+
+
+@pytest.mark.parametrize("args,expected", [
+    ([], "--radio"),
+    (["--radio", "gs"], "NAME=ADDR16"),
+    (["--radio", "gs=zz"], "bad 16-bit address"),
+    (["--radio", "gs=0x1", "--radio", "gs=0x2"], "unique"),
+    (["--radio", "gs=0x1", "--loss", "2"], "between 0 and 1"),
+    (["--radio", "gs=0x1", "--channel", "0x30"], "channel"),
+    (["--radio", "gs=0x1", "--pcap", "/nonexistent/dir/a.pcap"], "cannot write pcap"),
+])
+def test_bad_arguments_give_one_line_and_exit_2(args, expected):
+    proc = subprocess.run([sys.executable, "-m", "link.cli", *args], capture_output=True,
+                          text=True, timeout=30)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_help_names_every_option():
+    proc = subprocess.run([sys.executable, "-m", "link.cli", "--help"], capture_output=True,
+                          text=True, timeout=30)
+    assert proc.returncode == 0
+    for option in ("--radio", "--pcap", "--loss", "--seed", "--api-mode", "--baud"):
+        assert option in proc.stdout
