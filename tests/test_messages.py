@@ -30,6 +30,14 @@ def test_round_trips():
         assert m.decode(m.encode(msg)) == msg
 
 
+def test_sizes_are_those_of_docs_protocol_md():
+    assert [len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION)] == [19, 56, 17]
+    raw = m.encode(TELEMETRY)
+    assert struct.unpack_from("<f", raw, 32)[0] == TELEMETRY.z_m
+    assert struct.unpack_from("<HH", raw, 52) == (2, 1)
+    assert struct.unpack_from("<f", m.encode(FORMATION), 13)[0] == FORMATION.theta0_rad
+
+
 def test_every_message_fits_a_series1_payload():
     assert max(len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION)) <= 100
 
