@@ -33,12 +33,16 @@ def test_tshark_dissects_every_frame_with_good_fcs(agc_air, tmp_path):
                   "--pcap", str(pcap))
     gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=5)
     f64 = serial.serial_for_url(air.port("f64"), baudrate=115200, timeout=5)
-    gs.write(xbee.encode(xbee.TxRequest16(1, 0x0010, 0, b"\x01\x01unicast")))
-    gs.write(xbee.encode(xbee.TxRequest16(2, 0xFFFF, 0, b"\x01\x01bcast")))
     leader64 = int(air.radios["leader"]["addr64"], 16)
-    f64.write(xbee.encode(xbee.TxRequest64(3, leader64, 0, b"\x02\x01long")))
-    _read_frames(gs, xbee.XBeeDecoder(2), 2)
-    _read_frames(f64, xbee.XBeeDecoder(2), 1)
+    # one at a time: two hosts writing at once could collide on the air (RN=0), and retry
+    for port, request in ((gs, xbee.TxRequest16(1, 0x0010, 0, b"\x01\x01unicast")),
+                          (gs, xbee.TxRequest16(2, 0xFFFF, 0, b"\x01\x01bcast")),
+                          (f64, xbee.TxRequest64(3, leader64, 0, b"\x02\x01long"))):
+        port.write(xbee.encode(request))
+        decoder, frames = xbee.XBeeDecoder(2), []
+        while not any(isinstance(f, xbee.TxStatus) for f in frames):
+            frames += _read_frames(port, decoder, 1)
+        assert frames[-1] == xbee.TxStatus(request.frame_id, 0)
     air.stop()
     rows = _tshark(pcap)
     assert len(rows) == 5  # unicast + ACK, broadcast, long unicast + ACK
