@@ -97,3 +97,20 @@ def test_help_names_every_option():
     assert proc.returncode == 0
     for option in ("--radio", "--pcap", "--loss", "--seed", "--api-mode", "--baud"):
         assert option in proc.stdout
+
+
+def test_sigterm_also_flushes_pcap_and_prints_statistics(agc_air, tmp_path):
+    import json
+    import signal
+
+    pcap = tmp_path / "air.pcap"
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010", "--pcap", str(pcap))
+    gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=5)
+    gs.write(xbee.encode(xbee.TxRequest16(1, 0x0010, 0, b"x")))
+    assert _read_frames(gs, xbee.XBeeDecoder(2), 1) == [xbee.TxStatus(1, 0)]
+    air.proc.send_signal(signal.SIGTERM)
+    out, _ = air.proc.communicate(timeout=20)
+    assert air.proc.returncode == 0
+    assert json.loads(out.strip().splitlines()[-1])["stats"]["delivered"] == 1
+    assert len(read_records(pcap.read_bytes())) == 2
+    gs.close()
