@@ -1,0 +1,79 @@
+"""The paper's kinematic controllers and the follower's gain law. Pure functions.
+
+Frames (PAPER-NOTES): robot X forward, Y left, angles counter-clockwise positive. u is the
+forward speed in m/s, r the yaw rate in rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Saturation, each speed clipped on its own to +-its bound, so each keeps its sign."""
+
+    u_max_mps: float
+    r_max_radps: float
+
+    def clip(self, u_mps: float, r_radps: float) -> tuple[float, float]:
+        return (max(-self.u_max_mps, min(self.u_max_mps, u_mps)),
+                max(-self.r_max_radps, min(self.r_max_radps, r_radps)))
+
+
+def leader_law(d_m: float, alpha_rad: float, gain_k_per_s: float, offset_l_m: float,
+               limits: Limits) -> tuple[float, float]:
+    """Eq. (23): u = K (d cos a - L), r = K d sin a / L, saturated. Drives the heading point
+    R_h, L ahead of the axle centre, onto the waypoint."""
+    u = gain_k_per_s * (d_m * math.cos(alpha_rad) - offset_l_m)
+    r = gain_k_per_s * d_m * math.sin(alpha_rad) / offset_l_m
+    return limits.clip(u, r)
+
+
+def leader_error_m(d_m: float, alpha_rad: float, offset_l_m: float) -> float:
+    """Distance from R_h to the waypoint: |(e_X, e_Y)| of eq. (20)."""
+    return math.hypot(d_m * math.cos(alpha_rad) - offset_l_m, d_m * math.sin(alpha_rad))
+
+
+def follower_errors(z_m: float, theta_rad: float, z0_m: float,
+                    theta0_rad: float) -> tuple[float, float]:
+    """Eq. (2): e_X = z cos t - z0 cos t0, e_Y = z sin t - z0 sin t0 (camera frame)."""
+    return (z_m * math.cos(theta_rad) - z0_m * math.cos(theta0_rad),
+            z_m * math.sin(theta_rad) - z0_m * math.sin(theta0_rad))
+
+
+def follower_law(z_m: float, theta_rad: float, z0_m: float, theta0_rad: float,
+                 gain_k_per_s: float, offset_l_m: float, limits: Limits,
+                 exact_linearising: bool = False) -> tuple[float, float]:
+    """Eq. (17) with the smoothed z and theta: u = K e_X, r = K e_Y / L, saturated.
+
+    ``exact_linearising`` keeps the rotation terms that eqs. (3)-(4) drop (PAPER-NOTES, gap 3):
+    r = K e_Y / (L + q_x), u = K e_X + r q_y, with q = (z cos t, z sin t) the marker seen from
+    the camera. Not the paper's law; stable for formation angles beyond +-56 deg too.
+    """
+    e_x, e_y = follower_errors(z_m, theta_rad, z0_m, theta0_rad)
+    if not exact_linearising:
+        return limits.clip(gain_k_per_s * e_x, gain_k_per_s * e_y / offset_l_m)
+    q_x, q_y = z_m * math.cos(theta_rad), z_m * math.sin(theta_rad)
+    r = gain_k_per_s * e_y / (offset_l_m + q_x)
+    return limits.clip(gain_k_per_s * e_x + r * q_y, r)
+
+
+def sign(x: float) -> int:
+    return (x > 0) - (x < 0)
+
+
+@dataclass(frozen=True)
+class GainTuning:
+    """Eq. (19): K_n = K_{n-1} + Te beta sign(F - z0*), clamped to [k_min, k_max] (PAPER-NOTES:
+    unclamped, K goes negative at leader stops and the target is lost)."""
+
+    beta_per_s2: float
+    z0_star_m: float
+    k_min_per_s: float
+    k_max_per_s: float
+
+    def step(self, gain_k_per_s: float, forecast_z_m: float, dt_s: float) -> float:
+        k = gain_k_per_s + dt_s * self.beta_per_s2 * sign(forecast_z_m - self.z0_star_m)
+        return max(self.k_min_per_s, min(self.k_max_per_s, k))
