@@ -1,0 +1,65 @@
+"""Time for the firmware: the only module under ``firmware/`` that touches the OS clock.
+
+A clock has ``now_s()`` (seconds, monotonic, from an arbitrary origin) and
+``sleep_until(deadline_s)`` (return at or after that time). The board hands its ports to the
+clock with ``bind_ports`` before the loop starts, so a clock that must tell a time master how
+many bytes this process wrote on each port (the harness's lockstep clock, after PX4/ArduPilot
+SITL lockstep) can read the ports' counters when it is asked to sleep, and wait after waking
+until what the master delivered is readable. The wall clock ignores them.
+
+Clocks are chosen by a spec string on the command line (``--clock wall``); a clock module
+adds itself to ``CLOCKS`` under its scheme.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from typing import Protocol
+
+
+class Clock(Protocol):
+    def now_s(self) -> float: ...
+
+    def sleep_until(self, deadline_s: float) -> None: ...
+
+    def bind_ports(self, ports: Mapping[str, object]) -> None: ...
+
+
+class WallClock:
+    """Monotonic wall time; ``sleep_until`` sleeps to the absolute deadline (no drift)."""
+
+    def __init__(self) -> None:
+        self._t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def sleep_until(self, deadline_s: float) -> None:
+        remaining = deadline_s - self.now_s()
+        if remaining > 0:
+            time.sleep(remaining)
+
+    def bind_ports(self, ports: Mapping[str, object]) -> None:
+        pass
+
+
+def wall_epoch_s() -> float:
+    """Calendar time, for log headers only; never for control."""
+    return time.time()
+
+
+CLOCKS: dict[str, Callable[[str], Clock]] = {"wall": lambda _arg: WallClock()}
+
+
+class ClockSpecError(ValueError):
+    pass
+
+
+def make_clock(spec: str) -> Clock:
+    """``wall`` or ``SCHEME:ARG`` for a registered scheme."""
+    scheme, _, arg = spec.partition(":")
+    factory = CLOCKS.get(scheme)
+    if factory is None:
+        raise ClockSpecError(f"unknown clock {spec!r}; available: {', '.join(sorted(CLOCKS))}")
+    return factory(arg)

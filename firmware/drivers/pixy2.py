@@ -1,0 +1,62 @@
+"""The pan-tilt colour camera driver: a Pixy2 on a serial line, request/response.
+
+Each call writes one request and waits up to ``reply_timeout_s`` for its response. Errors
+(timeouts, bad checksums, error responses) are counted in ``errors``; a call that fails
+returns None, and ``get_blocks`` returns None when the camera is busy (no new frame yet).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections import Counter
+
+from firmware.drivers import pixy2_codec as px
+from firmware.ports import Port
+
+HEADER_LEN = 6
+
+
+class PixyCamera:
+    def __init__(self, port: Port, reply_timeout_s: float = 0.02) -> None:
+        self.port = port
+        self.reply_timeout_s = reply_timeout_s
+        self.errors: Counter[str] = Counter()
+        self._decoder = px.PacketDecoder()
+
+    def _transact(self, request: bytes, expect: int) -> bytes | None:
+        self.port.discard_input()
+        self._decoder = px.PacketDecoder()
+        self.port.write(request)
+        head = self.port.read_exactly(HEADER_LEN, self.reply_timeout_s)
+        body = b""
+        if len(head) == HEADER_LEN:
+            body = self.port.read_exactly(head[3], self.reply_timeout_s) if head[3] else b""
+        packets = self._decoder.feed(head + body)
+        if not packets:
+            self.errors["bad_checksum" if self._decoder.errors["bad_checksum"] else "timeout"] += 1
+            return None
+        packet = packets[0]
+        if packet.type == px.RESP_ERROR:
+            code = struct.unpack("<b", packet.payload[:1])[0] if packet.payload else -1
+            self.errors["busy" if code == px.RESULT_BUSY else "error"] += 1
+            return None
+        if packet.type != expect:
+            self.errors["unexpected"] += 1
+            return None
+        return packet.payload
+
+    def get_version(self) -> px.Version | None:
+        payload = self._transact(px.get_version(), px.RESP_VERSION)
+        return px.parse_version(payload) if payload and len(payload) >= 16 else None
+
+    def get_resolution(self) -> tuple[int, int] | None:
+        payload = self._transact(px.get_resolution(), px.RESP_RESOLUTION)
+        return struct.unpack("<HH", payload[:4]) if payload and len(payload) >= 4 else None
+
+    def get_blocks(self, sigmap: int, max_blocks: int = 4) -> list[px.Block] | None:
+        payload = self._transact(px.get_blocks(sigmap, max_blocks), px.RESP_BLOCKS)
+        return None if payload is None else px.parse_blocks(payload)
+
+    def set_servos(self, pan: int, tilt: int) -> bool:
+        payload = self._transact(px.set_servos(pan, tilt), px.RESP_RESULT)
+        return payload is not None

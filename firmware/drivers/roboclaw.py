@@ -1,0 +1,75 @@
+"""The motor board driver: a RoboClaw in packet serial mode, two motors with encoders.
+
+Request/response on the caller's thread: each call writes one request and waits for its reply
+up to ``reply_timeout_s``. A missing or corrupt reply is counted in ``errors`` and the call
+returns None (reads) or False (writes), so a control loop can go on and decide.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from firmware.drivers import roboclaw_codec as rc
+from firmware.ports import Port
+
+
+class MotorBoard:
+    def __init__(self, port: Port, address: int = 0x80, reply_timeout_s: float = 0.02) -> None:
+        self.port = port
+        self.address = address
+        self.reply_timeout_s = reply_timeout_s
+        self.errors: Counter[str] = Counter()
+
+    def _transact(self, command: int, request: bytes) -> bytes | None:
+        self.port.discard_input()
+        self.port.write(request)
+        n = rc.reply_length(command)
+        reply = self.port.read_exactly(n, self.reply_timeout_s)
+        try:
+            return rc.parse_reply(self.address, command, reply)
+        except rc.RoboClawError:
+            self.errors["timeout" if len(reply) < n else "bad_reply"] += 1
+            return None
+
+    def set_speeds(self, m1_cps: int, m2_cps: int) -> bool:
+        """Both motors' speeds in encoder counts per second (signed)."""
+        request = rc.drive_speeds(self.address, m1_cps, m2_cps)
+        return self._transact(rc.DRIVE_M1M2_SPEED, request) is not None
+
+    def stop(self) -> bool:
+        return self.set_speeds(0, 0)
+
+    def read_encoders(self) -> tuple[int, int] | None:
+        data = self._transact(rc.READ_ENCODERS, rc.encode_request(self.address,
+                                                                    rc.READ_ENCODERS))
+        return rc.parse_encoders(data) if data is not None else None
+
+    def read_speeds(self) -> tuple[int, int] | None:
+        data = self._transact(rc.READ_SPEEDS, rc.encode_request(self.address, rc.READ_SPEEDS))
+        return rc.parse_encoders(data) if data is not None else None
+
+    def set_serial_timeout(self, timeout_s: float) -> bool:
+        """The board stops both motors when no packet arrives for ``timeout_s``."""
+        request = rc.set_serial_timeout(self.address, timeout_s)
+        return self._transact(rc.SET_SERIAL_TIMEOUT, request) is not None
+
+    def reset_encoders(self) -> bool:
+        request = rc.encode_request(self.address, rc.RESET_ENCODERS)
+        return self._transact(rc.RESET_ENCODERS, request) is not None
+
+    def read_version(self) -> str | None:
+        """The firmware string; waits the whole reply timeout (the length is not known)."""
+        request = rc.encode_request(self.address, rc.READ_VERSION)
+        self.port.discard_input()
+        self.port.write(request)
+        reply = self.port.read_exactly(rc.VERSION_MAX_LEN + 2, self.reply_timeout_s)
+        end = reply.find(b"\n\x00")
+        if end < 0 or len(reply) < end + 4:
+            self.errors["bad_reply" if reply else "timeout"] += 1
+            return None
+        try:
+            data = rc.parse_reply(self.address, rc.READ_VERSION, reply[:end + 4])
+        except rc.RoboClawError:
+            self.errors["bad_reply"] += 1
+            return None
+        return data[:-2].decode("ascii", "replace")

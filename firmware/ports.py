@@ -1,0 +1,69 @@
+"""Serial ports by pyserial URL or device path, with byte counters.
+
+``open_port("/dev/ttyUSB0", 115200)`` works as well for ``/dev/pts/7``, ``loop://`` or
+``socket://host:port``. ``Port`` counts the bytes written and read, which the lockstep clock
+reports to the time master; drivers use ``read_exactly`` for request/response devices and
+``read_available`` for streaming ones.
+"""
+
+from __future__ import annotations
+
+import serial
+
+
+class PortError(OSError):
+    """A port that cannot be opened or has failed; the message is one clear line."""
+
+
+class Port:
+    def __init__(self, name: str, ser: serial.SerialBase) -> None:
+        self.name = name
+        self.serial = ser
+        self.bytes_written = 0
+        self.bytes_read = 0
+
+    @property
+    def url(self) -> str:
+        return self.serial.port or ""
+
+    def write(self, data: bytes) -> None:
+        try:
+            self.serial.write(data)
+        except serial.SerialException as exc:
+            raise PortError(f"{self.name} port {self.url}: write failed: {exc}") from None
+        self.bytes_written += len(data)
+
+    def read_available(self) -> bytes:
+        """Whatever has arrived, without waiting."""
+        try:
+            n = self.serial.in_waiting
+            data = self.serial.read(n) if n else b""
+        except serial.SerialException as exc:
+            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+        self.bytes_read += len(data)
+        return data
+
+    def read_exactly(self, n: int, timeout_s: float) -> bytes:
+        """Up to ``n`` bytes, waiting at most ``timeout_s`` in all (fewer on timeout)."""
+        self.serial.timeout = timeout_s
+        try:
+            data = self.serial.read(n)
+        except serial.SerialException as exc:
+            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+        self.bytes_read += len(data)
+        return data
+
+    def discard_input(self) -> None:
+        self.serial.reset_input_buffer()
+
+    def close(self) -> None:
+        self.serial.close()
+
+
+def open_port(name: str, url: str, baudrate: int) -> Port:
+    try:
+        ser = serial.serial_for_url(url, baudrate=baudrate, timeout=0, write_timeout=1.0)
+    except (serial.SerialException, ValueError, OSError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise PortError(f"cannot open {name} port {url}: {reason}") from None
+    return Port(name, ser)

@@ -1,0 +1,175 @@
+"""Device drivers against in-process fakes that use the same codecs from the device's side,
+plus golden bytes from each protocol's documentation."""
+
+import math
+
+import pytest
+
+from firmware.drivers import pixy2_codec as px
+from firmware.drivers import roboclaw_codec as rc
+from firmware.drivers.pixy2 import PixyCamera
+from firmware.drivers.roboclaw import MotorBoard
+from firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from firmware.ports import Port, PortError, open_port
+from link import messages, xbee
+from tests.airkit import Team
+from tests.fakes import FakePixy, FakeRoboClaw, port_for
+
+# -- RoboClaw --------------------------------------------------------------------------------
+
+def test_roboclaw_crc_is_ccitt_xmodem():
+    assert rc.crc16(b"123456789") == 0x31C3
+
+
+def test_roboclaw_request_layout_from_the_manual():
+    # [Address, 37, SpeedM1 (4 bytes), SpeedM2 (4 bytes), CRC (2 bytes)], big-endian
+    raw = rc.drive_speeds(0x80, 1000, -1000)
+    assert raw[:10] == bytes.fromhex("80 25 000003E8 FFFFFC18")
+    assert int.from_bytes(raw[10:], "big") == rc.crc16(raw[:10])
+    assert rc.set_serial_timeout(0x80, 0.5)[:3] == bytes((0x80, 14, 5))
+
+
+def test_motor_board_driver_against_fake():
+    board = FakeRoboClaw()
+    motors = MotorBoard(port_for(board), 0x80)
+    assert motors.set_speeds(1200, -300) and board.speeds == (1200, -300)
+    board.encoders = (123456, -2**31)
+    assert motors.read_encoders() == (123456, -2**31)
+    assert motors.read_speeds() == (1200, -300)
+    assert motors.set_serial_timeout(0.5) and board.serial_timeout_tenths == 5
+    assert motors.read_version() == "USB Roboclaw 2x7a v4.1.34"
+    assert motors.reset_encoders() and motors.read_encoders() == (0, 0)
+    assert motors.stop() and board.speeds == (0, 0)
+    assert not motors.errors
+
+
+def test_motor_board_counts_bad_replies_and_timeouts():
+    board = FakeRoboClaw()
+    motors = MotorBoard(port_for(board), 0x80)
+    board.corrupt_next = True
+    assert motors.read_encoders() is None
+    other = MotorBoard(port_for(FakeRoboClaw(address=0x81)), 0x80)  # nobody answers 0x80
+    assert other.read_encoders() is None and not other.set_speeds(1, 1)
+    assert motors.errors == {"bad_reply": 1} and other.errors == {"timeout": 2}
+
+
+def test_roboclaw_request_decoder_resyncs():
+    dec = rc.RequestDecoder(0x80)
+    good = rc.drive_speeds(0x80, 5, 6)
+    bad = bytearray(good)
+    bad[4] ^= 0xFF
+    reqs = dec.feed(b"\x00\x13" + bytes(bad) + good)
+    assert reqs == [rc.Request(0x80, 37, bytes.fromhex("00000005 00000006"))]
+    assert dec.errors["bad_crc"] == 1
+
+
+# -- Pixy2 -----------------------------------------------------------------------------------
+
+def test_pixy2_requests_match_the_porting_guide():
+    assert px.get_version() == bytes((174, 193, 14, 0))
+    assert px.get_resolution() == bytes((174, 193, 12, 1, 0))
+    assert px.get_blocks(1, 2) == bytes((174, 193, 32, 2, 1, 2))
+    assert px.set_servos(500, 1000) == bytes((174, 193, 18, 4, 0xF4, 0x01, 0xE8, 0x03))
+
+
+def test_pixy2_blocks_response_layout():
+    block = px.Block(1, 158, 104, 20, 22, 0, 7, 30)
+    raw = px.encode_response(px.RESP_BLOCKS, px.encode_blocks([block]))
+    assert raw[:4] == bytes((175, 193, 33, 14))
+    assert int.from_bytes(raw[4:6], "little") == sum(raw[6:])
+    assert px.PacketDecoder().feed(raw) == [px.Packet(33, raw[6:])]
+    assert px.parse_blocks(raw[6:]) == [block]
+
+
+def test_pixy_driver_against_fake():
+    cam = FakePixy()
+    pixy = PixyCamera(port_for(cam))
+    assert pixy.get_version() == px.Version(0x2201, 3, 0, 18, "general")
+    assert pixy.get_resolution() == (316, 208)
+    assert pixy.get_blocks(1) == []
+    cam.blocks = [px.Block(1, 100, 90, 20, 20), px.Block(2, 10, 10, 5, 5)]
+    assert pixy.get_blocks(0b01) == [cam.blocks[0]]
+    assert pixy.get_blocks(0b11, 1) == [cam.blocks[0]]
+    assert pixy.set_servos(600, 500) and cam.servos == (600, 500)
+    cam.busy = True
+    assert pixy.get_blocks(1) is None and pixy.errors == {"busy": 1}
+
+
+def test_pixy_decoder_counts_garbage_and_bad_checksum():
+    dec = px.PacketDecoder()
+    good = px.encode_response(px.RESP_RESULT, b"\0\0\0\0")
+    bad = bytearray(good)
+    bad[-1] ^= 1
+    assert dec.feed(b"\x01\x02" + bytes(bad) + good) == [px.Packet(1, b"\0\0\0\0")]
+    assert dec.errors["bad_checksum"] == 1 and dec.errors["garbage"] >= 2
+
+
+# -- XBee radio, against the emulated module on its event clock -------------------------------
+
+class EmulatorSerial:
+    """The emulated XBee as a serial port: reads advance the air's event clock."""
+
+    def __init__(self, team: Team, name: str) -> None:
+        self.team, self.name = team, name
+        self.timeout = 0.0
+        self.port = f"emulated://{name}"
+        self.rx = bytearray()
+        team.radios[name]._to_host = self.rx.extend
+
+    def write(self, data: bytes) -> int:
+        self.team.radios[self.name].from_host(bytes(data))
+        return len(data)
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.rx)
+
+    def read(self, n: int) -> bytes:
+        if len(self.rx) < n:
+            self.team.run(self.timeout)
+        out = bytes(self.rx[:n])
+        del self.rx[:n]
+        return out
+
+    def reset_input_buffer(self) -> None:
+        self.rx.clear()
+
+    def close(self) -> None:
+        pass
+
+
+def test_radio_configures_sends_and_polls():
+    team = Team({"gs": 0x0001, "leader": 0x0010})
+    leader = XBeeRadio(Port("radio", EmulatorSerial(team, "leader")))
+    gs = XBeeRadio(Port("radio", EmulatorSerial(team, "gs")))
+    leader.configure({"RN": 3})
+    assert leader.addr16 == 0x0010 and team.radios["leader"].params.get("RN") == 3
+    assert leader.addr64 == team.radios["leader"].addr64
+    wp = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 1.5, -0.5)
+    gs.send(0x0010, wp)
+    team.run(0.05)
+    (got,) = leader.poll()
+    assert got.message == wp and got.src16 == 0x0001 and got.rssi_dbm == -40
+    assert gs.poll() == [] and gs.link_quality()["delivery_ratio"] == 1.0
+
+
+def test_radio_counts_rejected_payloads_and_times_out_clearly():
+    team = Team({"gs": 0x0001, "leader": 0x0010})
+    leader = XBeeRadio(Port("radio", EmulatorSerial(team, "leader")))
+    team.radios["gs"].from_host(xbee.encode(xbee.TxRequest16(0, 0x0010, 0, b"\x7f\x01junk")))
+    team.run(0.05)
+    assert leader.poll() == [] and leader.receiver.rejected == {"unknown_type": 1}
+    with pytest.raises(RadioError, match="refused ATZZ"):
+        leader.at("ZZ")
+    echo = XBeeRadio(open_port("radio", "loop://", 115200), at_timeout_s=0.05)
+    with pytest.raises(RadioError, match="did not answer ATMY"):
+        echo.at("MY")
+
+
+def test_open_port_errors_are_one_line():
+    with pytest.raises(PortError, match="cannot open motors port /nonexistent/tty"):
+        open_port("motors", "/nonexistent/tty", 38400)
+    port = open_port("loop", "loop://", 9600)
+    port.write(b"abc")
+    assert port.read_exactly(3, 0.5) == b"abc" and port.bytes_written == 3
+    assert math.isfinite(port.bytes_read)
