@@ -125,8 +125,15 @@ class EmulatorSerial:
         return len(self.rx)
 
     def read(self, n: int) -> bytes:
-        if len(self.rx) < n:
-            self.team.run(self.timeout)
+        """Like a port with a timeout: returns as soon as n bytes are there, on air time."""
+        events = self.team.events
+        deadline = events.now_s + self.timeout
+        while len(self.rx) < n:
+            nxt = events.next_time_s()
+            if nxt is None or nxt > deadline:
+                events.run_until(deadline)
+                break
+            events.run_until(nxt)
         out = bytes(self.rx[:n])
         del self.rx[:n]
         return out

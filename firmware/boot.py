@@ -1,0 +1,169 @@
+"""Start a robot's firmware as it starts at boot: parse the command line, open the named
+serial devices, check each device answers, print a one-screen banner, run the loop until
+SIGTERM or SIGINT, then command the motors to zero. Errors at start are one clear line and a
+non-zero exit: 2 for a bad command line, config or port, 1 for a device that does not answer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import signal
+import sys
+from importlib import resources
+
+from firmware import __version__
+from firmware.clock import CLOCKS, ClockSpecError, make_clock
+from firmware.drivers.pixy2 import PixyCamera
+from firmware.drivers.roboclaw import MotorBoard
+from firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from firmware.params import ConfigError, Params, load
+from firmware.ports import Port, PortError, open_port
+from firmware.robot import BootError, Log, RobotIO
+from firmware.scheduler import Scheduler
+
+CAMERA_BAUD = 115200
+
+
+def image_digest() -> str:
+    """sha256 over the firmware's and link's source files, as installed or inside a .pyz."""
+    h = hashlib.sha256()
+    for package in ("firmware", "link"):
+        stack = [resources.files(package)]
+        files = []
+        while stack:
+            for entry in stack.pop().iterdir():
+                if entry.is_dir():
+                    stack.append(entry)
+                elif entry.name.endswith(".py"):
+                    files.append(entry)
+        for entry in sorted(files, key=lambda e: str(e)):
+            h.update(entry.name.encode())
+            h.update(entry.read_bytes())
+    return h.hexdigest()[:16]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser(kind: str) -> argparse.ArgumentParser:
+    p = _Parser(prog=f"agc-{kind}", description=f"The {kind} robot's firmware: runs its fixed-"
+                f"step loop on the serial devices named, until SIGTERM or Ctrl-C.")
+    if kind == "leader":
+        p.add_argument("--radio", required=True, metavar="PORT",
+                       help="XBee 802.15.4 radio in API mode 2 (device path or pyserial URL)")
+    else:
+        p.add_argument("--camera", required=True, metavar="PORT", help="Pixy2 camera (UART)")
+        p.add_argument("--radio", metavar="PORT",
+                       help="XBee radio, for telemetry and formation commands (optional)")
+    p.add_argument("--motors", required=True, metavar="PORT",
+                   help="RoboClaw motor board in packet serial mode")
+    p.add_argument("--config", required=True, metavar="FILE", help="robot parameters (TOML)")
+    p.add_argument("--clock", default="wall", metavar="SPEC",
+                   help=f"time source: {', '.join(sorted(CLOCKS))} (default: wall)")
+    p.add_argument("--version", action="version", version=f"agc-{kind} {__version__}")
+    return p
+
+
+def _open_ports(kind: str, args: argparse.Namespace, params: Params) -> dict[str, Port]:
+    ports = {"motors": open_port("motors", args.motors, params.motors.baud)}
+    if args.radio:
+        ports["radio"] = open_port("radio", args.radio, params.radio.baud)
+    if kind == "follower":
+        ports["camera"] = open_port("camera", args.camera, CAMERA_BAUD)
+    return ports
+
+
+def _banner(kind: str, params: Params, args, ports: dict[str, Port], io: RobotIO,
+            extra: list[str], app) -> str:
+    r = params.robot
+    lines = [f"agc-{kind} {__version__}  image {image_digest()}",
+             f"config   {args.config}  digest {params.digest}  robot {r.robot_id} "
+             f"{r.name or kind!r}",
+             "ports    " + "   ".join(f"{n} {p.url} @{p.serial.baudrate}"
+                                      for n, p in ports.items()),
+             f"motors   {io.motor_version}  serial timeout {params.motors.serial_timeout_s} s"]
+    if io.radio is not None:
+        lines.append(f"radio    MY 0x{io.radio.addr16:04X}  64-bit {io.radio.addr64:016X}  "
+                     f"RN {params.radio.min_backoff_exponent}  telemetry "
+                     f"{params.radio.telemetry_rate_hz:g} Hz to 0x"
+                     f"{params.radio.ground_station_addr16:04X}")
+    lines += extra
+    lines.append("loop     " + ", ".join(f"{t.name} {t.rate_hz:g} Hz" for t in app.tasks())
+                 + f"; clock {args.clock}")
+    return "\n".join(lines)
+
+
+def run(kind: str, argv: list[str] | None = None) -> int:
+    args = build_parser(kind).parse_args(argv)
+    prog = f"agc-{kind}"
+    ports: dict[str, Port] = {}
+    app = None
+    try:
+        params = load(args.config)
+        if params.robot.role != kind:
+            raise ConfigError(f"{args.config}: [robot] role is {params.robot.role!r}, "
+                              f"this is the {kind} firmware")
+        clock = make_clock(args.clock)
+        ports = _open_ports(kind, args, params)
+        log = Log(params.robot.name or kind)
+        motors = MotorBoard(ports["motors"], params.motors.address, params.motors.reply_timeout_s)
+        radio = XBeeRadio(ports["radio"]) if "radio" in ports else None
+        io = RobotIO(params, motors, radio)
+        app = _make_app(kind, params, io, ports, log)
+        io.boot()
+        extra = [f"camera   {app.boot()}"] if kind == "follower" else []
+        log.raw(_banner(kind, params, args, ports, io, extra, app))
+    except (ConfigError, PortError, ClockSpecError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except (BootError, RadioError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        _close(ports)
+        return 1
+    return _loop(prog, app, clock, params, ports, log)
+
+
+def _make_app(kind, params, io, ports, log):
+    if kind == "leader":
+        from firmware.leader.app import LeaderApp
+        return LeaderApp(params, io, log)
+    from firmware.follower.app import FollowerApp
+    return FollowerApp(params, io, PixyCamera(ports["camera"]), log)
+
+
+def _loop(prog, app, clock, params, ports, log) -> int:
+    stop = {"signal": None}
+
+    def on_signal(signum, _frame):
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    scheduler = Scheduler(clock, app.tasks(), params.scheduler.rate_hz)
+    app.scheduler = scheduler
+    clock.bind_ports(ports)
+    code = 0
+    try:
+        scheduler.run(lambda: stop["signal"] is not None)
+    except PortError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        with contextlib.suppress(PortError):
+            app.shutdown()
+        report = scheduler.report()
+        why = signal.Signals(stop["signal"]).name if stop["signal"] else "error"
+        log(clock.now_s(), f"stopped ({why}); motors commanded to zero; ticks "
+                           f"{report['ticks']}, overruns {report['overruns']}, "
+                           f"missed {report['missed']}")
+        _close(ports)
+    return code
+
+
+def _close(ports: dict[str, Port]) -> None:
+    for port in ports.values():
+        port.close()

@@ -1,0 +1,87 @@
+"""The follower app: the task table around ``FollowerController.step``."""
+
+from __future__ import annotations
+
+from firmware.control.odometry import Odometry
+from firmware.control.vision import servo_position
+from firmware.drivers.pixy2 import PixyCamera
+from firmware.follower.logic import FollowerController, FollowerInputs
+from firmware.params import Params
+from firmware.robot import BootError, Log, RobotIO
+from firmware.scheduler import Scheduler, Task
+from link.messages import FormationCommand, RobotState
+
+CONTROL_BUDGET_S = 0.005
+TELEMETRY_BUDGET_S = 0.002
+TILT_LEVEL = 500
+
+
+class FollowerApp:
+    def __init__(self, params: Params, io: RobotIO, camera: PixyCamera, log: Log) -> None:
+        self.params, self.io, self.camera, self.log = params, io, camera, log
+        self.controller: FollowerController | None = None
+        self.state = None
+        m = params.motors
+        self.odometry = Odometry(m.metres_per_count, m.track_m)
+        self.scheduler: Scheduler | None = None
+        self._servo = -1
+        self._last_state = RobotState.NONE
+        self._dt_s = 1.0 / params.scheduler.rate_hz
+
+    def boot(self) -> str:
+        version, resolution = self.camera.get_version(), self.camera.get_resolution()
+        if version is None or resolution is None:
+            raise BootError(f"camera at {self.camera.port.url} does not answer Pixy2 requests")
+        self.controller = FollowerController(self.params.follower, *resolution,
+                                             self.params.robot.robot_id)
+        self.state = self.controller.new_state()
+        return (f"Pixy2 hw 0x{version.hardware:04X} fw {version.firmware_major}."
+                f"{version.firmware_minor}.{version.firmware_build}, "
+                f"{resolution[0]}x{resolution[1]} px")
+
+    def tasks(self) -> list[Task]:
+        tasks = [Task("control", self.params.scheduler.rate_hz, CONTROL_BUDGET_S, self.control)]
+        if self.io.radio is not None:
+            tasks.append(Task("telemetry", self.params.radio.telemetry_rate_hz,
+                              TELEMETRY_BUDGET_S, self.telemetry))
+        return tasks
+
+    def control(self, now_s: float) -> None:
+        assert self.controller is not None and self.state is not None
+        formation = ()
+        if self.io.radio is not None:
+            formation = tuple(r.message for r in self.io.radio.poll()
+                              if isinstance(r.message, FormationCommand))
+        blocks = self.camera.get_blocks(1 << (self.params.follower.marker_signature - 1))
+        encoders = self.io.motors.read_encoders()
+        if encoders is not None:
+            self.odometry.update(*encoders)
+        inputs = FollowerInputs(now_s, self._dt_s, None if blocks is None else tuple(blocks),
+                                formation)
+        u, r = self.controller.step(self.state, inputs)
+        servo = servo_position(self.state.pan_rad)
+        if servo != self._servo and self.camera.set_servos(servo, TILT_LEVEL):
+            self._servo = servo
+        self.io.drive(u, r)
+        self._log_changes(now_s, formation)
+
+    def _log_changes(self, now_s: float, formation: tuple) -> None:
+        s = self.state
+        if formation:
+            self.log(now_s, f"formation z0 {s.z0_m:.3f} m theta0 {s.theta0_rad:+.3f} rad")
+        if s.state != self._last_state:
+            self.log(now_s, f"state {s.state.name or 'HOLDING'}")
+            self._last_state = s.state
+
+    def telemetry(self, now_s: float) -> None:
+        s, odo = self.state, self.odometry
+        stats = self.scheduler.stats if self.scheduler else None
+        self.io.send_telemetry(now_s, dict(
+            state=s.state, x_m=odo.x_m, y_m=odo.y_m, heading_rad=odo.heading_rad,
+            u_mps=s.u_mps, r_radps=s.r_radps, z_m=s.z_m, theta_rad=s.theta_rad,
+            gain_k_per_s=s.gain_k_per_s, z0_m=s.z0_m, theta0_rad=s.theta0_rad,
+            overruns=min(0xFFFF, self.scheduler.overruns if self.scheduler else 0),
+            missed_periods=min(0xFFFF, stats.missed_periods if stats else 0)))
+
+    def shutdown(self) -> None:
+        self.io.motors.stop()

@@ -1,0 +1,107 @@
+"""The follower's control step, pure: camera blocks in, wheel speeds, pan and state out.
+
+Per tick with a new frame: the largest blob of the leader's signature -> range z and bearing
+theta (pinhole model and pan angle) -> pan servo steps towards it -> DES on z and theta
+(eqs. 11-16) -> gain K by eq. (19) on the m-step forecast (15) -> eq. (17) (or its
+exact-linearising variant), saturated. Without a new frame (camera busy) the last command
+holds. With no blob for ``target_lost_s``, or theta beyond the pan limits, the target is
+lost: the robot stops, the pan sweeps, and the DES restarts on reacquisition.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from firmware.control.des import DoubleExponentialSmoother
+from firmware.control.laws import GainTuning, Limits, follower_law
+from firmware.control.vision import CameraModel, PanTracker
+from firmware.drivers.pixy2_codec import Block
+from firmware.params import FollowerSection
+from link.messages import FormationCommand, RobotState
+
+
+@dataclass
+class FollowerState:
+    des_z: DoubleExponentialSmoother
+    des_theta: DoubleExponentialSmoother
+    gain_k_per_s: float
+    z0_m: float
+    theta0_rad: float
+    pan_rad: float = 0.0
+    sweep_direction: int = 1
+    last_seen_s: float | None = None
+    z_m: float = math.nan
+    theta_rad: float = math.nan
+    u_mps: float = 0.0
+    r_radps: float = 0.0
+    state: RobotState = RobotState.TARGET_LOST
+    lost_samples: int = 0
+    formation_updates: int = 0
+
+
+@dataclass(frozen=True)
+class FollowerInputs:
+    now_s: float
+    dt_s: float
+    blocks: tuple[Block, ...] | None
+    """None: no new frame this tick (camera busy or not answering)."""
+    formation: tuple[FormationCommand, ...] = ()
+
+
+class FollowerController:
+    """The follower's fixed parts (camera model, tracker, gain law, limits) and its step."""
+
+    def __init__(self, p: FollowerSection, image_width_px: int, image_height_px: int,
+                 robot_id: int) -> None:
+        self.p = p
+        self.robot_id = robot_id
+        self.camera = CameraModel(image_width_px, image_height_px, p.camera_hfov_rad,
+                                  p.marker_diameter_m)
+        self.tracker = PanTracker(p.pan_gain, p.pan_limit_rad, p.sweep_rate_radps)
+        self.tuning = GainTuning(p.beta_per_s2, p.z0_star_m, p.gain_k_min_per_s,
+                                 p.gain_k_max_per_s)
+        self.limits = Limits(p.u_max_mps, p.r_max_radps)
+
+    def new_state(self) -> FollowerState:
+        p = self.p
+        return FollowerState(DoubleExponentialSmoother(p.des_gamma_z, p.des_lambda_z),
+                             DoubleExponentialSmoother(p.des_gamma_theta, p.des_lambda_theta),
+                             p.gain_k_initial_per_s, p.z0_m, p.theta0_rad)
+
+    def step(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
+        for cmd in inputs.formation:
+            if cmd.robot_id == self.robot_id:
+                s.z0_m, s.theta0_rad = cmd.z0_m, cmd.theta0_rad
+                s.formation_updates += 1
+        if inputs.blocks is not None:
+            self._measure(s, inputs)
+        lost = s.last_seen_s is None or inputs.now_s - s.last_seen_s > self.p.target_lost_s
+        if lost:
+            s.lost_samples += 1
+            s.des_z.reset()
+            s.des_theta.reset()
+            s.u_mps = s.r_radps = 0.0
+            s.pan_rad, s.sweep_direction = self.tracker.sweep(s.pan_rad, s.sweep_direction,
+                                                              inputs.dt_s)
+            s.state = RobotState.TARGET_LOST
+        else:
+            s.state = RobotState.MOVING if (s.u_mps or s.r_radps) else RobotState.NONE
+        return s.u_mps, s.r_radps
+
+    def _measure(self, s: FollowerState, inputs: FollowerInputs) -> None:
+        ours = [b for b in inputs.blocks or () if b.signature == self.p.marker_signature]
+        if not ours:
+            return
+        blob = max(ours, key=lambda b: b.width * b.height)
+        z, theta = self.camera.range_bearing(blob.x, blob.width, s.pan_rad)
+        if abs(theta) > self.p.pan_limit_rad:
+            return
+        s.last_seen_s = inputs.now_s
+        s.z_m, s.theta_rad = s.des_z.update(z), s.des_theta.update(theta)
+        s.gain_k_per_s = self.tuning.step(s.gain_k_per_s,
+                                          s.des_z.forecast(self.p.forecast_steps), inputs.dt_s)
+        s.u_mps, s.r_radps = follower_law(s.z_m, s.theta_rad, s.z0_m, s.theta0_rad,
+                                          s.gain_k_per_s, self.p.camera_offset_l_m,
+                                          self.limits, self.p.exact_linearising)
+        s.pan_rad = self.tracker.track(s.pan_rad, self.camera.offset_rad(blob.x))

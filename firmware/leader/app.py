@@ -1,0 +1,51 @@
+"""The leader app: the task table around ``leader_step``, on the board's devices."""
+
+from __future__ import annotations
+
+from firmware.leader.logic import LeaderInputs, leader_step, new_state
+from firmware.params import Params
+from firmware.robot import Log, RobotIO
+from firmware.scheduler import Scheduler, Task
+from link.messages import RobotState, WaypointCommand
+
+CONTROL_BUDGET_S = 0.005
+TELEMETRY_BUDGET_S = 0.002
+
+
+class LeaderApp:
+    def __init__(self, params: Params, io: RobotIO, log: Log) -> None:
+        if io.radio is None:
+            raise ValueError("the leader needs its radio")
+        self.params, self.io, self.log = params, io, log
+        self.state = new_state(params)
+        self.scheduler: Scheduler | None = None
+        self._last_state = RobotState.NONE
+
+    def tasks(self) -> list[Task]:
+        return [Task("control", self.params.scheduler.rate_hz, CONTROL_BUDGET_S, self.control),
+                Task("telemetry", self.params.radio.telemetry_rate_hz, TELEMETRY_BUDGET_S,
+                     self.telemetry)]
+
+    def control(self, now_s: float) -> None:
+        assert self.io.radio is not None
+        commands = tuple(r.message for r in self.io.radio.poll()
+                         if isinstance(r.message, WaypointCommand))
+        encoders = self.io.motors.read_encoders()
+        u, r = leader_step(self.state, LeaderInputs(now_s, encoders, commands), self.params)
+        self.io.drive(u, r)
+        if self.state.state != self._last_state:
+            self.log(now_s, f"state {self.state.state.name or 'IDLE'} "
+                            f"(waypoint {self.state.waypoint_id})")
+            self._last_state = self.state.state
+
+    def telemetry(self, now_s: float) -> None:
+        odo, s = self.state.odometry, self.state
+        stats = self.scheduler.stats if self.scheduler else None
+        self.io.send_telemetry(now_s, dict(
+            state=s.state, waypoint_id=s.waypoint_id, x_m=odo.x_m, y_m=odo.y_m,
+            heading_rad=odo.heading_rad, u_mps=s.u_mps, r_radps=s.r_radps,
+            overruns=min(0xFFFF, self.scheduler.overruns if self.scheduler else 0),
+            missed_periods=min(0xFFFF, stats.missed_periods if stats else 0)))
+
+    def shutdown(self) -> None:
+        self.io.motors.stop()

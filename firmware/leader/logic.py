@@ -1,0 +1,85 @@
+"""The leader's control step, pure: inputs in, wheel speeds and state out.
+
+Per tick: odometry from the encoders; each waypoint command re-anchors the waypoint in the
+odometry frame (the ground station's (d, alpha) is the freshest absolute measurement);
+between commands odometry carries it. Then (d, alpha) from odometry, eq. (23), saturated.
+Stops: when R_h is within ``reached_m`` of the waypoint (and stays stopped until a new
+waypoint id), on the operator's HOLD flag, and when no valid command has arrived for
+``watchdog_s`` (link-loss watchdog; it resumes on fresh commands).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from firmware.control.laws import Limits, leader_error_m, leader_law
+from firmware.control.odometry import Odometry
+from firmware.params import Params
+from link.messages import RobotState, WaypointCommand, WaypointFlags
+
+
+@dataclass
+class LeaderState:
+    odometry: Odometry
+    waypoint_xy_m: tuple[float, float] | None = None
+    waypoint_id: int = 0
+    flags: WaypointFlags = WaypointFlags.NONE
+    last_command_s: float | None = None
+    reached_id: int | None = None
+    commands_accepted: int = 0
+    watchdog_stops: int = 0
+    state: RobotState = RobotState.NONE
+    u_mps: float = 0.0
+    r_radps: float = 0.0
+    encoder_failures: int = 0
+    stopped_by_watchdog: bool = False
+
+
+@dataclass(frozen=True)
+class LeaderInputs:
+    now_s: float
+    encoders: tuple[int, int] | None
+    commands: tuple[WaypointCommand, ...] = ()
+
+
+def new_state(params: Params) -> LeaderState:
+    m = params.motors
+    return LeaderState(Odometry(m.metres_per_count, m.track_m))
+
+
+def leader_step(state: LeaderState, inputs: LeaderInputs, params: Params) -> tuple[float, float]:
+    """Advance ``state`` by one tick; returns (u_mps, r_radps) to drive."""
+    if inputs.encoders is None:
+        state.encoder_failures += 1
+    else:
+        state.odometry.update(*inputs.encoders)
+    for cmd in inputs.commands:
+        state.waypoint_xy_m = state.odometry.from_robot_frame(cmd.d_m, cmd.alpha_rad)
+        state.waypoint_id, state.flags = cmd.waypoint_id, cmd.flags
+        state.last_command_s = inputs.now_s
+        state.commands_accepted += 1
+    u, r, state.state = _decide(state, inputs, params)
+    state.u_mps, state.r_radps = u, r
+    return u, r
+
+
+def _decide(state: LeaderState, inputs: LeaderInputs,
+            params: Params) -> tuple[float, float, RobotState]:
+    p = params.leader
+    if state.last_command_s is None or state.waypoint_xy_m is None:
+        return 0.0, 0.0, RobotState.NONE
+    if inputs.now_s - state.last_command_s > p.watchdog_s:
+        if not state.stopped_by_watchdog:
+            state.stopped_by_watchdog = True
+            state.watchdog_stops += 1
+        return 0.0, 0.0, RobotState.WATCHDOG_STOP
+    state.stopped_by_watchdog = False
+    if inputs.encoders is None or state.flags & WaypointFlags.HOLD:
+        return 0.0, 0.0, RobotState.NONE
+    d, alpha = state.odometry.to_robot_frame(*state.waypoint_xy_m)
+    reached = leader_error_m(d, alpha, p.offset_l_m) < p.reached_m
+    if state.reached_id == state.waypoint_id or reached:
+        state.reached_id = state.waypoint_id
+        return 0.0, 0.0, RobotState.WAYPOINT_REACHED
+    u, r = leader_law(d, alpha, p.gain_k_per_s, p.offset_l_m, Limits(p.u_max_mps, p.r_max_radps))
+    return u, r, RobotState.MOVING

@@ -1,0 +1,13 @@
+"""``agc-leader --radio PORT --motors PORT --config FILE``: the leader robot's firmware."""
+
+import sys
+
+from firmware.boot import run
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run("leader", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

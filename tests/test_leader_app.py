@@ -1,0 +1,146 @@
+"""The leader app in one process: its real task table, drivers and logic, against a fake
+motor board that integrates a kinematic robot and the emulated radio, on one fake clock."""
+
+import math
+
+import pytest
+
+from firmware.drivers.roboclaw import MotorBoard
+from firmware.drivers.xbee_radio import XBeeRadio
+from firmware.leader.app import LeaderApp
+from firmware.params import parse
+from firmware.ports import Port
+from firmware.robot import Log, RobotIO
+from firmware.scheduler import Scheduler
+from link import messages, xbee
+from link.messages import RobotState, WaypointFlags
+from tests.airkit import Team
+from tests.fakes import FakeRoboClaw, port_for
+from tests.test_drivers import EmulatorSerial
+
+CONFIG = """
+[robot]
+role = "leader"
+"""
+
+
+class RollingRoboClaw(FakeRoboClaw):
+    """Encoders advance with the commanded speeds, as wheels on the ground would."""
+
+    def roll(self, dt_s: float) -> None:
+        self.exact = getattr(self, "exact", [0.0, 0.0])
+        for i in (0, 1):
+            self.exact[i] += self.speeds[i] * dt_s
+        self.encoders = (round(self.exact[0]), round(self.exact[1]))
+
+
+class TeamClock:
+    """Fake time shared by the scheduler, the air and the motor board."""
+
+    def __init__(self, team: Team, board: RollingRoboClaw) -> None:
+        self.team, self.board, self.t = team, board, team.events.now_s
+
+    def now_s(self) -> float:
+        return self.t
+
+    def sleep_until(self, deadline_s: float) -> None:
+        dt = max(0.0, deadline_s - self.t)
+        self.board.roll(dt)
+        self.team.events.run_until(deadline_s)
+        self.t = max(self.t, deadline_s)
+
+    def bind_ports(self, ports) -> None:
+        pass
+
+
+@pytest.fixture
+def rig(tmp_path):
+    params = parse(CONFIG)
+    team = Team({"gs": 0x0001, "leader": 0x0010})
+    team.radios["gs"].params.values["RN"] = 3  # as the ground station sets it
+    board = RollingRoboClaw()
+    radio = XBeeRadio(Port("radio", EmulatorSerial(team, "leader")))
+    io = RobotIO(params, MotorBoard(port_for(board)), radio)
+    io.boot()
+    log_path = tmp_path / "leader.log"
+    app = LeaderApp(params, io, Log("leader", log_path.open("w")))
+    clock = TeamClock(team, board)
+    sched = Scheduler(clock, app.tasks(), params.scheduler.rate_hz)
+    app.scheduler = sched
+    return params, team, board, app, sched, clock, log_path
+
+
+def _gs_send(team, d_m, alpha_rad, wp_id, seq, flags=WaypointFlags.NONE):
+    msg = messages.WaypointCommand(seq, seq * 20, wp_id, flags, d_m, alpha_rad)
+    team.hosts["gs"].send(xbee.TxRequest16(0, 0x0010, 0, messages.encode(msg)))
+
+
+def _run(sched, clock, seconds, every_tick=None):
+    end = clock.t + seconds
+    tick = 0
+    while clock.t < end - 1e-9:
+        if every_tick:
+            every_tick(tick)
+        sched.run_tick()
+        tick += 1
+
+
+def test_drives_to_waypoint_and_stops_there(rig):
+    params, team, board, app, sched, clock, _ = rig
+    # the ground station's view: waypoint 1.5 m ahead, 0.5 m left of the start pose
+    target = (1.5, 0.5)
+    seq = iter(range(1, 100000))
+
+    def ground_station(tick):
+        if tick % 2 == 0:  # 50 Hz
+            odo = app.state.odometry
+            d, a = odo.to_robot_frame(*target)  # perfect vision stands in for the drone
+            _gs_send(team, d, a, 1, next(seq))
+
+    _run(sched, clock, 60.0, ground_station)
+    odo = app.state.odometry
+    rh = (odo.x_m + 0.18 * math.cos(odo.heading_rad), odo.y_m + 0.18 * math.sin(odo.heading_rad))
+    assert math.dist(rh, target) < 0.05
+    assert app.state.state == RobotState.WAYPOINT_REACHED
+    assert board.speeds == (0, 0)
+    telemetry = [messages.decode(f.data) for f in team.hosts["gs"].frames(xbee.Rx16)]
+    assert len(telemetry) == pytest.approx(600, abs=2)  # 10 Hz
+    assert telemetry[-1].state == RobotState.WAYPOINT_REACHED
+
+
+def test_watchdog_stops_after_200_ms_and_resumes(rig):
+    params, team, board, app, sched, clock, log_path = rig
+    seq = iter(range(1, 100000))
+    sending = {"on": True}
+
+    def ground_station(tick):
+        if sending["on"] and tick % 2 == 0:
+            _gs_send(team, 5.0, 0.0, 1, next(seq))
+
+    _run(sched, clock, 1.0, ground_station)
+    assert app.state.state == RobotState.MOVING and board.speeds[0] > 0
+    sending["on"] = False
+    stop_at = clock.t
+    while app.state.state != RobotState.WATCHDOG_STOP:
+        sched.run_tick()
+    assert clock.t - stop_at == pytest.approx(0.2, abs=0.03)  # 10 missed packets, on the clock
+    assert board.speeds == (0, 0)
+    sending["on"] = True
+    _run(sched, clock, 0.1, ground_station)
+    assert app.state.state == RobotState.MOVING and board.speeds[0] > 0
+    assert app.state.watchdog_stops == 1
+    assert "WATCHDOG_STOP" in log_path.read_text()
+
+
+def test_hold_flag_and_bad_packets(rig):
+    params, team, board, app, sched, clock, _ = rig
+    seq = iter(range(1, 100000))
+
+    def ground_station(tick):
+        if tick % 2 == 0:
+            _gs_send(team, 2.0, 0.3, 1, next(seq), WaypointFlags.HOLD)
+            team.hosts["gs"].send(xbee.TxRequest16(0, 0x0010, 0, b"\x01\x01garbage"))
+
+    _run(sched, clock, 0.5, ground_station)
+    assert board.speeds == (0, 0) and app.state.state == RobotState.NONE
+    assert app.io.radio.receiver.rejected["bad_length"] >= 20
