@@ -1,0 +1,70 @@
+"""``agc-firmware build leader|follower -o FILE.pyz``: a self-contained firmware image.
+
+The image is a zipapp holding the ``firmware`` and ``link`` packages and pyserial, with a
+``__main__`` that starts the chosen app, so ``python3 leader.pyz --radio ...`` runs on a robot
+computer with nothing installed but Python 3.11. Only ``.py`` files go in, in sorted order
+with fixed timestamps, so the same sources give the same image bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+import zipfile
+from pathlib import Path
+
+import serial
+
+import firmware
+import link
+
+APPS = {"leader": "firmware.leader.main", "follower": "firmware.follower.main"}
+FIXED_TIME = (2020, 1, 1, 0, 0, 0)
+
+
+def _sources(package_dir: Path, arc_root: str) -> list[tuple[Path, str]]:
+    return sorted((path, f"{arc_root}/{path.relative_to(package_dir).as_posix()}")
+                  for path in package_dir.rglob("*.py") if "__pycache__" not in path.parts)
+
+
+def build(app: str, output: Path) -> str:
+    """Write the image; returns its sha256."""
+    entries = []
+    for module in (firmware, link, serial):
+        root = Path(module.__file__).parent
+        entries += _sources(root, root.name)
+    main = f"import sys\nfrom {APPS[app]} import main\nsys.exit(main())\n"
+    with output.open("wb") as raw:
+        raw.write(b"#!/usr/bin/env python3\n")
+        with zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for path, arcname in [*entries]:
+                info = zipfile.ZipInfo(arcname, FIXED_TIME)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                zf.writestr(info, path.read_bytes())
+            info = zipfile.ZipInfo("__main__.py", FIXED_TIME)
+            zf.writestr(info, main)
+    output.chmod(0o755)
+    return hashlib.sha256(output.read_bytes()).hexdigest()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="agc-firmware", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build a firmware image (zipapp)")
+    b.add_argument("app", choices=sorted(APPS))
+    b.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.pyz")
+    args = parser.parse_args(argv)
+    try:
+        digest = build(args.app, args.output)
+    except OSError as exc:
+        print(f"agc-firmware: error: cannot write {args.output}: {exc.strerror}",
+              file=sys.stderr)
+        return 2
+    print(f"{args.output}: agc-{args.app} {firmware.__version__} image, sha256 {digest[:16]}, "
+          f"{args.output.stat().st_size} bytes")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""``agc-leader`` and ``agc-follower`` started as on a robot, on ptys: banner, a waypoint
+through the emulated radio moves the motors, SIGTERM commands them to zero; bad starts fail
+with one line."""
+
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import serial
+
+from link import messages, xbee
+from link.pty import PtyPort
+from tests.fakes import FakePixy, FakeRoboClaw
+from tests.ptydevices import PtyDeviceServer
+
+pytestmark = pytest.mark.slow
+WAIT_S = 20
+
+LEADER_TOML = '[robot]\nrole = "leader"\nname = "leader"\n[radio]\naddr16 = 0x0010\n'
+FOLLOWER_TOML = '[robot]\nrole = "follower"\nrobot_id = 1\nname = "follower1"\n'
+
+
+class WatchedRoboClaw(FakeRoboClaw):
+    def __init__(self):
+        super().__init__()
+        self.moved = threading.Event()
+        self.history = []
+
+    def _answer(self, req):
+        out = super()._answer(req)
+        if req.command == 37:
+            self.history.append(self.speeds)
+            if self.speeds != (0, 0):
+                self.moved.set()
+        return out
+
+
+def _read_until(proc, text, timeout_s=WAIT_S):
+    """stderr lines until one contains ``text`` (waits on the reader's queue, with a
+    deadline)."""
+    lines, deadline = [], time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            line = proc.lines.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            break
+        if line is None:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"no {text!r} in {lines}")
+
+
+def _firmware(kind, *args):
+    proc = subprocess.Popen([sys.executable, "-m", f"firmware.{kind}.main", *args],
+                            stderr=subprocess.PIPE, text=True)
+    return _attach_reader(proc)
+
+
+def _attach_reader(proc):
+    """Read the process's stderr on a thread into ``proc.lines`` (a queue; None at EOF)."""
+    proc.lines = queue.Queue()
+
+    def pump():
+        for line in proc.stderr:
+            proc.lines.put(line)
+        proc.lines.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
+    return proc
+
+
+def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path):
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
+    board = WatchedRoboClaw()
+    devices = PtyDeviceServer(motors=board)
+    cfg = tmp_path / "leader.toml"
+    cfg.write_text(LEADER_TOML)
+    proc = _firmware("leader", "--radio", air.port("leader"), "--motors",
+                     devices.path("motors"), "--config", str(cfg))
+    try:
+        banner = _read_until(proc, "loop")
+        text = "".join(banner)
+        assert "agc-leader 0.1.0" in text and "image " in text and "digest" in text
+        assert "MY 0x0010" in text and "control 100 Hz" in text and "telemetry 10 Hz" in text
+        gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=1)
+        wp = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 2.0, 0.0)
+        frame = xbee.encode(xbee.TxRequest16(0, 0x0010, 0, messages.encode(wp)))
+        deadline = time.monotonic() + WAIT_S
+        while not board.moved.is_set() and time.monotonic() < deadline:
+            gs.write(frame)
+            board.moved.wait(0.02)  # the ground station's 50 Hz
+        assert board.moved.is_set(), "the motors never moved"
+        proc.send_signal(signal.SIGTERM)
+        rest = _read_until(proc, "stopped")
+        assert proc.wait(WAIT_S) == 0
+        assert "motors commanded to zero" in rest[-1]
+        assert board.history[-1] == (0, 0)
+        gs.close()
+    finally:
+        proc.kill()
+        devices.close()
+
+
+def test_follower_boots_with_camera_and_stops_on_sigint(tmp_path):
+    board = WatchedRoboClaw()
+    devices = PtyDeviceServer(motors=board, camera=FakePixy())
+    cfg = tmp_path / "follower.toml"
+    cfg.write_text(FOLLOWER_TOML)
+    proc = _firmware("follower", "--camera", devices.path("camera"), "--motors",
+                     devices.path("motors"), "--config", str(cfg))
+    try:
+        text = "".join(_read_until(proc, "loop"))
+        assert "agc-follower 0.1.0" in text and "Pixy2 hw 0x2201" in text and "316x208" in text
+        _read_until(proc, "TARGET_LOST")  # no marker in view
+        proc.send_signal(signal.SIGINT)
+        assert "motors commanded to zero" in _read_until(proc, "stopped")[-1]
+        assert proc.wait(WAIT_S) == 0
+        assert board.history[-1] == (0, 0)
+    finally:
+        proc.kill()
+        devices.close()
+
+
+def _fails(kind, args, code, expected):
+    proc = subprocess.run([sys.executable, "-m", f"firmware.{kind}.main", *args],
+                          capture_output=True, text=True, timeout=60)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == code, proc.stderr
+    assert len(lines) == 1 and expected in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_starts_give_one_line(tmp_path):
+    cfg = tmp_path / "leader.toml"
+    cfg.write_text(LEADER_TOML)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[robot]\nrole = "leader"\n[leader]\ngain_k_per_s = -1\n')
+    follower_cfg = tmp_path / "follower.toml"
+    follower_cfg.write_text(FOLLOWER_TOML)
+    _fails("leader", ["--radio", "/dev/nonexistent0", "--motors", "loop://", "--config",
+                      str(cfg)], 2, "cannot open radio port /dev/nonexistent0")
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config",
+                      str(tmp_path / "missing.toml")], 2, "cannot read config")
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(bad)], 2,
+           "[leader] expected K > 0")
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config",
+                      str(follower_cfg)], 2, "this is the leader firmware")
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
+                      "--clock", "sundial"], 2, "unknown clock")
+    _fails("leader", ["--motors", "loop://", "--config", str(cfg)], 2, "--radio")
+    nobody = PtyPort()  # a port with no motor board behind it
+    try:
+        _fails("leader", ["--radio", "loop://", "--motors", nobody.path, "--config", str(cfg)],
+               1, "does not answer RoboClaw")
+    finally:
+        nobody.close()
