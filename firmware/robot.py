@@ -7,10 +7,11 @@ import math
 import sys
 from typing import TextIO
 
-from firmware.control.odometry import wheel_speeds
+from firmware.control.odometry import Odometry, wheel_speeds
 from firmware.drivers.roboclaw import MotorBoard
 from firmware.drivers.xbee_radio import XBeeRadio
 from firmware.params import Params
+from firmware.scheduler import Scheduler
 from link import messages
 
 
@@ -60,12 +61,18 @@ class RobotIO:
         return self.motors.set_speeds(round(left / m.metres_per_count),
                                       round(right / m.metres_per_count))
 
-    def send_telemetry(self, now_s: float, fields: dict) -> None:
+    def send_telemetry(self, now_s: float, scheduler: Scheduler | None, odometry: Odometry,
+                       fields: dict) -> None:
+        """One telemetry message: the pose, the scheduler's counters, and ``fields``."""
         if self.radio is None:
             return
         self._telemetry_seq = (self._telemetry_seq + 1) & 0xFFFF
         base = dict(z_m=math.nan, theta_rad=math.nan, gain_k_per_s=math.nan, z0_m=math.nan,
-                    theta0_rad=math.nan, waypoint_id=0)
+                    theta0_rad=math.nan, waypoint_id=0, x_m=odometry.x_m, y_m=odometry.y_m,
+                    heading_rad=odometry.heading_rad,
+                    overruns=min(0xFFFF, scheduler.overruns) if scheduler else 0,
+                    missed_periods=min(0xFFFF, scheduler.stats.missed_periods) if scheduler
+                    else 0)
         base.update(fields)
         msg = messages.Telemetry(robot_id=self.params.robot.robot_id, seq=self._telemetry_seq,
                                  t_ms=int(now_s * 1000) & 0xFFFFFFFF, **base)

@@ -13,7 +13,7 @@ from firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from firmware.ports import Port, PortError, open_port
 from link import messages, xbee
 from tests.airkit import Team
-from tests.fakes import FakePixy, FakeRoboClaw, port_for
+from tests.fakes import FakePixy, FakeRoboClaw, FakeSerial, port_for
 
 # -- RoboClaw --------------------------------------------------------------------------------
 
@@ -106,23 +106,18 @@ def test_pixy_decoder_counts_garbage_and_bad_checksum():
 
 # -- XBee radio, against the emulated module on its event clock -------------------------------
 
-class EmulatorSerial:
+class EmulatorSerial(FakeSerial):
     """The emulated XBee as a serial port: reads advance the air's event clock."""
 
     def __init__(self, team: Team, name: str) -> None:
+        super().__init__(team.radios[name])
         self.team, self.name = team, name
-        self.timeout = 0.0
         self.port = f"emulated://{name}"
-        self.rx = bytearray()
         team.radios[name]._to_host = self.rx.extend
 
     def write(self, data: bytes) -> int:
         self.team.radios[self.name].from_host(bytes(data))
         return len(data)
-
-    @property
-    def in_waiting(self) -> int:
-        return len(self.rx)
 
     def read(self, n: int) -> bytes:
         """Like a port with a timeout: returns as soon as n bytes are there, on air time."""
@@ -134,15 +129,7 @@ class EmulatorSerial:
                 events.run_until(deadline)
                 break
             events.run_until(nxt)
-        out = bytes(self.rx[:n])
-        del self.rx[:n]
-        return out
-
-    def reset_input_buffer(self) -> None:
-        self.rx.clear()
-
-    def close(self) -> None:
-        pass
+        return super().read(n)
 
 
 def test_radio_configures_sends_and_polls():

@@ -74,14 +74,10 @@ class FollowerApp:
             self._last_state = s.state
 
     def telemetry(self, now_s: float) -> None:
-        s, odo = self.state, self.odometry
-        stats = self.scheduler.stats if self.scheduler else None
-        self.io.send_telemetry(now_s, dict(
-            state=s.state, x_m=odo.x_m, y_m=odo.y_m, heading_rad=odo.heading_rad,
-            u_mps=s.u_mps, r_radps=s.r_radps, z_m=s.z_m, theta_rad=s.theta_rad,
-            gain_k_per_s=s.gain_k_per_s, z0_m=s.z0_m, theta0_rad=s.theta0_rad,
-            overruns=min(0xFFFF, self.scheduler.overruns if self.scheduler else 0),
-            missed_periods=min(0xFFFF, stats.missed_periods if stats else 0)))
+        s = self.state
+        self.io.send_telemetry(now_s, self.scheduler, self.odometry, dict(
+            state=s.state, u_mps=s.u_mps, r_radps=s.r_radps, z_m=s.z_m, theta_rad=s.theta_rad,
+            gain_k_per_s=s.gain_k_per_s, z0_m=s.z0_m, theta0_rad=s.theta0_rad))
 
     def shutdown(self) -> None:
         self.io.motors.stop()

@@ -39,13 +39,9 @@ class LeaderApp:
             self._last_state = self.state.state
 
     def telemetry(self, now_s: float) -> None:
-        odo, s = self.state.odometry, self.state
-        stats = self.scheduler.stats if self.scheduler else None
-        self.io.send_telemetry(now_s, dict(
-            state=s.state, waypoint_id=s.waypoint_id, x_m=odo.x_m, y_m=odo.y_m,
-            heading_rad=odo.heading_rad, u_mps=s.u_mps, r_radps=s.r_radps,
-            overruns=min(0xFFFF, self.scheduler.overruns if self.scheduler else 0),
-            missed_periods=min(0xFFFF, stats.missed_periods if stats else 0)))
+        s = self.state
+        self.io.send_telemetry(now_s, self.scheduler, s.odometry, dict(
+            state=s.state, waypoint_id=s.waypoint_id, u_mps=s.u_mps, r_radps=s.r_radps))
 
     def shutdown(self) -> None:
         self.io.motors.stop()
