@@ -14,7 +14,7 @@ import sys
 from importlib import resources
 
 from firmware import __version__
-from firmware.clock import CLOCKS, ClockSpecError, make_clock
+from firmware.clock import CLOCKS, ClockError, make_clock
 from firmware.drivers.pixy2 import PixyCamera
 from firmware.drivers.roboclaw import MotorBoard
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
@@ -109,6 +109,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
                               f"this is the {kind} firmware")
         clock = make_clock(args.clock)
         ports = _open_ports(kind, args, params)
+        clock.bind_ports(ports)
         log = Log(params.robot.name or kind)
         motors = MotorBoard(ports["motors"], params.motors.address, params.motors.reply_timeout_s)
         radio = XBeeRadio(ports["radio"]) if "radio" in ports else None
@@ -117,7 +118,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         io.boot()
         extra = [f"camera   {app.boot()}"] if kind == "follower" else []
         log.raw(_banner(kind, params, args, ports, io, extra, app))
-    except (ConfigError, PortError, ClockSpecError) as exc:
+    except (ConfigError, PortError, ClockError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except (BootError, RadioError) as exc:
@@ -145,15 +146,14 @@ def _loop(prog, app, clock, params, ports, log) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     scheduler = Scheduler(clock, app.tasks(), params.scheduler.rate_hz)
     app.scheduler = scheduler
-    clock.bind_ports(ports)
     code = 0
     try:
         scheduler.run(lambda: stop["signal"] is not None)
-    except PortError as exc:
+    except (PortError, ClockError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         code = 1
     finally:
-        with contextlib.suppress(PortError):
+        with contextlib.suppress(PortError, ClockError):
             app.shutdown()
         report = scheduler.report()
         why = signal.Signals(stop["signal"]).name if stop["signal"] else "error"

@@ -49,10 +49,21 @@ def wall_epoch_s() -> float:
     return time.time()
 
 
-CLOCKS: dict[str, Callable[[str], Clock]] = {"wall": lambda _arg: WallClock()}
+def _lockstep(arg: str) -> Clock:
+    from firmware.lockstep import LockstepClock
+
+    return LockstepClock(arg)
 
 
-class ClockSpecError(ValueError):
+CLOCKS: dict[str, Callable[[str], Clock]] = {"wall": lambda _arg: WallClock(),
+                                             "lockstep": _lockstep}
+
+
+class ClockError(RuntimeError):
+    """A clock that cannot start or has lost its time master; one clear line."""
+
+
+class ClockSpecError(ClockError, ValueError):
     pass
 
 

@@ -4,6 +4,10 @@
 ``socket://host:port``. ``Port`` counts the bytes written and read, which the lockstep clock
 reports to the time master; drivers use ``read_exactly`` for request/response devices and
 ``read_available`` for streaming ones.
+
+A clock that owns time (the harness's lockstep clock) sets ``waiter`` on each port in
+``bind_ports``: ``read_exactly`` then asks it to wait for input instead of blocking on the
+OS, so a reply that takes simulated time arrives in simulated time.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ class Port:
         self.serial = ser
         self.bytes_written = 0
         self.bytes_read = 0
+        self.waiter = None
+        """An object with ``wait_for_input(port, n_bytes, timeout_s)``, or None."""
 
     @property
     def url(self) -> str:
@@ -45,6 +51,9 @@ class Port:
 
     def read_exactly(self, n: int, timeout_s: float) -> bytes:
         """Up to ``n`` bytes, waiting at most ``timeout_s`` in all (fewer on timeout)."""
+        if self.waiter is not None:
+            self.waiter.wait_for_input(self, n, timeout_s)
+            timeout_s = 0
         self.serial.timeout = timeout_s
         try:
             data = self.serial.read(n)
@@ -53,8 +62,15 @@ class Port:
         self.bytes_read += len(data)
         return data
 
+    def in_waiting(self) -> int:
+        try:
+            return self.serial.in_waiting
+        except serial.SerialException as exc:
+            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+
     def discard_input(self) -> None:
-        self.serial.reset_input_buffer()
+        """Drop what has arrived unasked (read and counted, so the byte tallies stay true)."""
+        self.read_available()
 
     def close(self) -> None:
         self.serial.close()

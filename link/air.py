@@ -82,6 +82,10 @@ class AirRadio(Protocol):
 
     def on_air_frame(self, frame: mac.MacFrame, rssi_dbm: float) -> None: ...
 
+    def wants(self, frame: mac.MacFrame) -> bool:
+        """Whether this radio is a receiver the frame is meant for (counts its losses)."""
+        ...
+
 
 @dataclass
 class Transmission:
@@ -102,8 +106,9 @@ class AirStats:
     collisions: int = 0
     receptions: int = 0
     lost: Counter = field(default_factory=Counter)
-    """Frames not received by a radio they were on the air for, by reason: ``loss`` (the loss
-    model), ``collision``, ``half_duplex`` (the receiver was transmitting)."""
+    """Frames not received by a radio they were meant for (addressed to it, broadcast, or the
+    ACK it awaits), by reason: ``loss`` (the loss model), ``collision``, ``half_duplex``
+    (the receiver was transmitting)."""
 
 
 class Air:
@@ -171,7 +176,7 @@ class Air:
             self.stats.collisions += 1
         for name in sorted(self.radios):
             radio = self.radios[name]
-            if name == tx.sender or radio.channel != tx.channel:
+            if name == tx.sender or radio.channel != tx.channel or not radio.wants(tx.frame):
                 continue
             reason = self._loss_reason(tx, name)
             if reason:

@@ -109,6 +109,10 @@ class MacTransmitter:
             return
         self._ack_timer = self.events.after(phy.ACK_WAIT_S, self._ack_timeout)
 
+    def awaiting_ack(self, seq: int) -> bool:
+        return self._ack_timer is not None and self._job is not None and \
+            self._job.frame.seq == seq
+
     def on_ack(self, seq: int) -> None:
         """An ACK frame arrived from the air."""
         if self._ack_timer is None or self._job is None or seq != self._job.frame.seq:

@@ -43,7 +43,6 @@ class RadioStats:
     payload_too_large: int = 0
     rx_delivered: int = 0
     rx_duplicates: int = 0
-    rx_not_for_us: int = 0
     acks_sent: int = 0
     unexpected_host_frames: int = 0
 
@@ -233,9 +232,6 @@ class EmulatedXBee:
         if frame.frame_type == mac.FRAME_ACK:
             self.tx.on_ack(frame.seq)
             return
-        if not self._for_us(frame):
-            self.stats.rx_not_for_us += 1
-            return
         if frame.ack_request and not frame.is_broadcast:
             self.stats.acks_sent += 1
             self.air.transmit(self.name, self.channel, mac.ack_frame(frame.seq),
@@ -255,6 +251,11 @@ class EmulatedXBee:
             self._send_host(xbee.Rx16(frame.src_addr, rssi, options, frame.payload))
         else:
             self._send_host(xbee.Rx64(frame.src_addr, rssi, options, frame.payload))
+
+    def wants(self, frame: mac.MacFrame) -> bool:
+        if frame.frame_type == mac.FRAME_ACK:
+            return self.tx.awaiting_ack(frame.seq)
+        return self._for_us(frame)
 
     def _for_us(self, frame: mac.MacFrame) -> bool:
         if frame.dest_pan not in (self.params.get("ID"), mac.BROADCAST_PAN):

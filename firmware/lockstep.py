@@ -1,0 +1,99 @@
+"""The lockstep clock: time comes from a time master (the harness's world), as in PX4 and
+ArduPilot SITL lockstep. Spec: ``lockstep:unix:/path/to/clock.sock``.
+
+Protocol (one JSON object a line over a Unix stream socket):
+  -> {"hello": {"pid": N, "ports": {"radio": "/dev/pts/3", ...}}}
+  <- {"welcome": {"now_s": T}}
+  -> {"wait": {"until_s": T, "written": {port: total}, "wake_on": {port: total}}}
+  <- {"wake": {"now_s": T, "delivered": {port: total}}}
+A participant that would sleep (or wait for input) says until when and how many bytes it has
+written on each port; the master advances time only when every participant waits and it has
+consumed those bytes, and wakes a participant at its deadline, or as soon as it has delivered
+the total named in ``wake_on`` on a port (counts are totals since the start, so no race
+between the two sides can lose a wake). After a wake the clock waits (on the OS, briefly)
+until every byte the master says it delivered is readable, so what the firmware reads does
+not depend on how the OS schedules the ptys. Time stands still while the firmware runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import socket
+from collections.abc import Mapping
+
+from firmware.clock import ClockError
+
+DELIVERY_TIMEOUT_S = 10.0
+
+
+class LockstepClock:
+    def __init__(self, arg: str) -> None:
+        kind, _, path = arg.partition(":")
+        if kind != "unix" or not path:
+            raise ClockError(f"lockstep clock needs lockstep:unix:PATH, got lockstep:{arg}")
+        self.path = path
+        self._sock: socket.socket | None = None
+        self._rfile = None
+        self._now = 0.0
+        self._ports: Mapping[str, object] = {}
+
+    def bind_ports(self, ports: Mapping[str, object]) -> None:
+        try:
+            self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self._sock.connect(self.path)
+        except OSError as exc:
+            raise ClockError(f"cannot reach the time master at {self.path}: "
+                             f"{exc.strerror}") from None
+        self._rfile = self._sock.makefile("r", encoding="utf-8")
+        self._ports = ports
+        for port in ports.values():
+            port.waiter = self
+        self._send({"hello": {"pid": os.getpid(),
+                              "ports": {n: p.url for n, p in ports.items()}}})
+        self._now = self._receive("welcome")["now_s"]
+
+    def now_s(self) -> float:
+        return self._now
+
+    def sleep_until(self, deadline_s: float) -> None:
+        self._wait(deadline_s, {})
+
+    def wait_for_input(self, port, n_bytes: int, timeout_s: float) -> None:
+        deadline_s = self._now + timeout_s
+        need_total = port.bytes_read + n_bytes
+        while port.bytes_read + port.in_waiting() < need_total and self._now < deadline_s:
+            self._wait(deadline_s, {port.name: need_total})
+
+    def _wait(self, until_s: float, wake_on: dict[str, int]) -> None:
+        self._send({"wait": {
+            "until_s": until_s, "wake_on": wake_on,
+            "written": {n: p.bytes_written for n, p in self._ports.items()}}})
+        wake = self._receive("wake")
+        self._now = wake["now_s"]
+        for name, delivered in wake["delivered"].items():
+            self._await_bytes(self._ports[name], delivered)
+
+    def _await_bytes(self, port, delivered: int) -> None:
+        fd = port.serial.fileno()
+        while port.bytes_read + port.in_waiting() < delivered:
+            ready, _, _ = select.select([fd], [], [], DELIVERY_TIMEOUT_S)
+            if not ready:
+                raise ClockError(f"lockstep: bytes the master delivered on {port.name} "
+                                 f"never arrived")
+
+    def _send(self, obj: dict) -> None:
+        try:
+            self._sock.sendall((json.dumps(obj) + "\n").encode())
+        except OSError as exc:
+            raise ClockError(f"lost the time master: {exc.strerror}") from None
+
+    def _receive(self, key: str) -> dict:
+        line = self._rfile.readline()
+        if not line:
+            raise ClockError("the time master closed the connection")
+        msg = json.loads(line)
+        if key not in msg:
+            raise ClockError(f"lockstep: expected {key!r} from the time master, got {line!r}")
+        return msg[key]

@@ -1,0 +1,170 @@
+"""Emulated devices, from the device's side, on the firmware's own codecs.
+
+Each answers a host's bytes at once from the world's state at the current time (the world
+does not advance while a participant is awake); commands that change the world (wheel
+speeds, servo targets) take effect at the next advance, in the order they came.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import struct
+from dataclasses import dataclass
+
+from firmware.control.vision import servo_angle_rad
+from firmware.drivers import pixy2_codec as px
+from firmware.drivers import roboclaw_codec as rc
+from hil.plant import Robot
+
+ROBOCLAW_VERSION = "USB Roboclaw 2x7a v4.1.34 (agc emulated)"
+
+
+class EmulatedRoboClaw:
+    """A RoboClaw in packet serial mode driving one robot's two wheels (M1 left, M2 right).
+
+    Its serial timeout (command 14) stops both motors when no valid packet has arrived for
+    that long, as the real board does. Not modelled: its PID, acceleration limits, currents.
+    """
+
+    def __init__(self, robot: Robot, address: int = 0x80) -> None:
+        self.robot = robot
+        self.address = address
+        self.decoder = rc.RequestDecoder(address)
+        self.serial_timeout_s = 0.0
+        self.last_packet_s = 0.0
+        self.timed_out = False
+        self.timeouts = 0
+        self._pending: tuple[int, int] | None = None
+
+    def handle(self, data: bytes, now_s: float) -> bytes:
+        out = b""
+        for req in self.decoder.feed(data):
+            self.last_packet_s = now_s
+            out += self._answer(req)
+        return out
+
+    def _answer(self, req: rc.Request) -> bytes:
+        a, cmd = self.address, req.command
+        if cmd == rc.DRIVE_M1M2_SPEED:
+            self._pending = struct.unpack(">ii", req.data)
+        elif cmd == rc.SET_SERIAL_TIMEOUT:
+            self.serial_timeout_s = req.data[0] / 10
+        elif cmd == rc.RESET_ENCODERS:
+            self.robot.left_travel_m = self.robot.right_travel_m = 0.0
+        elif cmd == rc.READ_ENCODERS:
+            return rc.encode_read_reply(a, cmd, struct.pack(">ii", *self.robot.encoder_counts()))
+        elif cmd == rc.READ_SPEEDS:
+            return rc.encode_read_reply(a, cmd,
+                                        struct.pack(">ii", *self.robot.wheel_speed_counts()))
+        elif cmd == rc.READ_SERIAL_TIMEOUT:
+            return rc.encode_read_reply(a, cmd, bytes((round(self.serial_timeout_s * 10),)))
+        elif cmd == rc.READ_VERSION:
+            return rc.encode_version_reply(a, ROBOCLAW_VERSION)
+        return bytes((rc.ACK,))
+
+    def advance(self, now_s: float) -> None:
+        """Called by the world as time advances: apply commands, enforce the timeout."""
+        if self._pending is not None:
+            m = self.robot.metres_per_count
+            self.robot.set_wheel_speeds(self._pending[0] * m, self._pending[1] * m)
+            self._pending = None
+            self.timed_out = False
+        if (self.serial_timeout_s > 0 and not self.timed_out
+                and now_s - self.last_packet_s > self.serial_timeout_s):
+            self.robot.set_wheel_speeds(0.0, 0.0)
+            self.timed_out = True
+            self.timeouts += 1
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A coloured ball on a mast, visible from any side: what a follower's camera tracks."""
+
+    signature: int
+    x_m: float
+    y_m: float
+    diameter_m: float
+
+
+class EmulatedPixy:
+    """A Pixy2 on a pan servo, on one follower, seeing the markers the world gives it.
+
+    Frames come at ``fps`` on the world clock; a getBlocks request in a frame period already
+    served gets "busy" (as getBlocks(wait=false) does). Blobs are the markers' geometric
+    projection with Gaussian range and bearing noise, quantised to whole pixels, within the
+    field of view. The pan servo slews at ``servo_rate_radps`` towards its target.
+    Not modelled yet: rendering and colour segmentation, occlusion, lighting, tilt.
+    """
+
+    def __init__(self, robot: Robot, camera_offset_m: float, rng: random.Random, *,
+                 width_px: int = 316, height_px: int = 208, hfov_rad: float = math.radians(60),
+                 fps: float = 60.0, range_noise_m: float = 0.01,
+                 bearing_noise_rad: float = math.radians(0.5),
+                 servo_rate_radps: float = 6.0) -> None:
+        self.robot, self.offset_m, self.rng = robot, camera_offset_m, rng
+        self.width_px, self.height_px, self.hfov_rad, self.fps = width_px, height_px, hfov_rad, fps
+        self.range_noise_m, self.bearing_noise_rad = range_noise_m, bearing_noise_rad
+        self.servo_rate_radps = servo_rate_radps
+        self.focal_px = (width_px / 2) / math.tan(hfov_rad / 2)
+        self.decoder = px.PacketDecoder()
+        self.markers: list[Marker] = []
+        self.pan_rad = 0.0
+        self.pan_target_rad = 0.0
+        self._servos = (500, 500)
+        self._last_frame = -1
+
+    def handle(self, data: bytes, now_s: float) -> bytes:
+        out = b""
+        for p in self.decoder.feed(data):
+            out += self._answer(p, now_s)
+        return out
+
+    def _answer(self, p: px.Packet, now_s: float) -> bytes:
+        if p.type == px.REQ_VERSION:
+            return px.encode_response(px.RESP_VERSION, px.encode_version(
+                px.Version(0x2201, 3, 0, 18, "general")))
+        if p.type == px.REQ_RESOLUTION:
+            return px.encode_response(px.RESP_RESOLUTION,
+                                      struct.pack("<HH", self.width_px, self.height_px))
+        if p.type == px.REQ_SERVOS and len(p.payload) == 4:
+            self._servos = struct.unpack("<HH", p.payload)
+            self.pan_target_rad = servo_angle_rad(min(1000, self._servos[0]))
+            return px.encode_response(px.RESP_RESULT, struct.pack("<i", 0))
+        if p.type == px.REQ_BLOCKS and len(p.payload) == 2:
+            frame = math.floor(now_s * self.fps + 1e-9)
+            if frame <= self._last_frame:
+                return px.encode_response(px.RESP_ERROR, struct.pack("<b", px.RESULT_BUSY))
+            self._last_frame = frame
+            sigmap, max_blocks = p.payload
+            blocks = [b for b in self.blocks() if sigmap & (1 << (b.signature - 1))]
+            return px.encode_response(px.RESP_BLOCKS, px.encode_blocks(blocks[:max_blocks]))
+        return px.encode_response(px.RESP_ERROR, struct.pack("<b", -1))
+
+    def camera_pose(self) -> tuple[float, float, float]:
+        x, y = self.robot.point_ahead(self.offset_m)
+        return x, y, self.robot.heading_rad + self.pan_rad
+
+    def blocks(self) -> list[px.Block]:
+        cx, cy, axis = self.camera_pose()
+        out = []
+        for m in self.markers:
+            z = math.hypot(m.x_m - cx, m.y_m - cy)
+            off = math.remainder(math.atan2(m.y_m - cy, m.x_m - cx) - axis, math.tau)
+            if z < 0.05 or abs(off) >= self.hfov_rad / 2:
+                continue
+            z += self.rng.gauss(0.0, self.range_noise_m)
+            off += self.rng.gauss(0.0, self.bearing_noise_rad)
+            x_px = self.width_px / 2 - self.focal_px * math.tan(off)
+            w_px = self.focal_px * m.diameter_m / max(z, 0.05)
+            if not 0 <= x_px < self.width_px:
+                continue
+            side = max(1, min(self.height_px, round(w_px)))
+            out.append(px.Block(m.signature, round(x_px), self.height_px // 2, side, side,
+                                0, 1, min(255, self._last_frame)))
+        return sorted(out, key=lambda b: -b.width)
+
+    def advance(self, dt_s: float) -> None:
+        step = self.servo_rate_radps * dt_s
+        err = self.pan_target_rad - self.pan_rad
+        self.pan_rad += max(-step, min(step, err))

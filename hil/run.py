@@ -1,0 +1,130 @@
+"""Launch and lifecycle of one HIL run: the world in this process, every firmware as its own
+process started with the command line a robot uses, a run directory that keeps everything.
+
+Each firmware is started in the run directory with stable relative names for its devices
+(``dev/leader-radio`` -> the pty slave) and its clock (``clock.sock``), so its log is the same
+from run to run. The run ends when the mission completes, at the duration, on Ctrl-C, or when
+a process dies; the others are then stopped (SIGTERM, then their last tick is served so they
+command their motors to zero) and the record written.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from hil.operator import ScriptedOperator
+from hil.recorder import Recorder
+from hil.scenario import RobotSpec, Scenario
+from hil.world import World
+
+SHUTDOWN_TIMEOUT_S = 15.0
+LOG_TAIL_LINES = 8
+
+
+class RunError(RuntimeError):
+    pass
+
+
+def robot_config(spec: RobotSpec) -> str:
+    lines = ["[robot]", f'role = "{spec.role}"', f"robot_id = {spec.robot_id}",
+             f'name = "{spec.name}"', "", "[radio]", f"addr16 = 0x{spec.addr16:04X}"]
+    for table, values in spec.config.items():
+        if table == "radio":
+            lines += [f"{k} = {v!r}" for k, v in values.items()]
+            continue
+        lines += ["", f"[{table}]"] + [f"{k} = {_toml(v)}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def firmware_command(spec: RobotSpec) -> list[str]:
+    args = [sys.executable, "-m", f"firmware.{spec.role}.main", "--motors",
+            f"dev/{spec.name}-motors", "--radio", f"dev/{spec.name}-radio",
+            "--config", f"{spec.name}.toml", "--clock", "lockstep:unix:clock.sock"]
+    if spec.role == "follower":
+        args += ["--camera", f"dev/{spec.name}-camera"]
+    return args
+
+
+def _tail(path: Path) -> str:
+    try:
+        return "".join(path.read_text().splitlines(keepends=True)[-LOG_TAIL_LINES:])
+    except OSError:
+        return ""
+
+
+def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
+        duration_s: float | None = None,
+        on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
+    """Run ``scenario`` in lockstep; returns the summary (also in ``run_dir/summary.json``)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "scenario.toml").write_text(scenario.text)
+    (run_dir / "dev").mkdir(exist_ok=True)
+    duration = scenario.duration_s if duration_s is None else duration_s
+    world = World(scenario, str(run_dir / "clock.sock"), (run_dir / "air.pcap").open("wb"), seed)
+    operator = ScriptedOperator(world, scenario)
+    recorder = Recorder(world, operator)
+    procs: dict[str, subprocess.Popen] = {}
+    interrupted = {"flag": False}
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.update(flag=True))
+    wall_start = time.monotonic()
+    try:
+        for spec in scenario.robots:
+            for port in world.rigs[spec.name].ports:
+                link_path = run_dir / "dev" / f"{spec.name}-{port}"
+                if link_path.is_symlink():
+                    link_path.unlink()
+                os.symlink(world.port_path(spec.name, port), link_path)
+                world.alias(f"dev/{spec.name}-{port}", spec.name, port)
+            (run_dir / f"{spec.name}.toml").write_text(robot_config(spec))
+            log = (run_dir / f"{spec.name}.log").open("w")
+            procs[spec.name] = subprocess.Popen(firmware_command(spec), cwd=run_dir, stdout=log,
+                                                stderr=subprocess.STDOUT)
+
+        def should_stop() -> bool:
+            return interrupted["flag"] or any(p.poll() is not None for p in procs.values())
+
+        progress = (lambda t: on_progress(t, world, operator)) if on_progress else None
+        world.serve(len(procs), duration, should_stop, progress)
+        reason = world.stop_reason or ("interrupted" if interrupted["flag"] else "process died")
+        died = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+        _shutdown(world, procs)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    wall = time.monotonic() - wall_start
+    problems = {n: {"exit_status": code, "log_tail": _tail(run_dir / f"{n}.log")}
+                for n, code in died.items()}
+    summary = recorder.write(run_dir, {
+        "clock": "lockstep", "wall_time_s": wall,
+        "realtime_factor": world.now_s / wall if wall > 0 else None,
+        "stop_reason": reason, "exit_status": {n: p.returncode for n, p in procs.items()},
+        "died": problems})
+    world.close()
+    return summary
+
+
+def _shutdown(world: World, procs: dict[str, subprocess.Popen]) -> None:
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + SHUTDOWN_TIMEOUT_S
+    world.drain(lambda: time.monotonic() > deadline)
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()

@@ -1,0 +1,150 @@
+"""Scenarios: TOML files naming the site, the robots, the radio, the noise, the operator's
+waypoints and formation changes, the seed and the duration. ``load("paper")`` finds the
+built-in one; any other argument is a path. Errors name the file, the key and what was
+expected."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from hil.plant import Obstacle
+
+
+class ScenarioError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    name: str
+    role: str
+    robot_id: int
+    x_m: float
+    y_m: float
+    heading_rad: float
+    addr16: int
+    config: dict = field(default_factory=dict)
+    """Extra robot-config tables (e.g. {"follower": {"theta0_rad": -0.52}})."""
+
+
+@dataclass(frozen=True)
+class FormationChange:
+    t_s: float
+    robot: str
+    z0_m: float
+    theta0_rad: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    text: str
+    seed: int
+    duration_s: float
+    robots: tuple[RobotSpec, ...]
+    waypoints: tuple[tuple[float, float], ...]
+    obstacles: tuple[Obstacle, ...] = ()
+    formation_changes: tuple[FormationChange, ...] = ()
+    radio_loss: float = 0.0
+    radio_range_full_m: float = 30.0
+    radio_range_max_m: float = 100.0
+    range_noise_m: float = 0.01
+    bearing_noise_rad: float = math.radians(0.5)
+    camera_fps: float = 60.0
+    settle_s: float = 5.0
+    stop_on_collision: bool = False
+
+    @property
+    def leader(self) -> RobotSpec:
+        return next(r for r in self.robots if r.role == "leader")
+
+    @property
+    def followers(self) -> list[RobotSpec]:
+        return sorted((r for r in self.robots if r.role == "follower"), key=lambda r: r.robot_id)
+
+
+class _Reader:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def get(self, table: dict, key: str, kind, where: str, default=None):
+        if key not in table:
+            if default is None:
+                raise ScenarioError(f"{self.source}: {where}: missing key {key!r}")
+            return default
+        value = table[key]
+        kinds = (int, float) if kind is float else kind
+        if isinstance(value, bool) and kind is not bool or not isinstance(value, kinds):
+            raise ScenarioError(f"{self.source}: {where}.{key}: expected {kind.__name__}, "
+                                f"got {value!r}")
+        return value
+
+
+def _robot(r: _Reader, i: int, t: dict) -> RobotSpec:
+    where = f"robot[{i}]"
+    role = r.get(t, "role", str, where)
+    if role not in ("leader", "follower"):
+        raise ScenarioError(f"{r.source}: {where}.role: expected leader or follower")
+    config = {k: v for k, v in t.items() if isinstance(v, dict)}
+    return RobotSpec(r.get(t, "name", str, where), role, r.get(t, "robot_id", int, where, 0),
+                     r.get(t, "x_m", float, where), r.get(t, "y_m", float, where),
+                     math.radians(r.get(t, "heading_deg", float, where, 0.0)),
+                     r.get(t, "addr16", int, where), config)
+
+
+def parse(text: str, source: str) -> Scenario:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    r = _Reader(source)
+    robots = tuple(_robot(r, i, t) for i, t in enumerate(data.get("robot", [])))
+    if sum(x.role == "leader" for x in robots) != 1:
+        raise ScenarioError(f"{source}: robot: expected exactly one leader")
+    names = [x.name for x in robots]
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"{source}: robot: names must be unique")
+    op = data.get("operator", {})
+    wps = r.get(op, "waypoints", list, "operator")
+    if not wps or not all(isinstance(w, list) and len(w) == 2 for w in wps):
+        raise ScenarioError(f"{source}: operator.waypoints: expected [[x_m, y_m], ...]")
+    site, radio, noise = data.get("site", {}), data.get("radio", {}), data.get("noise", {})
+    obstacles = tuple(Obstacle(*map(float, o)) for o in r.get(site, "obstacles", list, "site", []))
+    changes = tuple(FormationChange(r.get(c, "t_s", float, "formation_change"),
+                                    r.get(c, "robot", str, "formation_change"),
+                                    r.get(c, "z0_m", float, "formation_change"),
+                                    math.radians(r.get(c, "theta0_deg", float,
+                                                       "formation_change")))
+                    for c in data.get("formation_change", []))
+    for c in changes:
+        if c.robot not in names:
+            raise ScenarioError(f"{source}: formation_change.robot: no robot {c.robot!r}")
+    return Scenario(
+        name=r.get(data, "name", str, "top level", Path(source).stem), source=source, text=text,
+        seed=r.get(data, "seed", int, "top level", 1),
+        duration_s=r.get(data, "duration_s", float, "top level", 600.0), robots=robots,
+        waypoints=tuple((float(x), float(y)) for x, y in wps), obstacles=obstacles,
+        formation_changes=changes, radio_loss=r.get(radio, "loss", float, "radio", 0.0),
+        radio_range_full_m=r.get(radio, "range_full_m", float, "radio", 30.0),
+        radio_range_max_m=r.get(radio, "range_max_m", float, "radio", 100.0),
+        range_noise_m=r.get(noise, "range_m", float, "noise", 0.01),
+        bearing_noise_rad=math.radians(r.get(noise, "bearing_deg", float, "noise", 0.5)),
+        camera_fps=r.get(noise, "camera_fps", float, "noise", 60.0),
+        settle_s=r.get(op, "settle_s", float, "operator", 5.0),
+        stop_on_collision=r.get(site, "stop_on_collision", bool, "site", False))
+
+
+def load(name_or_path: str) -> Scenario:
+    builtin = resources.files("hil.scenarios").joinpath(f"{name_or_path}.toml")
+    if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
+        return parse(builtin.read_text(), f"{name_or_path} (built-in)")
+    try:
+        text = Path(name_or_path).read_text()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario {name_or_path}: {exc.strerror}") from None
+    return parse(text, name_or_path)

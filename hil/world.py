@@ -1,0 +1,264 @@
+"""The world: robots, their emulated devices on ptys, the radio air, the scripted operator and
+the recorder, advanced in lockstep with the firmware processes.
+
+One thread runs everything (``World.serve``): it reads what firmware processes write on
+their ptys and sockets, answers device requests at the current time, and when every
+participant waits (and every byte it wrote has been consumed) it advances time: first it
+hands each participant's radio bytes to its radio in a fixed order (participant name, then
+arrival order), then it steps the physics (1 ms), the air's events and its own periodic tasks
+up to the earliest deadline, or earlier when a participant waiting for input gets some.
+State changes only as time advances, so the same scenario and seed give the same run.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import select
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from firmware.params import MotorsSection
+from hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
+from hil.master import TimeMaster
+from hil.plant import Robot, collisions
+from hil.scenario import Scenario
+from link.air import Air, LossModel
+from link.events import EventQueue
+from link.pcap import PcapWriter
+from link.pty import PtyPort
+from link.radio import EmulatedXBee
+
+PHYSICS_DT_S = 0.001
+MARKER_DIAMETER_M = 0.10
+CAMERA_OFFSET_M = 0.18
+SELECT_WAIT_S = 1.0
+
+
+@dataclass
+class DevicePort:
+    """The world's end of one robot port: a pty master and the device behind it."""
+
+    owner: str
+    port_name: str
+    pty: PtyPort
+    handle: Callable[[bytes, float], bytes] | None
+    """Request/response devices answer at once; None for a radio (input waits for advance)."""
+    consumed: int = 0
+    delivered: int = 0
+    inbox: bytearray = field(default_factory=bytearray)
+
+    def write(self, data: bytes) -> None:
+        self.pty.write(data)
+        self.delivered += len(data)
+
+
+@dataclass
+class RobotRig:
+    spec_name: str
+    robot: Robot
+    motors: EmulatedRoboClaw
+    radio: EmulatedXBee
+    camera: EmulatedPixy | None
+    ports: dict[str, DevicePort]
+
+
+class World:
+    def __init__(self, scenario: Scenario, clock_path: str, pcap_stream=None,
+                 seed: int | None = None) -> None:
+        self.scenario = scenario
+        self.seed = scenario.seed if seed is None else seed
+        self.now_s = 0.0
+        self.physics_s = 0.0
+        self.events = EventQueue()
+        self.pcap = PcapWriter(pcap_stream, 0.0) if pcap_stream is not None else None
+        loss = LossModel(scenario.radio_loss, scenario.radio_range_full_m,
+                         scenario.radio_range_max_m)
+        self.air = Air(self.events, random.Random(f"air:{self.seed}"), loss, self.pcap)
+        self.rigs: dict[str, RobotRig] = {}
+        self.by_path: dict[str, DevicePort] = {}
+        for spec in scenario.robots:
+            self._add_robot(spec)
+        self.master = TimeMaster(clock_path)
+        self.collision_events: list[tuple[float, str, str]] = []
+        self._touching: set[tuple[str, str]] = set()
+        self.stop_reason: str | None = None
+        self.periodic: list[tuple[float, Callable[[float], None]]] = []
+
+    # -- building ---------------------------------------------------------------------------
+    def _add_robot(self, spec) -> None:
+        m = MotorsSection()
+        robot = Robot(spec.name, spec.x_m, spec.y_m, spec.heading_rad, m.track_m,
+                      m.metres_per_count, m.max_wheel_speed_mps)
+        motors = EmulatedRoboClaw(robot, m.address)
+        ports = {name: DevicePort(spec.name, name, PtyPort(), None)
+                 for name in ("radio", "motors")}
+        ports["motors"].handle = motors.handle
+        radio = EmulatedXBee(spec.name, self.air, self.events,
+                             random.Random(f"radio:{self.seed}:{spec.name}"),
+                             ports["radio"].write, addr16=spec.addr16)
+        camera = None
+        if spec.role == "follower":
+            s = self.scenario
+            camera = EmulatedPixy(robot, CAMERA_OFFSET_M,
+                                  random.Random(f"camera:{self.seed}:{spec.name}"),
+                                  fps=s.camera_fps, range_noise_m=s.range_noise_m,
+                                  bearing_noise_rad=s.bearing_noise_rad)
+            ports["camera"] = DevicePort(spec.name, "camera", PtyPort(), camera.handle)
+        self.rigs[spec.name] = RobotRig(spec.name, robot, motors, radio, camera, ports)
+        for port in ports.values():
+            self.by_path[port.pty.path] = port
+
+    def add_radio(self, name: str, addr16: int, to_host: Callable[[bytes], None]) -> EmulatedXBee:
+        """An in-world radio (the scripted operator's), on the same air."""
+        return EmulatedXBee(name, self.air, self.events,
+                            random.Random(f"radio:{self.seed}:{name}"), to_host, addr16=addr16)
+
+    def every(self, period_s: float, fn: Callable[[float], None]) -> None:
+        """Run ``fn(now_s)`` at 0, period, 2 period, ... on the world clock."""
+        def tick(k: int) -> None:
+            fn(self.events.now_s)
+            self.events.at((k + 1) * period_s, tick, k + 1)
+
+        self.events.at(0.0, tick, 0)
+
+    def port_path(self, robot: str, port: str) -> str:
+        return self.rigs[robot].ports[port].pty.path
+
+    # -- the loop -----------------------------------------------------------------------------
+    def serve(self, expected: int, until_s: float, should_stop: Callable[[], bool],
+              on_advance: Callable[[float], None] | None = None) -> None:
+        """Run until ``until_s`` of world time, ``stop_reason`` is set, or ``should_stop()``.
+        A participant that disconnects stops the run (``stop_reason`` says who)."""
+        self._loop(expected, until_s, should_stop, on_advance, draining=False)
+
+    def drain(self, should_stop: Callable[[], bool]) -> None:
+        """Keep time going for the participants still connected (they are shutting down:
+        each needs its next wake to see its stop flag, and its motor stop answered) until
+        every one has disconnected or ``should_stop()``."""
+        self.stop_reason = None
+        self._loop(0, math.inf, should_stop, None, draining=True)
+
+    def _loop(self, expected, until_s, should_stop, on_advance, draining: bool) -> None:
+        pty_fds = {p.pty.master_fd: p for p in self.by_path.values()}
+        while self.stop_reason is None and not should_stop():
+            socks = {s.fileno(): s for s in self.master.fds()}
+            ready, _, _ = select.select(list(pty_fds) + list(socks), [], [], SELECT_WAIT_S)
+            for fd in ready:
+                if fd in pty_fds:
+                    self._pty_input(pty_fds[fd])
+                elif socks[fd] is self.master.server:
+                    self.master.accept()
+                else:
+                    self.master.receive(socks[fd], self._name_ports, self.now_s)
+            gone = [p for p in self.master.participants if p.closed]
+            if draining:
+                for p in gone:
+                    self.master.participants.remove(p)
+                if not self.master.participants:
+                    return
+                expected = len(self.master.participants)
+            elif gone:
+                self.stop_reason = f"process {', '.join(p.name for p in gone)} disconnected"
+                break
+            self._wake_ready_now()
+            if self._all_waiting(expected):
+                if self.now_s >= until_s:
+                    self.stop_reason = self.stop_reason or "duration reached"
+                    break
+                self._advance()
+                if on_advance:
+                    on_advance(self.now_s)
+
+    def _pty_input(self, port: DevicePort) -> None:
+        data = port.pty.read()
+        if not data:
+            return
+        port.consumed += len(data)
+        if port.handle is None:
+            port.inbox += data
+        else:
+            reply = port.handle(data, self.now_s)
+            if reply:
+                port.write(reply)
+
+    def alias(self, path: str, robot: str, port: str) -> None:
+        """Let participants name a port by another path (a stable symlink in the run dir)."""
+        self.by_path[path] = self.rigs[robot].ports[port]
+
+    def _name_ports(self, paths: dict[str, str]) -> tuple[str, dict[str, DevicePort]]:
+        ports = {}
+        for name, path in paths.items():
+            if path not in self.by_path:
+                raise RuntimeError(f"participant port {name} at {path} is no world device")
+            ports[name] = self.by_path[path]
+        owners = {p.owner for p in ports.values()}
+        if len(owners) != 1:
+            raise RuntimeError(f"participant ports belong to {owners}")
+        return owners.pop(), ports
+
+    def _wake_ready_now(self) -> None:
+        for p in self.master.participants:
+            if p.waiting and p.consumed_all() and (p.has_input() or p.until_s <= self.now_s):
+                self.master.wake(p, self.now_s)
+
+    def _all_waiting(self, expected: int) -> bool:
+        ps = self.master.participants
+        return len(ps) == expected and all(p.waiting and p.consumed_all() for p in ps)
+
+    def _advance(self) -> None:
+        for p in self.master.participants:  # sorted by name
+            for name in sorted(p.ports):
+                port = p.ports[name]
+                if port.inbox:
+                    self.rigs[p.name].radio.from_host(bytes(port.inbox))
+                    port.inbox.clear()
+        target = min(p.until_s for p in self.master.participants)
+        while True:
+            nxt = self.events.next_time_s()
+            t = target if nxt is None else min(target, nxt)
+            self._physics_to(t)
+            self.events.run_until(t)
+            self.now_s = t
+            woken = [p for p in self.master.participants
+                     if p.waiting and (p.until_s <= t or p.has_input())]
+            if woken or t >= target:
+                for p in woken:
+                    self.master.wake(p, t)
+                return
+
+    def _physics_to(self, t: float) -> None:
+        rigs = list(self.rigs.values())
+        while self.physics_s + PHYSICS_DT_S <= t + 1e-12:
+            for rig in rigs:
+                rig.motors.advance(self.physics_s)
+                rig.robot.step(PHYSICS_DT_S)
+                if rig.camera is not None:
+                    rig.camera.advance(PHYSICS_DT_S)
+            self.physics_s = round(self.physics_s + PHYSICS_DT_S, 9)
+        leader = self.rigs[self.scenario.leader.name].robot
+        marker = Marker(1, leader.x_m, leader.y_m, MARKER_DIAMETER_M)
+        for rig in rigs:
+            self.air.set_position(rig.spec_name, rig.robot.x_m, rig.robot.y_m)
+            if rig.camera is not None:
+                rig.camera.markers = [marker]
+
+    def check_collisions(self, now_s: float) -> None:
+        hits = set(collisions([r.robot for r in self.rigs.values()],
+                              list(self.scenario.obstacles)))
+        for a, b in sorted(hits - self._touching):
+            self.collision_events.append((now_s, a, b))
+            if self.scenario.stop_on_collision:
+                self.stop_reason = f"collision {a} / {b} at {now_s:.2f} s"
+        self._touching = hits
+
+    def close(self) -> None:
+        self.master.close()
+        for port in self.by_path.values():
+            port.pty.close()
+        if self.pcap is not None:
+            self.pcap.close()
+
+
+def centre_distance_m(a: Robot, b: Robot) -> float:
+    return math.hypot(a.x_m - b.x_m, a.y_m - b.y_m)
