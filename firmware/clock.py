@@ -50,7 +50,7 @@ def wall_epoch_s() -> float:
 
 
 def _lockstep(arg: str) -> Clock:
-    from firmware.lockstep import LockstepClock
+    from firmware.lockstep_clock import LockstepClock
 
     return LockstepClock(arg)
 

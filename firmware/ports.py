@@ -54,7 +54,8 @@ class Port:
         if self.waiter is not None:
             self.waiter.wait_for_input(self, n, timeout_s)
             timeout_s = 0
-        self.serial.timeout = timeout_s
+        if self.serial.timeout != timeout_s:  # a change costs a tcsetattr
+            self.serial.timeout = timeout_s
         try:
             data = self.serial.read(n)
         except serial.SerialException as exc:

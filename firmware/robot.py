@@ -53,13 +53,17 @@ class RobotIO:
 
     def drive(self, u_mps: float, r_radps: float) -> bool:
         """Wheel speeds for (u, r), scaled together so neither wheel exceeds its limit."""
+        self.begin_drive(u_mps, r_radps)
+        return self.motors.finish_set_speeds()
+
+    def begin_drive(self, u_mps: float, r_radps: float) -> None:
         m = self.params.motors
         left, right = wheel_speeds(u_mps, r_radps, m.track_m)
         peak = max(abs(left), abs(right))
         if peak > m.max_wheel_speed_mps:
             left, right = (v * m.max_wheel_speed_mps / peak for v in (left, right))
-        return self.motors.set_speeds(round(left / m.metres_per_count),
-                                      round(right / m.metres_per_count))
+        self.motors.begin_set_speeds(round(left / m.metres_per_count),
+                                     round(right / m.metres_per_count))
 
     def send_telemetry(self, now_s: float, scheduler: Scheduler | None, odometry: Odometry,
                        fields: dict) -> None:

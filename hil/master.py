@@ -1,4 +1,4 @@
-"""The time master's side of the lockstep protocol (see ``firmware/lockstep.py``).
+"""The time master's side of the lockstep protocol (see ``firmware/lockstep_clock.py``).
 
 ``TimeMaster`` accepts participants on a Unix socket, reads their ``hello`` (the pty paths of
 their ports, which the world maps to its devices) and ``wait`` messages, and sends ``wake``.
@@ -59,9 +59,10 @@ class TimeMaster:
     def fds(self) -> list:
         return [self.server] + [p.sock for p in self._unnamed + self.participants if not p.closed]
 
-    def accept(self) -> None:
+    def accept(self) -> socket.socket:
         sock, _ = self.server.accept()
         self._unnamed.append(Participant("?", sock))
+        return sock
 
     def receive(self, sock: socket.socket, name_ports, now_s: float) -> None:
         """Read what ``sock`` sent; answer a hello with a welcome at ``now_s``.

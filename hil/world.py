@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import random
-import select
+import selectors
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -140,17 +140,28 @@ class World:
         self._loop(0, math.inf, should_stop, None, draining=True)
 
     def _loop(self, expected, until_s, should_stop, on_advance, draining: bool) -> None:
-        pty_fds = {p.pty.master_fd: p for p in self.by_path.values()}
-        while self.stop_reason is None and not should_stop():
-            socks = {s.fileno(): s for s in self.master.fds()}
-            ready, _, _ = select.select(list(pty_fds) + list(socks), [], [], SELECT_WAIT_S)
-            for fd in ready:
-                if fd in pty_fds:
-                    self._pty_input(pty_fds[fd])
-                elif socks[fd] is self.master.server:
-                    self.master.accept()
+        sel = selectors.DefaultSelector()
+        for port in {id(p): p for p in self.by_path.values()}.values():
+            sel.register(port.pty.master_fd, selectors.EVENT_READ, port)
+        for sock in self.master.fds():
+            sel.register(sock, selectors.EVENT_READ, sock)
+        try:
+            self._run_selector(sel, expected, until_s, should_stop, on_advance, draining)
+        finally:
+            sel.close()
+
+    def _run_selector(self, sel, expected, until_s, should_stop, on_advance, draining) -> None:
+        while self.stop_reason is None:
+            events = sel.select(SELECT_WAIT_S)
+            if not events and should_stop():
+                return
+            for key, _ in events:
+                if isinstance(key.data, DevicePort):
+                    self._pty_input(key.data)
+                elif key.data is self.master.server:
+                    sel.register(self.master.accept(), selectors.EVENT_READ, None)
                 else:
-                    self.master.receive(socks[fd], self._name_ports, self.now_s)
+                    self._socket_input(sel, key)
             gone = [p for p in self.master.participants if p.closed]
             if draining:
                 for p in gone:
@@ -160,15 +171,23 @@ class World:
                 expected = len(self.master.participants)
             elif gone:
                 self.stop_reason = f"process {', '.join(p.name for p in gone)} disconnected"
-                break
+                return
             self._wake_ready_now()
             if self._all_waiting(expected):
                 if self.now_s >= until_s:
-                    self.stop_reason = self.stop_reason or "duration reached"
-                    break
+                    self.stop_reason = "duration reached"
+                    return
+                if should_stop():
+                    return
                 self._advance()
                 if on_advance:
                     on_advance(self.now_s)
+
+    def _socket_input(self, sel, key) -> None:
+        sock = key.fileobj
+        self.master.receive(sock, self._name_ports, self.now_s)
+        if any(p.sock is sock and p.closed for p in self.master.participants):
+            sel.unregister(sock)
 
     def _pty_input(self, port: DevicePort) -> None:
         data = port.pty.read()

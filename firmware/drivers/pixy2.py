@@ -1,7 +1,8 @@
 """The pan-tilt colour camera driver: a Pixy2 on a serial line, request/response.
 
-Each call writes one request and waits up to ``reply_timeout_s`` for its response. Errors
-(timeouts, bad checksums, error responses) are counted in ``errors``; a call that fails
+Each call writes one request and waits up to ``reply_timeout_s`` for its response; the
+``begin_*``/``finish_*`` pairs split a call so requests on two ports can be in flight at once.
+Errors (timeouts, bad checksums, error responses) are counted in ``errors``; a call that fails
 returns None, and ``get_blocks`` returns None when the camera is busy (no new frame yet).
 """
 
@@ -22,11 +23,20 @@ class PixyCamera:
         self.reply_timeout_s = reply_timeout_s
         self.errors: Counter[str] = Counter()
         self._decoder = px.PacketDecoder()
+        self._expect = px.RESP_RESULT
 
-    def _transact(self, request: bytes, expect: int) -> bytes | None:
+    def _begin(self, request: bytes, expect: int) -> None:
         self.port.discard_input()
         self._decoder = px.PacketDecoder()
         self.port.write(request)
+        self._expect = expect
+
+    def _transact(self, request: bytes, expect: int) -> bytes | None:
+        self._begin(request, expect)
+        return self._finish()
+
+    def _finish(self) -> bytes | None:
+        expect = self._expect
         head = self.port.read_exactly(HEADER_LEN, self.reply_timeout_s)
         body = b""
         if len(head) == HEADER_LEN:
@@ -53,10 +63,23 @@ class PixyCamera:
         payload = self._transact(px.get_resolution(), px.RESP_RESOLUTION)
         return struct.unpack("<HH", payload[:4]) if payload and len(payload) >= 4 else None
 
-    def get_blocks(self, sigmap: int, max_blocks: int = 4) -> list[px.Block] | None:
-        payload = self._transact(px.get_blocks(sigmap, max_blocks), px.RESP_BLOCKS)
+    def begin_get_blocks(self, sigmap: int, max_blocks: int = 4) -> None:
+        self._begin(px.get_blocks(sigmap, max_blocks), px.RESP_BLOCKS)
+
+    def finish_get_blocks(self) -> list[px.Block] | None:
+        payload = self._finish()
         return None if payload is None else px.parse_blocks(payload)
 
+    def get_blocks(self, sigmap: int, max_blocks: int = 4) -> list[px.Block] | None:
+        self.begin_get_blocks(sigmap, max_blocks)
+        return self.finish_get_blocks()
+
+    def begin_set_servos(self, pan: int, tilt: int) -> None:
+        self._begin(px.set_servos(pan, tilt), px.RESP_RESULT)
+
+    def finish_set_servos(self) -> bool:
+        return self._finish() is not None
+
     def set_servos(self, pan: int, tilt: int) -> bool:
-        payload = self._transact(px.set_servos(pan, tilt), px.RESP_RESULT)
-        return payload is not None
+        self.begin_set_servos(pan, tilt)
+        return self.finish_set_servos()

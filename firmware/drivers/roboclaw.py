@@ -3,6 +3,8 @@
 Request/response on the caller's thread: each call writes one request and waits for its reply
 up to ``reply_timeout_s``. A missing or corrupt reply is counted in ``errors`` and the call
 returns None (reads) or False (writes), so a control loop can go on and decide.
+The ``begin_*``/``finish_*`` pairs split a call in two, so a loop can have requests to two
+devices on two ports in flight at once (write both, then read both).
 """
 
 from __future__ import annotations
@@ -19,10 +21,15 @@ class MotorBoard:
         self.address = address
         self.reply_timeout_s = reply_timeout_s
         self.errors: Counter[str] = Counter()
+        self._pending: int | None = None
 
-    def _transact(self, command: int, request: bytes) -> bytes | None:
+    def _begin(self, command: int, request: bytes) -> None:
         self.port.discard_input()
         self.port.write(request)
+        self._pending = command
+
+    def _finish(self) -> bytes | None:
+        command, self._pending = self._pending, None
         n = rc.reply_length(command)
         reply = self.port.read_exactly(n, self.reply_timeout_s)
         try:
@@ -31,18 +38,34 @@ class MotorBoard:
             self.errors["timeout" if len(reply) < n else "bad_reply"] += 1
             return None
 
+    def _transact(self, command: int, request: bytes) -> bytes | None:
+        self._begin(command, request)
+        return self._finish()
+
+    def begin_set_speeds(self, m1_cps: int, m2_cps: int) -> None:
+        self._begin(rc.DRIVE_M1M2_SPEED, rc.drive_speeds(self.address, m1_cps, m2_cps))
+
+    def finish_set_speeds(self) -> bool:
+        return self._finish() is not None
+
     def set_speeds(self, m1_cps: int, m2_cps: int) -> bool:
         """Both motors' speeds in encoder counts per second (signed)."""
-        request = rc.drive_speeds(self.address, m1_cps, m2_cps)
-        return self._transact(rc.DRIVE_M1M2_SPEED, request) is not None
+        self.begin_set_speeds(m1_cps, m2_cps)
+        return self.finish_set_speeds()
+
+    def begin_read_encoders(self) -> None:
+        self._begin(rc.READ_ENCODERS, rc.encode_request(self.address, rc.READ_ENCODERS))
+
+    def finish_read_encoders(self) -> tuple[int, int] | None:
+        data = self._finish()
+        return rc.parse_encoders(data) if data is not None else None
 
     def stop(self) -> bool:
         return self.set_speeds(0, 0)
 
     def read_encoders(self) -> tuple[int, int] | None:
-        data = self._transact(rc.READ_ENCODERS, rc.encode_request(self.address,
-                                                                    rc.READ_ENCODERS))
-        return rc.parse_encoders(data) if data is not None else None
+        self.begin_read_encoders()
+        return self.finish_read_encoders()
 
     def read_speeds(self) -> tuple[int, int] | None:
         data = self._transact(rc.READ_SPEEDS, rc.encode_request(self.address, rc.READ_SPEEDS))

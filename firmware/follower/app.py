@@ -52,17 +52,24 @@ class FollowerApp:
         if self.io.radio is not None:
             formation = tuple(r.message for r in self.io.radio.poll()
                               if isinstance(r.message, FormationCommand))
-        blocks = self.camera.get_blocks(1 << (self.params.follower.marker_signature - 1))
-        encoders = self.io.motors.read_encoders()
+        # camera and motor board are on two ports: both requests in flight at once
+        self.camera.begin_get_blocks(1 << (self.params.follower.marker_signature - 1))
+        self.io.motors.begin_read_encoders()
+        blocks = self.camera.finish_get_blocks()
+        encoders = self.io.motors.finish_read_encoders()
         if encoders is not None:
             self.odometry.update(*encoders)
         inputs = FollowerInputs(now_s, self._dt_s, None if blocks is None else tuple(blocks),
                                 formation)
         u, r = self.controller.step(self.state, inputs)
         servo = servo_position(self.state.pan_rad)
-        if servo != self._servo and self.camera.set_servos(servo, TILT_LEVEL):
+        move_servo = servo != self._servo
+        if move_servo:
+            self.camera.begin_set_servos(servo, TILT_LEVEL)
+        self.io.begin_drive(u, r)
+        if move_servo and self.camera.finish_set_servos():
             self._servo = servo
-        self.io.drive(u, r)
+        self.io.motors.finish_set_speeds()
         self._log_changes(now_s, formation)
 
     def _log_changes(self, now_s: float, formation: tuple) -> None:

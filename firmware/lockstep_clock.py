@@ -21,11 +21,16 @@ import json
 import os
 import select
 import socket
+import time
 from collections.abc import Mapping
 
 from firmware.clock import ClockError
 
 DELIVERY_TIMEOUT_S = 10.0
+FAST_PATH_S = 0.05
+"""How long (wall time) ``wait_for_input`` first waits on the port itself: the master answers a
+request/response device at once without advancing time, so the reply usually comes without
+a round trip to the master. If it does not come, the wait goes through the master."""
 
 
 class LockstepClock:
@@ -63,8 +68,20 @@ class LockstepClock:
     def wait_for_input(self, port, n_bytes: int, timeout_s: float) -> None:
         deadline_s = self._now + timeout_s
         need_total = port.bytes_read + n_bytes
+        self._fast_path(port, n_bytes)
         while port.bytes_read + port.in_waiting() < need_total and self._now < deadline_s:
             self._wait(deadline_s, {port.name: need_total})
+
+    @staticmethod
+    def _fast_path(port, n_bytes: int) -> None:
+        fd = port.serial.fileno()
+        end = time.monotonic() + FAST_PATH_S
+        while port.in_waiting() < n_bytes:
+            left = end - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
+                return
+            if port.in_waiting() < n_bytes:
+                time.sleep(0.0001)  # part of a reply is in: let the rest land
 
     def _wait(self, until_s: float, wake_on: dict[str, int]) -> None:
         self._send({"wait": {
