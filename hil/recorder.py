@@ -96,9 +96,20 @@ class Recorder:
                               "missed": last.missed_periods if last else None}
         return out
 
+    def telemetry_csv(self) -> str:
+        keys = ("robot_id", "state", "waypoint_id", "x_m", "y_m", "heading_rad", "u_mps",
+                "r_radps", "z_m", "theta_rad", "gain_k_per_s", "z0_m", "theta0_rad",
+                "overruns", "missed_periods")
+        lines = [",".join(("t_s",) + keys)]
+        for t, msg in self.operator.telemetry_log:
+            lines.append(",".join([repr(round(t, 6))] + [repr(int(getattr(msg, k)))
+                                  if k == "state" else repr(getattr(msg, k)) for k in keys]))
+        return "\n".join(lines) + "\n"
+
     def write(self, run_dir: Path, extra: dict) -> dict:
         csv = self.trajectories_csv()
         (run_dir / "trajectories.csv").write_text(csv)
+        (run_dir / "telemetry.csv").write_text(self.telemetry_csv())
         events = self.all_events()
         (run_dir / "events.json").write_text(json.dumps(events, indent=1))
         sc, op = self.world.scenario, self.operator

@@ -1,0 +1,130 @@
+"""``agc-hil``: run the simulated team with the real firmware processes in the loop, and plot.
+
+    agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--no-plots]
+    agc-hil plot RUN_DIR
+
+``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep; a progress bar shows
+simulated time, the real-time factor and the mission's state. Ctrl-C stops the run and keeps
+everything recorded so far. Errors in the command line or the scenario are one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from hil.scenario import ScenarioError, load
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="agc-hil", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scenario (default: paper) in lockstep")
+    r.add_argument("scenario", nargs="?", default="paper",
+                   help="built-in scenario name or a TOML file (default: paper)")
+    r.add_argument("--out", type=Path, metavar="DIR",
+                   help="run directory (default: runs/SCENARIO-DATE-TIME)")
+    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S simulated seconds (default: the scenario's)")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    pl = sub.add_parser("plot", help="draw the figures of a run directory")
+    pl.add_argument("run_dir", type=Path)
+    return p
+
+
+def _progress(duration_s: float):
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(duration_s), unit="sim s", dynamic_ncols=True, file=sys.stderr,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s{postfix}")
+    start = time.monotonic()
+    shown = {"t": 0.0}
+
+    def update(now_s: float, world, operator) -> None:
+        if now_s - shown["t"] < 1.0:
+            return
+        bar.update(round(now_s) - bar.n)
+        shown["t"] = now_s
+        wall = time.monotonic() - start
+        total = len(operator.scenario.waypoints)
+        bar.set_postfix_str(f"x{now_s / wall:.1f} real time, waypoint "
+                            f"{min(operator.current + 1, total)}/{total}", refresh=False)
+
+    return bar, update
+
+
+def _run(args) -> int:
+    from hil.run import run
+
+    scenario = load(args.scenario)
+    duration = args.duration if args.duration is not None else scenario.duration_s
+    if duration <= 0:
+        raise ScenarioError(f"--duration must be > 0, got {duration}")
+    out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"agc-hil: scenario {scenario.name}, seed "
+          f"{scenario.seed if args.seed is None else args.seed}, run directory {out}",
+          file=sys.stderr)
+    bar, update = _progress(duration)
+    try:
+        summary = run(scenario, out, seed=args.seed, duration_s=duration, on_progress=update)
+    finally:
+        bar.close()
+    _report(summary, out)
+    if not args.no_plots:
+        from hil.plots import plot_run
+
+        plots = plot_run(out)
+        print(f"plots: {', '.join(str(p) for p in plots)}")
+    if summary["died"]:
+        for name, info in summary["died"].items():
+            print(f"agc-hil: {name} exited with status {info['exit_status']}; its last lines:\n"
+                  f"{info['log_tail']}", file=sys.stderr)
+        return 1
+    return 130 if summary["stop_reason"] == "interrupted" else 0
+
+
+def _report(summary: dict, out: Path) -> None:
+    wp = summary["waypoints"]
+    print(f"{summary['stop_reason']}: {summary['sim_time_s']:.1f} s simulated in "
+          f"{summary['wall_time_s']:.1f} s (x{summary['realtime_factor']:.2f}); waypoints "
+          f"{wp['reached']}/{wp['total']}; collisions {summary['collisions']}")
+    for pair, stats in summary["distances_m"].items():
+        if stats["mean"] is not None:
+            print(f"  {pair:24s} mean {stats['mean']:.3f} m  min {stats['min']:.3f}  "
+                  f"max {stats['max']:.3f}  p95 {stats['p95']:.3f}")
+    print(f"summary: {out / 'summary.json'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        from hil.plots import plot_run
+
+        if not (args.run_dir / "trajectories.csv").exists():
+            print(f"agc-hil: error: {args.run_dir} is not a run directory (no trajectories.csv)",
+                  file=sys.stderr)
+            return 2
+        for path in plot_run(args.run_dir):
+            print(path)
+        return 0
+    except ScenarioError as exc:
+        print(f"agc-hil: error: {exc}", file=sys.stderr)
+        return 2
+    except json.JSONDecodeError as exc:
+        print(f"agc-hil: error: bad run directory file: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,110 @@
+"""The paper's figures from a run directory, with matplotlib (Agg, no screen needed).
+
+fig6_trajectories.png (paths, waypoints, obstacles), fig7/fig8 leader-follower distances,
+fig9 follower-follower distance (centre to centre, over time, waypoint times marked), and
+followers_z_theta_K.png (each follower's smoothed range, bearing and gain from its
+telemetry).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from hil.scenario import parse  # noqa: E402
+
+
+def _columns(path: Path) -> dict[str, list[float]]:
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    head, body = rows[0], rows[1:]
+    return {name: [float(r[i]) for r in body] for i, name in enumerate(head)}
+
+
+def plot_run(run_dir: Path) -> list[Path]:
+    scenario = parse((run_dir / "scenario.toml").read_text(), str(run_dir / "scenario.toml"))
+    traj = _columns(run_dir / "trajectories.csv")
+    events = json.loads((run_dir / "events.json").read_text())
+    reached = [e["t_s"] for e in events if e["event"] == "waypoint_reached"]
+    out = [_trajectories(run_dir, scenario, traj)]
+    followers = [f.name for f in scenario.followers]
+    pairs = [(scenario.leader.name, f) for f in followers]
+    pairs += [(a, b) for i, a in enumerate(followers) for b in followers[i + 1:]]
+    for k, (a, b) in enumerate(pairs):
+        out.append(_distance(run_dir, traj, a, b, reached, f"fig{7 + k}_{a}_{b}.png"))
+    tel = run_dir / "telemetry.csv"
+    if tel.exists():
+        out.append(_followers(run_dir, _columns(tel), scenario, reached))
+    return out
+
+
+def _trajectories(run_dir, scenario, traj) -> Path:
+    fig, ax = plt.subplots(figsize=(8, 6))
+    for ob in scenario.obstacles:
+        ax.add_patch(Rectangle((ob.x_min_m, ob.y_min_m), ob.x_max_m - ob.x_min_m,
+                               ob.y_max_m - ob.y_min_m, color="0.6", label=None))
+    for spec in scenario.robots:
+        ax.plot(traj[f"{spec.name}_x_m"], traj[f"{spec.name}_y_m"], label=spec.name,
+                lw=1.8 if spec.role == "leader" else 1.2)
+    xs, ys = zip(*scenario.waypoints, strict=True)
+    ax.plot(xs, ys, "k*", ms=10, label="waypoints")
+    for i, (x, y) in enumerate(scenario.waypoints):
+        ax.annotate(str(i + 1), (x, y), textcoords="offset points", xytext=(6, 6))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("Fig. 6 - waypoint tracking")
+    ax.legend(loc="best")
+    ax.grid(alpha=0.3)
+    return _save(fig, run_dir / "fig6_trajectories.png")
+
+
+def _distance(run_dir, traj, a, b, reached, name) -> Path:
+    t = traj["t_s"]
+    d = [((xa - xb) ** 2 + (ya - yb) ** 2) ** 0.5 for xa, ya, xb, yb in zip(
+        traj[f"{a}_x_m"], traj[f"{a}_y_m"], traj[f"{b}_x_m"], traj[f"{b}_y_m"], strict=True)]
+    mean = sum(d) / len(d)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(t, d, lw=1)
+    ax.axhline(mean, color="k", ls="--", lw=0.8, label=f"mean {mean:.3f} m")
+    for r in reached:
+        ax.axvline(r, color="r", lw=0.5, alpha=0.5)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance (m)")
+    ax.set_title(f"distance {a} - {b} (centre to centre; red: waypoints reached)")
+    ax.legend(loc="upper right")
+    ax.grid(alpha=0.3)
+    return _save(fig, run_dir / name)
+
+
+def _followers(run_dir, tel, scenario, reached) -> Path:
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for f in scenario.followers:
+        idx = [i for i, r in enumerate(tel["robot_id"]) if int(r) == f.robot_id]
+        t = [tel["t_s"][i] for i in idx]
+        for ax, key, label in zip(axes, ("z_m", "theta_rad", "gain_k_per_s"),
+                                  ("z (m)", "theta (rad)", "K (1/s)"), strict=True):
+            ax.plot(t, [tel[key][i] for i in idx], lw=1, label=f.name)
+            ax.set_ylabel(label)
+    for ax in axes:
+        for r in reached:
+            ax.axvline(r, color="r", lw=0.5, alpha=0.5)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("followers: smoothed range, bearing, gain (telemetry)")
+    return _save(fig, run_dir / "followers_z_theta_K.png")
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

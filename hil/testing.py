@@ -1,0 +1,53 @@
+"""pytest fixtures for HIL tests: ``agc_team`` runs a scenario with the real firmware
+processes in lockstep and hands back its summary and run directory.
+
+    pytest_plugins = ["hil.testing"]
+
+    def test_mission(agc_team):
+        result = agc_team("paper", duration_s=30)
+        assert result.summary["collisions"] == 0
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from hil.run import run
+from hil.scenario import Scenario, load, parse
+
+
+@dataclass
+class TeamRun:
+    summary: dict
+    run_dir: Path
+
+    def events(self, kind: str | None = None) -> list[dict]:
+        import json
+
+        events = json.loads((self.run_dir / "events.json").read_text())
+        return [e for e in events if kind is None or e["event"] == kind]
+
+
+@pytest.fixture
+def agc_team(tmp_path):
+    counter = iter(range(1, 1000))
+
+    def start(scenario: str | Scenario, *, seed: int | None = None,
+              duration_s: float | None = None, on_progress=None,
+              text: str | None = None) -> TeamRun:
+        """``scenario``: a built-in name, a path, a Scenario, or (with ``text``) a label for
+        TOML given inline."""
+        if text is not None:
+            sc = parse(text, str(scenario))
+        elif isinstance(scenario, Scenario):
+            sc = scenario
+        else:
+            sc = load(scenario)
+        run_dir = tmp_path / f"run{next(counter)}"
+        summary = run(sc, run_dir, seed=seed, duration_s=duration_s, on_progress=on_progress)
+        return TeamRun(summary, run_dir)
+
+    return start

@@ -1,0 +1,71 @@
+"""The HIL world with the real firmware processes over ptys, in lockstep."""
+
+import os
+import signal
+
+import pytest
+
+pytest_plugins = ["hil.testing"]
+pytestmark = pytest.mark.slow
+
+
+def test_paper_mission_reproduces_figures_6_to_9(agc_team):
+    result = agc_team("paper")
+    s = result.summary
+    assert s["stop_reason"] == "mission complete"
+    assert s["waypoints"]["reached"] == s["waypoints"]["total"] == 5
+    assert s["collisions"] == 0
+    for key in ("leader-follower1", "leader-follower2"):
+        assert 0.95 <= s["distances_m"][key]["mean"] <= 1.02  # the paper: about 98 cm
+        assert s["distances_m"][key]["max"] > s["distances_m"][key]["mean"] + 0.1  # peaks
+    assert s["distances_m"]["follower1-follower2"]["mean"] == pytest.approx(0.80, abs=0.03)
+    for f in ("follower1", "follower2"):
+        assert s["followers"][f]["z_mean_m"] == pytest.approx(0.82, abs=0.02)
+    assert all(d == {"overruns": 0, "missed": 0} for d in s["deadlines"].values())
+    assert set(s["exit_status"].values()) == {0}
+    for name in ("fig6_trajectories.png", "fig7_leader_follower1.png"):
+        assert not (result.run_dir / name).exists()  # plots are the CLI's job
+    for name in ("trajectories.csv", "telemetry.csv", "events.json", "air.pcap",
+                 "leader.log", "follower1.log", "scenario.toml", "summary.json"):
+        assert (result.run_dir / name).stat().st_size > 0
+
+
+def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team):
+    a = agc_team("paper", duration_s=15)
+    b = agc_team("paper", duration_s=15)
+    c = agc_team("paper", duration_s=15, seed=2)
+    assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
+    assert a.summary["trajectory_sha256"] != c.summary["trajectory_sha256"]
+    for log in ("leader.log", "follower1.log", "follower2.log"):
+        assert (a.run_dir / log).read_text() == (b.run_dir / log).read_text()
+    assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
+
+
+def test_a_killed_process_is_reported_and_the_record_kept(agc_team):
+    killed = {}
+
+    def kill_leader(now_s, world, operator):
+        if now_s >= 5.0 and not killed:
+            leader = next(p for p in world.master.participants if p.name == "leader")
+            os.kill(leader.pid, signal.SIGKILL)
+            killed["at"] = now_s
+
+    result = agc_team("paper", duration_s=30, on_progress=kill_leader)
+    s = result.summary
+    assert "leader" in s["stop_reason"] and "disconnected" in s["stop_reason"]
+    assert s["died"]["leader"]["exit_status"] == -signal.SIGKILL
+    assert "leader" in s["died"]["leader"]["log_tail"]
+    assert s["exit_status"]["follower1"] == 0 and s["exit_status"]["follower2"] == 0
+    assert 4.5 < s["sim_time_s"] < 7.0
+    rows = (result.run_dir / "trajectories.csv").read_text().splitlines()
+    assert len(rows) > 200  # 5 s at 50 Hz, kept
+    for log in ("follower1.log", "follower2.log"):
+        assert "motors commanded to zero" in (result.run_dir / log).read_text()
+
+
+def test_bad_scenario_names_file_key_and_expectation(agc_team):
+    from hil.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"bad.toml: robot\[0\]\.x_m: expected float"):
+        agc_team("bad.toml", text='[operator]\nwaypoints = [[1.0, 0.0]]\n[[robot]]\n'
+                                  'name = "l"\nrole = "leader"\nx_m = "a"\n')
