@@ -3,7 +3,9 @@
     python bench/bench_hil.py [--duration S]
 
 Runs the paper scenario (leader, two followers, each its firmware process) for the given
-simulated time and reports simulated seconds per wall second. Then a second, shorter run
+simulated time and reports simulated seconds per wall second; then the same scenario in
+``--realtime`` mode (firmware on wall clocks) for ``--realtime-s`` and each process's ticks,
+deadline overruns and missed periods. Then a second, shorter run
 under cProfile says where the world process spends its time (``select`` = waiting for the
 firmware processes); the profiler slows that run, so its factor is not reported. Wall-clock
 numbers: they depend on the machine and its load.
@@ -25,9 +27,12 @@ from hil.scenario import load
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
+    parser.add_argument("--realtime-s", type=float, default=20.0, help="real-time run length")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         summary = run(load("paper"), Path(tmp) / "run", duration_s=args.duration)
+        rt = run(load("paper"), Path(tmp) / "realtime", duration_s=args.realtime_s,
+                 realtime=True)
         prof = cProfile.Profile()
         prof.enable()
         run(load("paper"), Path(tmp) / "profiled", duration_s=min(20.0, args.duration))
@@ -39,9 +44,13 @@ def main() -> None:
           f"{summary['wall_time_s']:.1f} s wall: x{summary['realtime_factor']:.2f} real time")
     print(f"world process (profiled run): {waiting / total:.0%} of its time waiting on the "
           f"firmware processes, {1 - waiting / total:.0%} computing")
+    print(f"real-time mode, {rt['sim_time_s']:.1f} s:")
+    for name, d in rt["deadlines"].items():
+        print(f"  {name:10s} ticks {d['ticks']}  overruns {d['overruns']}  missed {d['missed']}")
     print(json.dumps({"realtime_factor": summary["realtime_factor"],
                       "world_waiting_fraction": waiting / total,
-                      "deadlines": summary["deadlines"]}))
+                      "lockstep_deadlines": summary["deadlines"],
+                      "realtime_deadlines": rt["deadlines"]}))
 
 
 if __name__ == "__main__":

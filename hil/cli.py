@@ -1,9 +1,10 @@
 """``agc-hil``: run the simulated team with the real firmware processes in the loop, and plot.
 
-    agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--no-plots]
+    agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--realtime] [--no-plots]
     agc-hil plot RUN_DIR
 
-``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep; a progress bar shows
+``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep (``--realtime``: paced
+to the wall clock, the firmware on wall clocks); a progress bar shows
 simulated time, the real-time factor and the mission's state. Ctrl-C stops the run and keeps
 everything recorded so far. Errors in the command line or the scenario are one line, exit 2.
 """
@@ -35,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--duration", type=float, metavar="S",
                    help="stop after S simulated seconds (default: the scenario's)")
+    r.add_argument("--realtime", action="store_true",
+                   help="pace the world to the wall clock; the firmware runs on wall clocks")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
     pl.add_argument("run_dir", type=Path)
@@ -75,7 +78,8 @@ def _run(args) -> int:
           file=sys.stderr)
     bar, update = _progress(duration)
     try:
-        summary = run(scenario, out, seed=args.seed, duration_s=duration, on_progress=update)
+        summary = run(scenario, out, seed=args.seed, duration_s=duration,
+                      realtime=args.realtime, on_progress=update)
     finally:
         bar.close()
     _report(summary, out)

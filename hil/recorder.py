@@ -88,11 +88,16 @@ class Recorder:
                 "telemetry_samples": len(tel)}
         return out
 
-    def deadlines(self) -> dict:
+    def deadlines(self, final: dict[str, dict]) -> dict:
+        """Per process: its own final report (ticks, overruns, missed) when it stopped
+        cleanly, else its last telemetry's counters (ticks unknown)."""
         out = {}
         for spec in self.world.scenario.robots:
+            if spec.name in final:
+                out[spec.name] = final[spec.name]
+                continue
             last = self.operator.telemetry.get(spec.robot_id)
-            out[spec.name] = {"overruns": last.overruns if last else None,
+            out[spec.name] = {"ticks": None, "overruns": last.overruns if last else None,
                               "missed": last.missed_periods if last else None}
         return out
 
@@ -106,7 +111,7 @@ class Recorder:
                                   if k == "state" else repr(getattr(msg, k)) for k in keys]))
         return "\n".join(lines) + "\n"
 
-    def write(self, run_dir: Path, extra: dict) -> dict:
+    def write(self, run_dir: Path, extra: dict, final_reports: dict[str, dict]) -> dict:
         csv = self.trajectories_csv()
         (run_dir / "trajectories.csv").write_text(csv)
         (run_dir / "telemetry.csv").write_text(self.telemetry_csv())
@@ -126,7 +131,7 @@ class Recorder:
                      "delivered": sum(r.stats.rx_delivered for r in radios),
                      "lost": lost, "retries": sum(r.tx.stats.retries for r in radios),
                      "no_ack": sum(r.tx.stats.no_ack for r in radios)},
-            "deadlines": self.deadlines(),
+            "deadlines": self.deadlines(final_reports),
             "collisions": len(self.world.collision_events),
             "motor_timeouts": {n: r.motors.timeouts for n, r in self.world.rigs.items()},
             "events": len(events),

@@ -11,6 +11,7 @@ command their motors to zero) and the record written.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,9 +20,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hil.operator import ScriptedOperator
+from hil.realtime import serve_realtime
 from hil.recorder import Recorder
 from hil.scenario import RobotSpec, Scenario
 from hil.world import World
+from link.clock import WallClock
 
 SHUTDOWN_TIMEOUT_S = 15.0
 LOG_TAIL_LINES = 8
@@ -50,13 +53,30 @@ def _toml(v) -> str:
     return repr(v)
 
 
-def firmware_command(spec: RobotSpec) -> list[str]:
+def firmware_command(spec: RobotSpec, realtime: bool = False) -> list[str]:
     args = [sys.executable, "-m", f"firmware.{spec.role}.main", "--motors",
             f"dev/{spec.name}-motors", "--radio", f"dev/{spec.name}-radio",
-            "--config", f"{spec.name}.toml", "--clock", "lockstep:unix:clock.sock"]
+            "--config", f"{spec.name}.toml"]
+    if not realtime:
+        args += ["--clock", "lockstep:unix:clock.sock"]
     if spec.role == "follower":
         args += ["--camera", f"dev/{spec.name}-camera"]
     return args
+
+
+FINAL_REPORT = re.compile(r"ticks (\d+), overruns (\d+), missed (\d+)")
+
+
+def final_report(log: Path) -> dict | None:
+    """The scheduler counters a firmware printed as it stopped, from its log."""
+    try:
+        found = FINAL_REPORT.findall(log.read_text())
+    except OSError:
+        return None
+    if not found:
+        return None
+    ticks, overruns, missed = map(int, found[-1])
+    return {"ticks": ticks, "overruns": overruns, "missed": missed}
 
 
 def _tail(path: Path) -> str:
@@ -67,9 +87,10 @@ def _tail(path: Path) -> str:
 
 
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
-        duration_s: float | None = None,
+        duration_s: float | None = None, realtime: bool = False,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
-    """Run ``scenario`` in lockstep; returns the summary (also in ``run_dir/summary.json``)."""
+    """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``); returns
+    the summary (also in ``run_dir/summary.json``)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.toml").write_text(scenario.text)
     (run_dir / "dev").mkdir(exist_ok=True)
@@ -91,37 +112,53 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                 world.alias(f"dev/{spec.name}-{port}", spec.name, port)
             (run_dir / f"{spec.name}.toml").write_text(robot_config(spec))
             log = (run_dir / f"{spec.name}.log").open("w")
-            procs[spec.name] = subprocess.Popen(firmware_command(spec), cwd=run_dir, stdout=log,
-                                                stderr=subprocess.STDOUT)
+            procs[spec.name] = subprocess.Popen(firmware_command(spec, realtime), cwd=run_dir,
+                                                stdout=log, stderr=subprocess.STDOUT)
 
         def should_stop() -> bool:
             return interrupted["flag"] or any(p.poll() is not None for p in procs.values())
 
         progress = (lambda t: on_progress(t, world, operator)) if on_progress else None
-        world.serve(len(procs), duration, should_stop, progress)
+        clock = WallClock()
+        if realtime:
+            serve_realtime(world, clock, duration, should_stop, progress)
+        else:
+            world.serve(len(procs), duration, should_stop, progress)
         reason = world.stop_reason or ("interrupted" if interrupted["flag"] else "process died")
         died = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
-        _shutdown(world, procs)
+        _shutdown(world, procs, clock if realtime else None)
     finally:
         signal.signal(signal.SIGINT, previous)
     wall = time.monotonic() - wall_start
     problems = {n: {"exit_status": code, "log_tail": _tail(run_dir / f"{n}.log")}
                 for n, code in died.items()}
+    reports = {n: r for n in procs if (r := final_report(run_dir / f"{n}.log")) is not None}
     summary = recorder.write(run_dir, {
-        "clock": "lockstep", "wall_time_s": wall,
+        "clock": "realtime" if realtime else "lockstep", "wall_time_s": wall,
         "realtime_factor": world.now_s / wall if wall > 0 else None,
         "stop_reason": reason, "exit_status": {n: p.returncode for n, p in procs.items()},
-        "died": problems})
+        "died": problems}, reports)
     world.close()
     return summary
 
 
-def _shutdown(world: World, procs: dict[str, subprocess.Popen]) -> None:
+def _shutdown(world: World, procs: dict[str, subprocess.Popen],
+              clock: WallClock | None) -> None:
+    """SIGTERM each firmware, and keep serving it (its last ticks, its motor stop) until it
+    exits."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + SHUTDOWN_TIMEOUT_S
-    world.drain(lambda: time.monotonic() > deadline)
+
+    def done() -> bool:
+        return time.monotonic() > deadline or all(p.poll() is not None for p in procs.values())
+
+    if clock is None:
+        world.drain(done)
+    else:
+        world.stop_reason = None
+        serve_realtime(world, clock, float("inf"), done)
     for p in procs.values():
         try:
             p.wait(timeout=max(0.1, deadline - time.monotonic()))

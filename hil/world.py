@@ -157,7 +157,7 @@ class World:
                 return
             for key, _ in events:
                 if isinstance(key.data, DevicePort):
-                    self._pty_input(key.data)
+                    self.pty_input(key.data)
                 elif key.data is self.master.server:
                     sel.register(self.master.accept(), selectors.EVENT_READ, None)
                 else:
@@ -189,7 +189,7 @@ class World:
         if any(p.sock is sock and p.closed for p in self.master.participants):
             sel.unregister(sock)
 
-    def _pty_input(self, port: DevicePort) -> None:
+    def pty_input(self, port: DevicePort) -> None:
         data = port.pty.read()
         if not data:
             return
@@ -225,13 +225,22 @@ class World:
         ps = self.master.participants
         return len(ps) == expected and all(p.waiting and p.consumed_all() for p in ps)
 
+    def hand_radio_input(self) -> None:
+        """Give each radio what its host wrote, in a fixed order: robot name, then arrival."""
+        for name in sorted(self.rigs):
+            port = self.rigs[name].ports["radio"]
+            if port.inbox:
+                self.rigs[name].radio.from_host(bytes(port.inbox))
+                port.inbox.clear()
+
+    def advance_to(self, t: float) -> None:
+        """Physics, then the air's and the world's events, up to ``t`` (real-time mode)."""
+        self._physics_to(t)
+        self.events.run_until(t)
+        self.now_s = max(self.now_s, t)
+
     def _advance(self) -> None:
-        for p in self.master.participants:  # sorted by name
-            for name in sorted(p.ports):
-                port = p.ports[name]
-                if port.inbox:
-                    self.rigs[p.name].radio.from_host(bytes(port.inbox))
-                    port.inbox.clear()
+        self.hand_radio_input()
         target = min(p.until_s for p in self.master.participants)
         while True:
             nxt = self.events.next_time_s()

@@ -21,7 +21,9 @@ def test_paper_mission_reproduces_figures_6_to_9(agc_team):
     assert s["distances_m"]["follower1-follower2"]["mean"] == pytest.approx(0.80, abs=0.03)
     for f in ("follower1", "follower2"):
         assert s["followers"][f]["z_mean_m"] == pytest.approx(0.82, abs=0.02)
-    assert all(d == {"overruns": 0, "missed": 0} for d in s["deadlines"].values())
+    for d in s["deadlines"].values():
+        assert d["overruns"] == 0 and d["missed"] == 0  # time stands still in lockstep
+        assert d["ticks"] == pytest.approx(100 * s["sim_time_s"], abs=300)
     assert set(s["exit_status"].values()) == {0}
     for name in ("fig6_trajectories.png", "fig7_leader_follower1.png"):
         assert not (result.run_dir / name).exists()  # plots are the CLI's job
@@ -69,3 +71,13 @@ def test_bad_scenario_names_file_key_and_expectation(agc_team):
     with pytest.raises(ScenarioError, match=r"bad.toml: robot\[0\]\.x_m: expected float"):
         agc_team("bad.toml", text='[operator]\nwaypoints = [[1.0, 0.0]]\n[[robot]]\n'
                                   'name = "l"\nrole = "leader"\nx_m = "a"\n')
+
+
+def test_realtime_mode_runs_the_same_processes_on_wall_clocks(agc_team):
+    result = agc_team("paper", duration_s=4.0, realtime=True)
+    s = result.summary
+    assert s["clock"] == "realtime" and s["stop_reason"] == "duration reached"
+    assert set(s["exit_status"].values()) == {0}
+    assert "clock wall" in (result.run_dir / "leader.log").read_text()
+    for d in s["deadlines"].values():
+        assert d["ticks"] > 0 and d["overruns"] is not None and d["missed"] is not None

@@ -1,0 +1,45 @@
+"""Real-time mode: the same world paced to the wall clock, the firmware on wall clocks.
+
+For interactive use and for real hardware next to simulated parts. The world advances its
+physics and events to the wall clock whenever it wakes (at its next event, or when a device
+port has input), and answers each request from the state at that moment. Nothing waits for
+anybody: a firmware that falls behind misses its deadlines, which its scheduler counts (they
+come back in telemetry and in its last log line). Runs are not reproducible bit for bit.
+"""
+
+from __future__ import annotations
+
+import selectors
+from collections.abc import Callable
+
+from hil.world import DevicePort, World
+from link.clock import WallClock
+
+MAX_WAIT_S = 0.05
+
+
+def serve_realtime(world: World, clock: WallClock, until_s: float,
+                   should_stop: Callable[[], bool],
+                   on_advance: Callable[[float], None] | None = None) -> None:
+    """Run ``world`` against ``clock`` until ``until_s``, ``stop_reason`` or ``should_stop()``."""
+    sel = selectors.DefaultSelector()
+    for port in {id(p): p for p in world.by_path.values()}.values():
+        sel.register(port.pty.master_fd, selectors.EVENT_READ, port)
+    try:
+        while world.stop_reason is None and not should_stop():
+            now = clock.now_s()
+            if now >= until_s:
+                world.stop_reason = "duration reached"
+                break
+            world.advance_to(now)
+            if on_advance:
+                on_advance(now)
+            nxt = world.events.next_time_s()
+            wait = MAX_WAIT_S if nxt is None else min(MAX_WAIT_S, max(0.0, nxt - clock.now_s()))
+            for key, _ in sel.select(wait):
+                world.advance_to(clock.now_s())
+                port: DevicePort = key.data
+                world.pty_input(port)
+            world.hand_radio_input()
+    finally:
+        sel.close()
