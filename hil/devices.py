@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from firmware.control.vision import servo_angle_rad
 from firmware.drivers import pixy2_codec as px
 from firmware.drivers import roboclaw_codec as rc
+from hil.camera import RED, DiscInView, PixyRenderer
 from hil.plant import Robot
 
 ROBOCLAW_VERSION = "USB Roboclaw 2x7a v4.1.34 (agc emulated)"
@@ -91,21 +92,22 @@ class EmulatedPixy:
     """A Pixy2 on a pan servo, on one follower, seeing the markers the world gives it.
 
     Frames come at ``fps`` on the world clock; a getBlocks request in a frame period already
-    served gets "busy" (as getBlocks(wait=false) does). Blobs are the markers' geometric
-    projection with Gaussian range and bearing noise, quantised to whole pixels, within the
-    field of view. The pan servo slews at ``servo_rate_radps`` towards its target.
-    Not modelled yet: rendering and colour segmentation, occlusion, lighting, tilt.
+    served gets "busy" (as getBlocks(wait=false) does). Each frame is rendered and segmented
+    with OpenCV by ``renderer`` (``hil.camera``); without one, blocks are the markers'
+    geometric projection rounded to whole pixels (faster, for tests of the protocol). The pan
+    servo slews at ``servo_rate_radps`` towards its target. Not modelled: the tilt servo.
     """
 
     def __init__(self, robot: Robot, camera_offset_m: float, rng: random.Random, *,
                  width_px: int = 316, height_px: int = 208, hfov_rad: float = math.radians(60),
                  fps: float = 60.0, range_noise_m: float = 0.01,
                  bearing_noise_rad: float = math.radians(0.5),
-                 servo_rate_radps: float = 6.0) -> None:
+                 servo_rate_radps: float = 6.0, renderer: PixyRenderer | None = None) -> None:
         self.robot, self.offset_m, self.rng = robot, camera_offset_m, rng
         self.width_px, self.height_px, self.hfov_rad, self.fps = width_px, height_px, hfov_rad, fps
         self.range_noise_m, self.bearing_noise_rad = range_noise_m, bearing_noise_rad
         self.servo_rate_radps = servo_rate_radps
+        self.renderer = renderer
         self.focal_px = (width_px / 2) / math.tan(hfov_rad / 2)
         self.decoder = px.PacketDecoder()
         self.markers: list[Marker] = []
@@ -145,7 +147,9 @@ class EmulatedPixy:
         x, y = self.robot.point_ahead(self.offset_m)
         return x, y, self.robot.heading_rad + self.pan_rad
 
-    def blocks(self) -> list[px.Block]:
+    def discs(self) -> list[DiscInView]:
+        """Each marker in the field of view: where its image falls and how large it is, with
+        the scenario's range and bearing jitter (camera vibration, the mast's sway)."""
         cx, cy, axis = self.camera_pose()
         out = []
         for m in self.markers:
@@ -153,15 +157,23 @@ class EmulatedPixy:
             off = math.remainder(math.atan2(m.y_m - cy, m.x_m - cx) - axis, math.tau)
             if z < 0.05 or abs(off) >= self.hfov_rad / 2:
                 continue
-            z += self.rng.gauss(0.0, self.range_noise_m)
+            z = max(0.05, z + self.rng.gauss(0.0, self.range_noise_m))
             off += self.rng.gauss(0.0, self.bearing_noise_rad)
             x_px = self.width_px / 2 - self.focal_px * math.tan(off)
-            w_px = self.focal_px * m.diameter_m / max(z, 0.05)
-            if not 0 <= x_px < self.width_px:
-                continue
-            side = max(1, min(self.height_px, round(w_px)))
-            out.append(px.Block(m.signature, round(x_px), self.height_px // 2, side, side,
-                                0, 1, min(255, self._last_frame)))
+            out.append(DiscInView(RED if m.signature == 1 else RED, x_px, self.height_px / 2,
+                                  self.focal_px * m.diameter_m / 2 / z))
+        return out
+
+    def blocks(self) -> list[px.Block]:
+        discs = self.discs()
+        if self.renderer is not None:
+            return self.renderer.observe(discs, self._last_frame)
+        out = []
+        for d in discs:
+            if 0 <= d.x_px < self.width_px:
+                side = max(1, min(self.height_px, round(2 * d.radius_px)))
+                out.append(px.Block(d.signature.number, round(d.x_px), round(d.y_px), side,
+                                    side, 0, 1, min(255, self._last_frame)))
         return sorted(out, key=lambda b: -b.width)
 
     def advance(self, dt_s: float) -> None:

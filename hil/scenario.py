@@ -56,6 +56,10 @@ class Scenario:
     range_noise_m: float = 0.01
     bearing_noise_rad: float = math.radians(0.5)
     camera_fps: float = 60.0
+    camera_render: str = "opencv"
+    """"opencv" renders and segments each frame; "geometric" projects the markers only."""
+    pixel_noise_dn: float = 4.0
+    lighting: float = 1.0
     settle_s: float = 5.0
     stop_on_collision: bool = False
 
@@ -97,6 +101,14 @@ def _robot(r: _Reader, i: int, t: dict) -> RobotSpec:
                      r.get(t, "addr16", int, where), config)
 
 
+def _choice(r: _Reader, table: dict, key: str, options: tuple[str, ...], default: str) -> str:
+    value = r.get(table, key, str, "noise", default)
+    if value not in options:
+        raise ScenarioError(f"{r.source}: noise.{key}: expected one of {', '.join(options)}, "
+                            f"got {value!r}")
+    return value
+
+
 def parse(text: str, source: str) -> Scenario:
     try:
         data = tomllib.loads(text)
@@ -135,6 +147,9 @@ def parse(text: str, source: str) -> Scenario:
         range_noise_m=r.get(noise, "range_m", float, "noise", 0.01),
         bearing_noise_rad=math.radians(r.get(noise, "bearing_deg", float, "noise", 0.5)),
         camera_fps=r.get(noise, "camera_fps", float, "noise", 60.0),
+        camera_render=_choice(r, noise, "camera_render", ("opencv", "geometric"), "opencv"),
+        pixel_noise_dn=r.get(noise, "pixel_noise_dn", float, "noise", 4.0),
+        lighting=r.get(noise, "lighting", float, "noise", 1.0),
         settle_s=r.get(op, "settle_s", float, "operator", 5.0),
         stop_on_collision=r.get(site, "stop_on_collision", bool, "site", False))
 

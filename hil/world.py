@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import random
 import selectors
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -100,10 +101,17 @@ class World:
         camera = None
         if spec.role == "follower":
             s = self.scenario
+            renderer = None
+            if s.camera_render == "opencv":
+                from hil.camera import PixyRenderer
+
+                renderer = PixyRenderer(316, 208, zlib.crc32(f"render:{self.seed}:{spec.name}"
+                                                             .encode()),
+                                        noise_dn=s.pixel_noise_dn, lighting=s.lighting)
             camera = EmulatedPixy(robot, CAMERA_OFFSET_M,
                                   random.Random(f"camera:{self.seed}:{spec.name}"),
                                   fps=s.camera_fps, range_noise_m=s.range_noise_m,
-                                  bearing_noise_rad=s.bearing_noise_rad)
+                                  bearing_noise_rad=s.bearing_noise_rad, renderer=renderer)
             ports["camera"] = DevicePort(spec.name, "camera", PtyPort(), camera.handle)
         self.rigs[spec.name] = RobotRig(spec.name, robot, motors, radio, camera, ports)
         for port in ports.values():
