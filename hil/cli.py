@@ -1,6 +1,6 @@
 """``agc-hil``: run the simulated team with the real firmware processes in the loop, and plot.
 
-    agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--realtime] [--no-plots]
+    agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--realtime] [--images]
     agc-hil plot RUN_DIR
 
 ``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep (``--realtime``: paced
@@ -38,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after S simulated seconds (default: the scenario's)")
     r.add_argument("--realtime", action="store_true",
                    help="pace the world to the wall clock; the firmware runs on wall clocks")
+    r.add_argument("--images", action="store_true",
+                   help="start each firmware from an image built into the run directory "
+                        "(agc-firmware build), as a robot would run it")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
     pl.add_argument("run_dir", type=Path)
@@ -79,7 +82,7 @@ def _run(args) -> int:
     bar, update = _progress(duration)
     try:
         summary = run(scenario, out, seed=args.seed, duration_s=duration,
-                      realtime=args.realtime, on_progress=update)
+                      realtime=args.realtime, images=args.images, on_progress=update)
     finally:
         bar.close()
     _report(summary, out)

@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from firmware.build import build
 from hil.operator import ScriptedOperator
 from hil.realtime import serve_realtime
 from hil.recorder import Recorder
@@ -53,8 +54,13 @@ def _toml(v) -> str:
     return repr(v)
 
 
-def firmware_command(spec: RobotSpec, realtime: bool = False) -> list[str]:
-    args = [sys.executable, "-m", f"firmware.{spec.role}.main", "--motors",
+def firmware_command(spec: RobotSpec, realtime: bool = False,
+                     image: Path | None = None) -> list[str]:
+    """The robot's own command line; from its built image (``python3 leader.pyz``) or the
+    installed package."""
+    start = [sys.executable, str(image)] if image else [sys.executable, "-m",
+                                                         f"firmware.{spec.role}.main"]
+    args = [*start, "--motors",
             f"dev/{spec.name}-motors", "--radio", f"dev/{spec.name}-radio",
             "--config", f"{spec.name}.toml"]
     if not realtime:
@@ -87,7 +93,7 @@ def _tail(path: Path) -> str:
 
 
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
-        duration_s: float | None = None, realtime: bool = False,
+        duration_s: float | None = None, realtime: bool = False, images: bool = False,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
     """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``); returns
     the summary (also in ``run_dir/summary.json``)."""
@@ -98,6 +104,9 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     world = World(scenario, str(run_dir / "clock.sock"), (run_dir / "air.pcap").open("wb"), seed)
     operator = ScriptedOperator(world, scenario)
     recorder = Recorder(world, operator)
+    built = {role: run_dir / f"{role}.pyz" for role in ("leader", "follower")} if images else {}
+    for role, path in built.items():
+        build(role, path)
     procs: dict[str, subprocess.Popen] = {}
     interrupted = {"flag": False}
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.update(flag=True))
@@ -112,8 +121,9 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                 world.alias(f"dev/{spec.name}-{port}", spec.name, port)
             (run_dir / f"{spec.name}.toml").write_text(robot_config(spec))
             log = (run_dir / f"{spec.name}.log").open("w")
-            procs[spec.name] = subprocess.Popen(firmware_command(spec, realtime), cwd=run_dir,
-                                                stdout=log, stderr=subprocess.STDOUT)
+            command = firmware_command(spec, realtime, built.get(spec.role))
+            procs[spec.name] = subprocess.Popen(command, cwd=run_dir, stdout=log,
+                                                stderr=subprocess.STDOUT)
 
         def should_stop() -> bool:
             return interrupted["flag"] or any(p.poll() is not None for p in procs.values())

@@ -37,7 +37,8 @@ def agc_team(tmp_path):
 
     def start(scenario: str | Scenario, *, seed: int | None = None,
               duration_s: float | None = None, on_progress=None,
-              text: str | None = None, realtime: bool = False) -> TeamRun:
+              text: str | None = None, realtime: bool = False,
+              images: bool = False) -> TeamRun:
         """``scenario``: a built-in name, a path, a Scenario, or (with ``text``) a label for
         TOML given inline."""
         if text is not None:
@@ -48,7 +49,7 @@ def agc_team(tmp_path):
             sc = load(scenario)
         run_dir = tmp_path / f"run{next(counter)}"
         summary = run(sc, run_dir, seed=seed, duration_s=duration_s, realtime=realtime,
-                      on_progress=on_progress)
+                      images=images, on_progress=on_progress)
         return TeamRun(summary, run_dir)
 
     return start

@@ -201,3 +201,20 @@ def test_follower_settles_at_lateral_offset_with_lag_v_over_k(k):
     assert lateral == pytest.approx(0.8 * math.sin(math.pi / 6), abs=1e-3)
     assert e_y == pytest.approx(0.0, abs=1e-3)
     assert e_x == pytest.approx(0.2 / k, rel=0.02)  # u = v = K e_X in steady state
+
+
+def test_follower_gain_integrates_over_the_time_between_frames():
+    from firmware.drivers.pixy2_codec import Block
+    from firmware.follower.logic import FollowerController, FollowerInputs
+    from firmware.params import parse
+
+    p = parse('[robot]\nrole = "follower"\n').follower
+    ctl = FollowerController(p, 316, 208, 1)
+    s = ctl.new_state()
+    far = (Block(1, 158, 104, 10, 10),)  # about 2.7 m: F > z0*, K grows
+    ctl.step(s, FollowerInputs(0.0, 0.01, far))
+    k0 = s.gain_k_per_s
+    ctl.step(s, FollowerInputs(0.01, 0.01, None))  # camera busy: no sample, no gain step
+    assert s.gain_k_per_s == k0
+    ctl.step(s, FollowerInputs(0.02, 0.01, far))  # next frame 20 ms later
+    assert s.gain_k_per_s == pytest.approx(k0 + 0.02 * p.beta_per_s2)

@@ -43,6 +43,13 @@ def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team):
     assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
 
 
+def test_images_and_installed_firmware_run_the_same(agc_team):
+    installed = agc_team("paper", duration_s=5)
+    images = agc_team("paper", duration_s=5, images=True)
+    assert images.summary["trajectory_sha256"] == installed.summary["trajectory_sha256"]
+    assert (images.run_dir / "leader.pyz").exists()
+
+
 def test_a_killed_process_is_reported_and_the_record_kept(agc_team):
     killed = {}
 

@@ -97,10 +97,14 @@ class FollowerController:
         z, theta = self.camera.range_bearing(blob.x, blob.width, s.pan_rad)
         if abs(theta) > self.p.pan_limit_rad:
             return
+        # eq. (19) integrates over the sampling period: the time since the last frame, which
+        # is longer than the control period when the camera's frame rate is lower
+        te_s = inputs.dt_s if s.last_seen_s is None else max(inputs.dt_s,
+                                                             inputs.now_s - s.last_seen_s)
         s.last_seen_s = inputs.now_s
         s.z_m, s.theta_rad = s.des_z.update(z), s.des_theta.update(theta)
         s.gain_k_per_s = self.tuning.step(s.gain_k_per_s,
-                                          s.des_z.forecast(self.p.forecast_steps), inputs.dt_s)
+                                          s.des_z.forecast(self.p.forecast_steps), te_s)
         s.u_mps, s.r_radps = follower_law(s.z_m, s.theta_rad, s.z0_m, s.theta0_rad,
                                           s.gain_k_per_s, self.p.camera_offset_l_m,
                                           self.limits, self.p.exact_linearising)
