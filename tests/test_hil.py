@@ -88,3 +88,24 @@ def test_realtime_mode_runs_the_same_processes_on_wall_clocks(agc_team):
     assert "clock wall" in (result.run_dir / "leader.log").read_text()
     for d in s["deadlines"].values():
         assert d["ticks"] > 0 and d["overruns"] is not None and d["missed"] is not None
+
+
+def test_formation_change_during_the_mission_reaches_the_follower(agc_team):
+    from importlib import resources
+
+    paper = resources.files("hil.scenarios").joinpath("paper.toml").read_text()
+    text = paper + ('\n[[formation_change]]\nt_s = 2.0\nrobot = "follower1"\nz0_m = 0.7\n'
+                    "theta0_deg = 20.0\n")
+    result = agc_team("formation.toml", text=text, duration_s=12)
+    rows = (result.run_dir / "telemetry.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    tel = [dict(zip(head, r.split(","), strict=True)) for r in rows[1:]]
+    f1 = [t for t in tel if t["robot_id"] == "1"]
+    before = [t for t in f1 if float(t["t_s"]) < 1.9]
+    after = [t for t in f1 if float(t["t_s"]) > 2.5]
+    assert float(before[-1]["z0_m"]) == pytest.approx(0.8)
+    assert float(after[0]["z0_m"]) == pytest.approx(0.7)  # the acknowledgement
+    assert float(after[0]["theta0_rad"]) == pytest.approx(0.349066, abs=1e-5)
+    assert "formation z0 0.700" in (result.run_dir / "follower1.log").read_text()
+    f2 = [t for t in tel if t["robot_id"] == "2"]
+    assert float(f2[-1]["z0_m"]) == pytest.approx(0.8)  # the other follower keeps its slot
