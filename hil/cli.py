@@ -2,6 +2,7 @@
 
     agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--realtime] [--images]
     agc-hil plot RUN_DIR
+    agc-hil copter [--mavlink udpout:HOST:PORT | pty]
 
 ``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep (``--realtime``: paced
 to the wall clock, the firmware on wall clocks); a progress bar shows
@@ -44,6 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
     pl.add_argument("run_dir", type=Path)
+    c = sub.add_parser("copter", help="the emulated ArduCopter alone, on the wall clock, for "
+                                      "MAVProxy, QGroundControl or pymavlink")
+    c.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
+                   help="udpout:HOST:PORT (default udpout:127.0.0.1:14550) or pty")
+    c.add_argument("--rate", type=float, default=50.0, metavar="HZ",
+                   help="physics and telemetry scheduling rate (default 50)")
     return p
 
 
@@ -116,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "copter":
+            from hil.copter_main import serve_copter
+
+            return serve_copter(args.mavlink, args.rate)
         from hil.plots import plot_run
 
         if not (args.run_dir / "trajectories.csv").exists():
@@ -125,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in plot_run(args.run_dir):
             print(path)
         return 0
-    except ScenarioError as exc:
+    except (ScenarioError, ValueError) as exc:
         print(f"agc-hil: error: {exc}", file=sys.stderr)
         return 2
     except json.JSONDecodeError as exc:

@@ -1,0 +1,42 @@
+"""``agc-hil copter``: the emulated ArduCopter alone, paced to the wall clock.
+
+Prints one JSON line (``{"mavlink": ..., "port": ...}``), then serves until SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import json
+import selectors
+import signal
+
+from hil.autopilot import Autopilot
+from hil.mavlink_link import open_link
+from link.clock import WallClock
+
+
+def serve_copter(url: str, rate_hz: float) -> int:
+    if rate_hz <= 0:
+        raise ValueError(f"--rate must be > 0, got {rate_hz}")
+    link = open_link(url)
+    autopilot = Autopilot()
+    clock = WallClock()
+    stop = {"flag": False}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.update(flag=True))
+    print(json.dumps({"mavlink": url, "port": link.description}), flush=True)
+    sel = selectors.DefaultSelector()
+    sel.register(link.fileno(), selectors.EVENT_READ)
+    period, next_tick = 1.0 / rate_hz, 0.0
+    try:
+        while not stop["flag"]:
+            for _ in sel.select(max(0.0, next_tick - clock.now_s())):
+                autopilot.receive(link.receive())
+            now = clock.now_s()
+            if now >= next_tick:
+                autopilot.tick(now)
+                next_tick += period
+            link.send(autopilot.take_output())
+    finally:
+        sel.close()
+        link.close()
+    return 0

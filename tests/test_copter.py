@@ -1,0 +1,270 @@
+"""The emulated ArduCopter: on its own clock (no I/O), then against pymavlink and MAVProxy."""
+
+import math
+import queue
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from hil.autopilot import Autopilot
+
+
+class Gcs:
+    """A ground station's MAVLink codec talking to an Autopilot in process, on its clock."""
+
+    def __init__(self):
+        self.ap = Autopilot()
+        self.out = bytearray()
+        self.tx = mav2.MAVLink(self, srcSystem=255, srcComponent=190)
+        self.rx = mav2.MAVLink(None)
+        self.rx.robust_parsing = True
+        self.t = 0.0
+        self.seen = []
+
+    def write(self, data):  # the encoder's file
+        self.ap.receive(bytes(data))
+
+    def run(self, seconds, dt=0.02, every=None):
+        for _ in range(round(seconds / dt)):
+            if every:
+                every()
+            self.t += dt
+            self.ap.tick(self.t)
+            self.seen += self.rx.parse_buffer(self.ap.take_output()) or []
+
+    def last(self, kind):
+        return next(m for m in reversed(self.seen) if m.get_type() == kind)
+
+    def command(self, cmd, *params):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.tx.command_long_send(1, 1, cmd, 0, *p)
+        self.run(0.02)
+        return self.last("COMMAND_ACK").result
+
+
+def test_heartbeat_modes_arming_and_takeoff():
+    g = Gcs()
+    g.run(1.1)
+    hb = g.last("HEARTBEAT")
+    assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode, hb.system_status) == (
+        2, 3, 81, 0, 3)
+    assert not [m for m in g.seen if m.get_type() == "LOCAL_POSITION_NED"]  # streams on request
+    assert g.command(mav2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 4) == mav2.MAV_RESULT_FAILED
+    assert g.command(mav2.MAV_CMD_DO_SET_MODE, 1, 4) == mav2.MAV_RESULT_ACCEPTED
+    assert g.command(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav2.MAV_RESULT_ACCEPTED
+    g.run(1.0)
+    hb = g.last("HEARTBEAT")
+    assert (hb.base_mode, hb.custom_mode, hb.system_status) == (217, 4, 3)
+    assert g.command(mav2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 4) == mav2.MAV_RESULT_ACCEPTED
+    g.run(8.0)
+    assert g.ap.copter.altitude_m == pytest.approx(4.0, abs=0.1)
+    assert g.last("HEARTBEAT").system_status == 4
+    assert g.command(999) == mav2.MAV_RESULT_UNSUPPORTED
+
+
+def _flying(g):
+    g.command(mav2.MAV_CMD_DO_SET_MODE, 1, 4)
+    g.command(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    g.command(mav2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 4)
+    g.run(8.0)
+
+
+def test_velocity_setpoints_body_frame_and_guided_timeout():
+    g = Gcs()
+    _flying(g)
+    g.ap.copter.yaw_rad = math.pi / 2  # facing east
+
+    def send():
+        g.tx.set_position_target_local_ned_send(0, 1, 1, mav2.MAV_FRAME_BODY_NED, 3527, 0, 0,
+                                                0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+
+    g.run(3.0, every=send)
+    c = g.ap.copter
+    assert (c.vn_mps, c.ve_mps) == pytest.approx((0.0, 1.0), abs=0.02)  # forward = east
+    g.run(2.9)
+    assert c.ve_mps == pytest.approx(1.0, abs=0.02)  # still within the 3 s guided timeout
+    g.run(2.0)
+    assert math.hypot(c.vn_mps, c.ve_mps) < 0.05  # timed out: slowed to a stop
+
+
+def test_setpoints_ignored_outside_guided_and_yaw_rate():
+    g = Gcs()
+    _flying(g)
+    g.command(mav2.MAV_CMD_DO_SET_MODE, 1, 5)  # LOITER
+
+    def send():
+        g.tx.set_position_target_local_ned_send(0, 1, 1, mav2.MAV_FRAME_LOCAL_NED, 1479, 0, 0,
+                                                0, 1.0, 0, 0, 0, 0, 0, 0, 0.5)
+    g.run(2.0, every=send)
+    assert abs(g.ap.copter.vn_mps) < 0.01
+    g.command(mav2.MAV_CMD_DO_SET_MODE, 1, 4)
+    g.run(2.0, every=send)
+    assert g.ap.copter.vn_mps == pytest.approx(1.0, abs=0.05)
+    assert g.ap.copter.yaw_rate_radps == pytest.approx(0.5)
+
+
+def test_land_disarms_refusals_come_with_statustext():
+    g = Gcs()
+    g.command(mav2.MAV_CMD_DO_SET_MODE, 1, 9)  # LAND on the ground
+    assert g.command(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav2.MAV_RESULT_FAILED
+    assert g.last("STATUSTEXT").text.startswith("Arm: ")
+    _flying(g)
+    assert g.command(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mav2.MAV_RESULT_FAILED  # flying
+    assert g.command(mav2.MAV_CMD_NAV_LAND) == mav2.MAV_RESULT_ACCEPTED
+    g.run(12.0)
+    assert g.ap.copter.landed and not g.ap.armed
+    assert g.last("HEARTBEAT").custom_mode == 9
+
+
+def test_rtl_returns_home_and_lands():
+    g = Gcs()
+    _flying(g)
+    g.ap.copter.north_m, g.ap.copter.east_m = 6.0, -8.0
+    assert g.command(mav2.MAV_CMD_NAV_RETURN_TO_LAUNCH) == mav2.MAV_RESULT_ACCEPTED
+    g.run(25.0)
+    c = g.ap.copter
+    assert math.hypot(c.north_m, c.east_m) < 0.5 and c.landed and not g.ap.armed
+
+
+def test_streams_params_home_and_auto_disarm():
+    g = Gcs()
+    g.tx.request_data_stream_send(1, 1, mav2.MAV_DATA_STREAM_ALL, 4, 1)
+    g.command(mav2.MAV_CMD_SET_MESSAGE_INTERVAL, mav2.MAVLINK_MSG_ID_ATTITUDE, 100000)
+    g.seen.clear()
+    g.run(2.0)
+    counts = {k: sum(m.get_type() == k for m in g.seen)
+              for k in ("SYS_STATUS", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE")}
+    assert counts["SYS_STATUS"] == pytest.approx(8, abs=1)  # 4 Hz
+    assert counts["ATTITUDE"] == pytest.approx(20, abs=1)  # 10 Hz
+    assert counts["GLOBAL_POSITION_INT"] == pytest.approx(8, abs=1)
+    g.tx.param_request_list_send(1, 1)
+    g.run(0.1)
+    values = [m for m in g.seen if m.get_type() == "PARAM_VALUE"]
+    assert len(values) == values[0].param_count and "GUID_TIMEOUT" in {v.param_id for v in values}
+    assert g.command(mav2.MAV_CMD_GET_HOME_POSITION) == mav2.MAV_RESULT_ACCEPTED
+    assert g.last("HOME_POSITION").latitude == round(g.ap.home.lat_deg * 1e7)
+    g.command(mav2.MAV_CMD_DO_SET_MODE, 1, 4)
+    g.command(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    g.run(9.0)
+    assert g.ap.armed
+    g.run(2.0)
+    assert not g.ap.armed  # armed on the ground for 10 s: disarmed itself
+
+
+def test_messages_for_another_vehicle_are_ignored():
+    g = Gcs()
+    g.tx.command_long_send(7, 1, mav2.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+    g.run(0.1)
+    assert g.ap.mode == "STABILIZE" and not [m for m in g.seen if m.get_type() == "COMMAND_ACK"]
+
+
+# -- real peers, against agc-hil copter on the wall clock -------------------------------------
+
+@pytest.fixture
+def copter(unused_udp_port):
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "copter", "--mavlink",
+                             f"udpout:127.0.0.1:{unused_udp_port}"], stdout=subprocess.PIPE,
+                            text=True)
+    proc.stdout.readline()
+    yield unused_udp_port
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+@pytest.fixture
+def unused_udp_port():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+@pytest.mark.peer
+def test_pymavlink_flies_the_copter(copter):
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{copter}", source_system=255)
+    assert conn.wait_heartbeat(timeout=10) is not None
+    assert conn.flightmode == "STABILIZE" and not conn.motors_armed()
+    conn.mav.request_data_stream_send(conn.target_system, conn.target_component,
+                                      mavutil.mavlink.MAV_DATA_STREAM_ALL, 10, 1)
+    conn.set_mode("GUIDED")
+    assert conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=5).result == 0
+    conn.arducopter_arm()
+    conn.motors_armed_wait()
+    conn.mav.command_long_send(conn.target_system, conn.target_component,
+                               mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 4)
+
+    def local(pred, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            m = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
+            if m is not None and pred(m):
+                return m
+        raise AssertionError("condition not reached")
+
+    local(lambda m: m.z < -3.9, 15)
+    assert conn.flightmode == "GUIDED" and conn.motors_armed()
+    deadline = time.monotonic() + 2.5
+    while time.monotonic() < deadline:  # 1 m/s north for a while, at 5 Hz
+        conn.mav.set_position_target_local_ned_send(0, conn.target_system,
+                                                    conn.target_component, 1, 3527,
+                                                    0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+        conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+    moving = local(lambda m: True, 2)
+    assert moving.vx > 0.8
+    local(lambda m: abs(m.vx) < 0.05, 8)  # the 3 s guided timeout stopped it
+    conn.mav.command_long_send(conn.target_system, conn.target_component,
+                               mavutil.mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0)
+    local(lambda m: m.z > -0.02, 20)
+    conn.motors_disarmed_wait()
+    conn.close()
+
+
+@pytest.mark.slow
+@pytest.mark.peer
+def test_mavproxy_sees_a_copter_and_flies_it(copter, tmp_path):
+    proc = subprocess.Popen(["mavproxy.py", f"--master=udpin:127.0.0.1:{copter}",
+                             "--cmd=set param_ftp false"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
+
+    def expect(text, timeout_s=20):
+        seen, deadline = [], time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            seen.append(line)
+            if text in line:
+                return
+        raise AssertionError(f"MAVProxy never said {text!r}: {seen[-15:]}")
+
+    def say(command):
+        proc.stdin.write(command + "\n")
+        proc.stdin.flush()
+
+    try:
+        expect("Mode STABILIZE")
+        expect("Received 8 parameters")
+        say("mode GUIDED")
+        expect("Mode GUIDED")
+        say("arm throttle")
+        expect("ARMED")
+        say("takeoff 4")
+        expect("NAV_TAKEOFF: ACCEPTED")
+        say("mode LAND")
+        expect("Mode LAND")
+        say("exit")
+    finally:
+        proc.kill()
+        proc.wait()
