@@ -1,0 +1,127 @@
+"""The drone camera (rendered with OpenCV) and the ground station's detection and pinhole
+model: the leader's ground pose from rendered frames, "not seen", golden frames."""
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from groundstation.detect import LeaderDetector, follower_blobs
+from groundstation.locate import leader_pose
+from groundstation.pinhole import (
+    CalibrationError,
+    bearing_in_robot_frame,
+    ground_to_pixels,
+    load_calibration,
+    pixels_to_ground,
+)
+from hil.drone_camera import DroneCameraRenderer, RobotTop
+from hil.plant import Obstacle
+
+CAL_PATH = Path(__file__).parent.parent / "hil" / "data" / "drone_camera.yaml"
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def cal():
+    return load_calibration(CAL_PATH)
+
+
+def test_calibration_file_and_errors(cal, tmp_path):
+    assert (cal.width_px, cal.height_px) == (640, 480) and cal.camera_matrix[0, 0] == 500
+    with pytest.raises(CalibrationError, match="not found"):
+        load_calibration(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("%YAML:1.0\n---\nimage_width: 640\n")
+    with pytest.raises(CalibrationError, match="camera_matrix"):
+        load_calibration(bad)
+
+
+@pytest.mark.parametrize("yaw,pitch,roll", [(0, 0, 0), (0.7, 0, 0), (-2.5, 0.1, -0.05)])
+def test_pinhole_round_trip(cal, yaw, pitch, roll):
+    en = np.array([[0.0, 0.0], [1.2, -0.8], [-2.0, 1.5], [0.3, 2.1]])
+    px = ground_to_pixels(cal, en, 4.0, yaw, pitch, roll)
+    assert pixels_to_ground(cal, px, 4.0, yaw, pitch, roll) == pytest.approx(en, abs=1e-6)
+
+
+def test_image_axes_north_up_east_right_for_a_north_facing_drone(cal):
+    (u_n, v_n), (u_e, v_e) = ground_to_pixels(cal, np.array([[0, 1.0], [1.0, 0]]), 4.0, 0.0)
+    assert v_n < 240 and abs(u_n - 320) < 1e-6  # ahead (north) is up: the flipped v axis
+    assert u_e > 320 and abs(v_e - 240) < 1e-6  # right (east) is right
+    d, alpha = bearing_in_robot_frame((0, 0), 0.0, (0.0, 2.0))
+    assert (d, alpha) == pytest.approx((2.0, math.pi / 2))  # north of an east-facing robot: left
+
+
+def _renderer(cal, noise=3.0, seed=1):
+    return DroneCameraRenderer(cal, (Obstacle(1, 1.2, 2.3, 2.4),), seed, noise_dn=noise)
+
+
+POSES = [  # leader x, y, heading; drone east, north offset from leader; altitude; drone yaw
+    (0.0, 0.0, 0.0, 0.0, 0.0, 4.0, 0.0),
+    (3.5, 1.0, 1.2, 0.6, -0.4, 3.0, 0.7),
+    (6.0, 3.5, -2.0, -0.8, 0.5, 5.0, -2.0),
+    (2.0, -0.5, 3.0, 1.0, 0.6, 4.5, 1.5),
+    (8.0, 0.2, -0.7, -0.3, -0.9, 3.5, 3.0),
+]
+
+
+@pytest.mark.parametrize("noise", [0.0, 3.0, 8.0])
+@pytest.mark.parametrize("pose", POSES)
+def test_leader_ground_pose_within_2cm_and_2deg(cal, pose, noise):
+    lx, ly, lh, de, dn, alt, yaw = pose
+    frame = _renderer(cal, noise).render(lx + de, ly + dn, alt, yaw,
+                                         [RobotTop(lx, ly, lh, True),
+                                          RobotTop(lx - 0.9, ly - 0.5, lh, False, 0)])
+    sighting = LeaderDetector().detect(frame)
+    assert sighting is not None and sighting.confidence > 0.5
+    x, y, heading = leader_pose(cal, sighting, lx + de, ly + dn, alt, yaw)
+    assert math.hypot(x - lx, y - ly) < 0.02
+    assert abs(math.remainder(heading - lh, math.tau)) < math.radians(2)
+
+
+def test_not_seen_out_of_view_and_when_occluded(cal):
+    r = _renderer(cal)
+    far = r.render(0.0, 0.0, 4.0, 0.0, [RobotTop(6.0, 0.0, 0.0, True)])
+    assert LeaderDetector().detect(far) is None
+    frame = r.render(0.0, 0.0, 4.0, 0.0, [RobotTop(0.5, 0.0, 0.0, True)])
+    detector = LeaderDetector()
+    seen = detector.detect(frame)
+    assert seen is not None
+    u, v = seen.body_px
+    cv2.circle(frame, (round(u), round(v)), 40, (90, 90, 90), -1)  # something over the robot
+    assert detector.detect(frame) is None
+
+
+def test_search_window_then_full_frame(cal):
+    r = _renderer(cal)
+    detector = LeaderDetector()
+    for k in range(5):
+        frame = r.render(0.0, 0.0, 4.0, 0.0, [RobotTop(0.1 * k, 0.0, 0.0, True)])
+        assert detector.detect(frame) is not None
+    assert detector.full_searches == 1 and detector.window_searches == 4
+
+
+def test_followers_found_by_colour(cal):
+    frame = _renderer(cal).render(0, 0, 4.0, 0.0, [RobotTop(0, 0, 0, True),
+                                                   RobotTop(-0.9, -0.4, 0, False, 0),
+                                                   RobotTop(-0.9, 0.4, 0, False, 1)])
+    f1, f2 = follower_blobs(frame, 2)
+    assert f1 is not None and f2 is not None
+    # the leader faces east, the drone north: the followers are west of it (left in the image),
+    # follower1 on the leader's right is south of it (lower in the image)
+    assert f1.u < 320 and f2.u < 320 and f1.v > 240 > f2.v
+
+
+def test_golden_frame(cal):
+    """A frame rendered once and kept: the detector's answer on it must not drift."""
+    frame = cv2.imread(str(DATA / "drone_frame.png"))
+    expected = json.loads((DATA / "drone_frame.json").read_text())
+    sighting = LeaderDetector().detect(frame)
+    assert sighting.body_px == pytest.approx(expected["body_px"], abs=0.05)
+    assert sighting.head_px == pytest.approx(expected["head_px"], abs=0.05)
+    x, y, h = leader_pose(cal, sighting, *expected["drone_en"], expected["altitude_m"],
+                          expected["yaw_rad"])
+    assert math.hypot(x - expected["leader"][0], y - expected["leader"][1]) < 0.02
