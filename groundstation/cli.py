@@ -1,0 +1,129 @@
+"""``agc-gs``: the ground station's commands.
+
+    agc-gs send --radio PORT --d METRES --alpha RADIANS [--rate 50] [--count N] [--dest 0x0010]
+    agc-gs detect IMAGE --calib FILE --altitude METRES [--yaw RADIANS] [--json]
+
+``send`` streams waypoint commands to the leader over an XBee radio (the paper's experiment:
+a fixed (d, alpha) at 50 Hz) and prints what it sent and the TX status tally. ``detect``
+finds the robots in one drone image and prints the leader's ground position and heading
+relative to the camera. Bad arguments, an unreachable port or a missing calibration file give
+one clear line and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+
+from firmware.clock import WallClock
+from firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from firmware.ports import PortError, open_port
+from link import xbee
+from link.messages import WaypointCommand, WaypointFlags
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="agc-gs", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("send", help="stream a fixed (d, alpha) to the leader")
+    s.add_argument("--radio", required=True, metavar="PORT", help="XBee in API mode 2")
+    s.add_argument("--d", type=float, required=True, metavar="METRES")
+    s.add_argument("--alpha", type=float, required=True, metavar="RADIANS")
+    s.add_argument("--rate", type=float, default=50.0, metavar="HZ")
+    s.add_argument("--count", type=int, default=0, help="stop after N messages (0: Ctrl-C)")
+    s.add_argument("--dest", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
+    s.add_argument("--baud", type=int, default=115200)
+    d = sub.add_parser("detect", help="find the robots in one drone image")
+    d.add_argument("image")
+    d.add_argument("--calib", required=True, metavar="FILE", help="OpenCV calibration YAML")
+    d.add_argument("--altitude", type=float, required=True, metavar="METRES")
+    d.add_argument("--yaw", type=float, default=0.0, metavar="RADIANS",
+                   help="drone heading from north, clockwise")
+    d.add_argument("--json", action="store_true")
+    return p
+
+
+def _send(args) -> int:
+    if args.d < 0 or abs(args.alpha) > math.pi or args.rate <= 0:
+        print("agc-gs: error: need d >= 0, |alpha| <= pi and rate > 0", file=sys.stderr)
+        return 2
+    radio = XBeeRadio(open_port("radio", args.radio, args.baud))
+    radio.configure({"RN": 3})
+    clock, stop = WallClock(), {"flag": False}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.update(flag=True))
+    period, sent, t0 = 1.0 / args.rate, 0, clock.now_s()
+    while not stop["flag"] and (args.count == 0 or sent < args.count):
+        now = clock.now_s()
+        msg = WaypointCommand((sent + 1) & 0xFFFF, int(now * 1000) & 0xFFFFFFFF, 1,
+                              WaypointFlags.NONE, args.d, args.alpha)
+        radio.send(args.dest, msg)
+        radio.poll()
+        sent += 1
+        clock.sleep_until(t0 + sent * period)
+    end = clock.now_s() + 0.2
+    while clock.now_s() < end and sum(radio.tx_status.values()) < sent:
+        radio.poll()
+        clock.sleep_until(clock.now_s() + 0.01)
+    names = {xbee.TX_SUCCESS: "success", xbee.TX_NO_ACK: "no_ack",
+             xbee.TX_CCA_FAILURE: "cca_failure"}
+    tally = {names.get(k, f"0x{k:02X}"): v for k, v in sorted(radio.tx_status.items())}
+    print(json.dumps({"sent": sent, "d_m": args.d, "alpha_rad": args.alpha,
+                      "rate_hz": args.rate, "dest": f"0x{args.dest:04X}", "tx_status": tally}))
+    return 0
+
+
+def _detect(args) -> int:
+    import cv2
+
+    from groundstation.detect import LeaderDetector, follower_blobs
+    from groundstation.locate import leader_pose
+    from groundstation.pinhole import load_calibration
+
+    cal = load_calibration(args.calib)
+    frame = cv2.imread(args.image) if Path(args.image).is_file() else None
+    if frame is None:
+        print(f"agc-gs: error: cannot read image {args.image}", file=sys.stderr)
+        return 2
+    sighting = LeaderDetector().detect(frame)
+    out: dict = {"image": args.image, "leader": None,
+                 "followers": [None if b is None else {"u": b.u, "v": b.v}
+                               for b in follower_blobs(frame, 3)]}
+    if sighting is not None:
+        x, y, h = leader_pose(cal, sighting, 0.0, 0.0, args.altitude, args.yaw)
+        out["leader"] = {"body_px": sighting.body_px, "head_px": sighting.head_px,
+                         "confidence": sighting.confidence, "east_m": x, "north_m": y,
+                         "heading_rad": h}
+    if args.json:
+        print(json.dumps(out))
+    elif sighting is None:
+        print("leader: not seen")
+    else:
+        lead = out["leader"]
+        print(f"leader: {lead['east_m']:+.3f} m east, {lead['north_m']:+.3f} m north of the "
+              f"camera, heading {math.degrees(lead['heading_rad']):+.1f} deg from east "
+              f"(pixels {sighting.body_px[0]:.1f}, {sighting.body_px[1]:.1f}; confidence "
+              f"{sighting.confidence:.2f})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return _send(args) if args.command == "send" else _detect(args)
+    except (PortError, RadioError, ValueError) as exc:
+        print(f"agc-gs: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

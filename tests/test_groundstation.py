@@ -1,0 +1,94 @@
+"""Ground station pieces: the waypoint queue, ``agc-gs detect`` and ``agc-gs send``."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import serial
+
+from groundstation.pinhole import ground_to_pixels, load_calibration
+from groundstation.waypoints import WaypointQueue
+from link import mac, messages, xbee
+from link.pcap import read_records
+
+CAL = Path(__file__).parent.parent / "hil" / "data" / "drone_camera.yaml"
+DATA = Path(__file__).parent / "data"
+
+
+def test_waypoints_stay_anchored_to_the_ground_and_advance():
+    cal = load_calibration(CAL)
+    (u, v), = ground_to_pixels(cal, np.array([[1.0, 2.0]]), 4.0, 0.4)
+    q = WaypointQueue()
+    wp = q.add_pixel(cal, u, v, drone_east_m=3.0, drone_north_m=-1.0, height_m=4.0,
+                     yaw_rad=0.4)
+    assert (wp.x_m, wp.y_m) == pytest.approx((4.0, 1.0), abs=1e-6)
+    q.add_ground(6.0, 1.0)
+    wid, d, alpha = q.command((4.0, 0.0), math.pi / 2)  # leader facing north, 1 m south of it
+    assert (wid, d, alpha) == pytest.approx((1, 1.0, 0.0), abs=1e-6)
+    assert not q.mark_reached(2) and q.mark_reached(1)
+    assert q.command((4.0, 1.0), 0.0) == pytest.approx((2, 2.0, 0.0), abs=1e-6)
+    assert q.remove(2) and q.command((0, 0), 0) is None
+
+
+def _gs(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "groundstation.cli", *args],
+                          capture_output=True, text=True, timeout=120, cwd=cwd)
+
+
+def test_detect_prints_the_leader_relative_to_the_camera():
+    expected = json.loads((DATA / "drone_frame.json").read_text())
+    proc = _gs("detect", str(DATA / "drone_frame.png"), "--calib", str(CAL), "--altitude",
+               "4.0", "--yaw", "0.3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    rel = (expected["leader"][0] - expected["drone_en"][0],
+           expected["leader"][1] - expected["drone_en"][1])
+    assert math.dist((out["leader"]["east_m"], out["leader"]["north_m"]), rel) < 0.02
+    assert out["leader"]["heading_rad"] == pytest.approx(0.4, abs=math.radians(2))
+    assert sum(f is not None for f in out["followers"]) == 2
+    text = _gs("detect", str(DATA / "drone_frame.png"), "--calib", str(CAL), "--altitude", "4")
+    assert text.stdout.startswith("leader: ")
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["detect", "nope.png", "--calib", str(CAL), "--altitude", "4"], "cannot read image"),
+    (["detect", str(DATA / "drone_frame.png"), "--calib", "nope.yaml", "--altitude", "4"],
+     "calibration file nope.yaml not found"),
+    (["send", "--radio", "/dev/nonexistent7", "--d", "1", "--alpha", "0"],
+     "cannot open radio port"),
+    (["send", "--radio", "loop://", "--d", "1", "--alpha", "9"], "|alpha| <= pi"),
+    (["send", "--d", "1", "--alpha", "0"], "--radio"),
+])
+def test_bad_input_is_one_line(args, expected):
+    proc = _gs(*args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], proc.stderr
+
+
+@pytest.mark.slow
+def test_send_reaches_the_leader_at_50_hz_on_the_air_clock(agc_air, tmp_path):
+    pcap = tmp_path / "air.pcap"
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010", "--pcap", str(pcap))
+    leader = serial.serial_for_url(air.port("leader"), baudrate=115200, timeout=0.5)
+    proc = _gs("send", "--radio", air.port("gs"), "--d", "1.5", "--alpha", "0.25", "--count",
+               "100")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert report["sent"] == 100 and report["tx_status"] == {"success": 100}
+    frames = xbee.XBeeDecoder(2).feed(leader.read(100 * 64))
+    air.stop()
+    got = [messages.decode(f.data) for f in frames if isinstance(f, xbee.Rx16)]
+    assert [m.seq for m in got] == list(range(1, 101))
+    assert all((m.d_m, m.alpha_rad) == (1.5, 0.25) for m in got)
+    times = [t for t, psdu in read_records(pcap.read_bytes())
+             if mac.decode(psdu).frame_type == mac.FRAME_DATA
+             and mac.decode(psdu).src_addr == 0x0001]
+    assert len(times) == 100
+    spacing = (times[-1] - times[0]) / 99  # on the air's clock, as the pcap records it
+    assert spacing == pytest.approx(0.020, abs=0.001)
+    leader.close()
