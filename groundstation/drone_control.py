@@ -1,0 +1,214 @@
+"""Flying the drone from the ground station over MAVLink: connect, stream, GUIDED, arm, take
+off, then hold the leader at the image centre with velocity set-points; hover when the leader
+is lost; land on command. No I/O: bytes in (``receive``), bytes out (``take_output``), time
+given (``step``); every MAVLink packet either way is also handed to ``tlog`` (pymavlink's
+telemetry-log format: 8-byte big-endian microsecond timestamp, then the packet).
+
+The hold law is a PD law on the leader's ground offset from the point under the camera, plus
+the leader's own ground velocity as feed-forward (estimated from its successive positions, so
+a leader driving steadily is held without lag), saturated, sent at ``SETPOINT_RATE_HZ`` (well
+above ArduCopter's 2 Hz need within its 3 s guided timeout), in the local NED frame.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+SETPOINT_RATE_HZ = 10.0
+REQUEST_RATE_HZ = 10
+GUIDED = 4
+LAND = 9
+TYPE_MASK_VELOCITY = 3527
+LEADER_VELOCITY_SMOOTHING = 0.3
+
+
+class Phase(Enum):
+    CONNECTING = "connecting"
+    GUIDED = "setting GUIDED"
+    ARMING = "arming"
+    TAKING_OFF = "taking off"
+    HOLDING = "holding the leader"
+    HOVERING = "leader lost: hovering"
+    LANDING = "landing"
+    LANDED = "landed"
+
+
+@dataclass(frozen=True)
+class HoldLaw:
+    """v = kp * offset + kd * d(offset)/dt, per axis, then limited to ``v_max_mps``."""
+
+    kp_per_s: float = 0.8
+    kd: float = 0.2
+    v_max_mps: float = 1.5
+
+    def velocity(self, offset_en: tuple[float, float], rate_en: tuple[float, float],
+                 feed_forward_en: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
+        ve = feed_forward_en[0] + self.kp_per_s * offset_en[0] + self.kd * rate_en[0]
+        vn = feed_forward_en[1] + self.kp_per_s * offset_en[1] + self.kd * rate_en[1]
+        speed = math.hypot(ve, vn)
+        if speed > self.v_max_mps:
+            ve, vn = ve * self.v_max_mps / speed, vn * self.v_max_mps / speed
+        return ve, vn
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.data = bytearray()
+
+    def write(self, b: bytes) -> None:
+        self.data += b
+
+
+@dataclass
+class DroneClient:
+    altitude_m: float = 4.0
+    law: HoldLaw = field(default_factory=HoldLaw)
+    tlog: Callable[[bytes], None] | None = None
+    sysid: int = 255
+    compid: int = 190
+
+    def __post_init__(self) -> None:
+        self._sink = _Sink()
+        self.mav = mav2.MAVLink(self._sink, srcSystem=self.sysid, srcComponent=self.compid)
+        self.mav.robust_parsing = True
+        self.phase = Phase.CONNECTING
+        self.now_s = 0.0
+        self.target = (1, 1)
+        self.mode: int | None = None
+        self.armed = False
+        self.local: tuple[float, float, float] | None = None  # north, east, down
+        self.yaw_rad = 0.0
+        self.battery_pct: int | None = None
+        self.rejections: list[str] = []
+        self._last_offset: tuple[float, float, float] | None = None
+        self._last_leader: tuple[float, float, float] | None = None
+        self.leader_velocity_en = (0.0, 0.0)
+        self._next_setpoint_s = 0.0
+        self._next_retry_s = 0.0
+        self.land_requested = False
+
+    # -- bytes --------------------------------------------------------------------------------
+    def receive(self, data: bytes) -> None:
+        for msg in self.mav.parse_buffer(data) or []:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self._log(msg.get_msgbuf())
+            self._on(msg)
+
+    def take_output(self) -> bytes:
+        out, self._sink.data = bytes(self._sink.data), bytearray()
+        return out
+
+    def _log(self, packet: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog(struct.pack(">Q", round(self.now_s * 1e6)) + bytes(packet))
+
+    def _send(self, msg) -> None:
+        before = len(self._sink.data)
+        self.mav.send(msg)
+        self._log(bytes(self._sink.data[before:]))
+
+    # -- what the drone says ------------------------------------------------------------------
+    def _on(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.type == mav2.MAV_TYPE_QUADROTOR:
+            self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+            self.mode = msg.custom_mode
+            self.armed = bool(msg.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
+            if self.phase == Phase.CONNECTING:
+                self._request_streams()
+                self.phase = Phase.GUIDED
+        elif kind == "LOCAL_POSITION_NED":
+            self.local = (msg.x, msg.y, msg.z)
+        elif kind == "ATTITUDE":
+            self.yaw_rad = msg.yaw
+        elif kind == "SYS_STATUS":
+            self.battery_pct = msg.battery_remaining
+        elif kind == "COMMAND_ACK" and msg.result != mav2.MAV_RESULT_ACCEPTED:
+            self.rejections.append(f"command {msg.command} result {msg.result}")
+        elif kind == "STATUSTEXT":
+            self.rejections.append(msg.text)
+
+    def _request_streams(self) -> None:
+        self._send(self.mav.request_data_stream_encode(*self.target, mav2.MAV_DATA_STREAM_ALL,
+                                                       REQUEST_RATE_HZ, 1))
+
+    def _command(self, command: int, *params: float) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self._send(self.mav.command_long_encode(*self.target, command, 0, *p))
+
+    # -- the mission --------------------------------------------------------------------------
+    def step(self, now_s: float, leader_offset_en: tuple[float, float] | None) -> None:
+        """Advance the mission at ``now_s``. ``leader_offset_en``: the leader's ground position
+        relative to the point under the camera (metres east, north), or None if not seen."""
+        self.now_s = now_s
+        if self.land_requested and self.phase not in (Phase.LANDING, Phase.LANDED):
+            self._command(mav2.MAV_CMD_NAV_LAND)
+            self.phase = Phase.LANDING
+        retry = now_s >= self._next_retry_s
+        if self.phase == Phase.GUIDED:
+            if self.mode == GUIDED:
+                self.phase = Phase.ARMING
+            elif retry:
+                self._command(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              GUIDED)
+                self._next_retry_s = now_s + 1.0
+        elif self.phase == Phase.ARMING:
+            if self.armed:
+                self._command(mav2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.altitude_m)
+                self.phase = Phase.TAKING_OFF
+            elif retry:
+                self._command(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                self._next_retry_s = now_s + 1.0
+        elif self.phase == Phase.TAKING_OFF:
+            if self.local is not None and -self.local[2] > self.altitude_m - 0.15:
+                self.phase = Phase.HOLDING
+        elif self.phase in (Phase.HOLDING, Phase.HOVERING):
+            self._hold(now_s, leader_offset_en)
+        elif self.phase == Phase.LANDING and not self.armed:
+            self.phase = Phase.LANDED
+
+    def _hold(self, now_s: float, offset: tuple[float, float] | None) -> None:
+        if now_s < self._next_setpoint_s:
+            return
+        self._next_setpoint_s = now_s + 1.0 / SETPOINT_RATE_HZ
+        if offset is None:
+            self.phase, self._last_offset, self._last_leader = Phase.HOVERING, None, None
+            self.leader_velocity_en = (0.0, 0.0)
+            ve = vn = 0.0
+        else:
+            self.phase = Phase.HOLDING
+            ve, vn = self.law.velocity(offset, self._offset_rate(now_s, offset),
+                                       self._leader_velocity(now_s, offset))
+        self._send(self.mav.set_position_target_local_ned_encode(
+            round(now_s * 1000) & 0xFFFFFFFF, *self.target, mav2.MAV_FRAME_LOCAL_NED,
+            TYPE_MASK_VELOCITY, 0, 0, 0, vn, ve, 0, 0, 0, 0, 0, 0))
+
+    def _offset_rate(self, now_s: float, offset: tuple[float, float]) -> tuple[float, float]:
+        rate = (0.0, 0.0)
+        if self._last_offset is not None and now_s > self._last_offset[2]:
+            dt = now_s - self._last_offset[2]
+            rate = ((offset[0] - self._last_offset[0]) / dt,
+                    (offset[1] - self._last_offset[1]) / dt)
+        self._last_offset = (offset[0], offset[1], now_s)
+        return rate
+
+    def _leader_velocity(self, now_s: float, offset: tuple[float, float]) -> tuple[float, float]:
+        """The leader's ground velocity, differenced from its positions, low-pass filtered."""
+        if self.local is None:
+            return (0.0, 0.0)
+        east, north = self.local[1] + offset[0], self.local[0] + offset[1]
+        if self._last_leader is not None and now_s > self._last_leader[2]:
+            dt = now_s - self._last_leader[2]
+            raw = ((east - self._last_leader[0]) / dt, (north - self._last_leader[1]) / dt)
+            a = LEADER_VELOCITY_SMOOTHING
+            self.leader_velocity_en = tuple(a * r + (1 - a) * v for r, v in
+                                            zip(raw, self.leader_velocity_en, strict=True))
+        self._last_leader = (east, north, now_s)
+        return self.leader_velocity_en

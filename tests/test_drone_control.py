@@ -1,0 +1,77 @@
+"""The ground station's drone client against the emulated ArduCopter, in process, on one
+clock: take-off, holding a moving leader under the camera, hover when lost, land; its tlog
+read back by pymavlink."""
+
+import math
+
+import pytest
+from pymavlink import mavutil
+
+from groundstation.drone_control import DroneClient, HoldLaw, Phase
+from hil.autopilot import Autopilot
+
+DT = 0.02
+
+
+def _fly(client, ap, seconds, leader_at, t0=0.0, visible=lambda t: True):
+    t, offsets = t0, []
+    for _ in range(round(seconds / DT)):
+        t += DT
+        c = ap.copter
+        lx, ly = leader_at(t)
+        offset = (lx - c.east_m, ly - c.north_m) if visible(t) else None
+        client.step(t, offset)
+        ap.receive(client.take_output())
+        ap.tick(t)
+        client.receive(ap.take_output())
+        if client.phase == Phase.HOLDING:
+            offsets.append(math.hypot(lx - c.east_m, ly - c.north_m))
+    return t, offsets
+
+
+def test_takes_off_holds_a_moving_leader_hovers_when_lost_and_lands(tmp_path):
+    log = bytearray()
+    client, ap = DroneClient(altitude_m=4.0, tlog=log.extend), Autopilot()
+    still = lambda t: (0.0, 0.0)  # noqa: E731
+    t, _ = _fly(client, ap, 15.0, still)
+    assert client.phase == Phase.HOLDING and ap.mode == "GUIDED" and ap.armed
+    assert ap.copter.altitude_m == pytest.approx(4.0, abs=0.15)
+
+    def moving(s):  # 0.3 m/s east, then north: the leader's pace
+        s -= t
+        return (0.3 * min(s, 20.0), 0.3 * max(0.0, s - 20.0))
+
+    t, offsets = _fly(client, ap, 40.0, moving, t0=t)
+    settled = offsets[200:]
+    assert sum(o < 0.3 for o in settled) / len(settled) > 0.95
+    hold_until = t + 10.0
+    t, _ = _fly(client, ap, 6.0, moving, t0=t, visible=lambda s: s < hold_until - 8.0)
+    assert client.phase == Phase.HOVERING
+    assert math.hypot(ap.copter.vn_mps, ap.copter.ve_mps) < 0.05
+    client.land_requested = True
+    t, _ = _fly(client, ap, 15.0, moving, t0=t)
+    assert client.phase == Phase.LANDED and not ap.armed and ap.copter.landed
+    path = tmp_path / "gs.tlog"
+    path.write_bytes(bytes(log))
+    reader = mavutil.mavlink_connection(str(path))
+    kinds = set()
+    while (m := reader.recv_match()) is not None:
+        kinds.add(m.get_type())
+    assert {"HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK", "SET_POSITION_TARGET_LOCAL_NED",
+            "LOCAL_POSITION_NED"} <= kinds
+
+
+def test_refusals_are_reported():
+    client, ap = DroneClient(), Autopilot()
+    ap.mode = "LAND"
+    ap.copter.battery_capacity_s = 1.0
+    ap.copter.flight_time_s = 1.0  # flat battery: arming refused
+    _fly(client, ap, 3.0, lambda t: (0, 0))
+    assert any("Arm:" in r for r in client.rejections)
+    assert client.phase == Phase.ARMING
+
+
+def test_hold_law_saturates_and_keeps_direction():
+    law = HoldLaw(kp_per_s=1.0, kd=0.0, v_max_mps=1.0)
+    assert law.velocity((3.0, 4.0), (0, 0)) == pytest.approx((0.6, 0.8))
+    assert law.velocity((0.2, -0.1), (0, 0)) == pytest.approx((0.2, -0.1))
