@@ -22,6 +22,7 @@ from firmware.params import ConfigError, Params, load
 from firmware.ports import Port, PortError, open_port
 from firmware.robot import BootError, Log, RobotIO
 from firmware.scheduler import Scheduler
+from link.cliutil import OneLineParser
 
 CAMERA_BAUD = 115200
 
@@ -44,14 +45,10 @@ def image_digest() -> str:
     return h.hexdigest()[:16]
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def build_parser(kind: str) -> argparse.ArgumentParser:
-    p = _Parser(prog=f"agc-{kind}", description=f"The {kind} robot's firmware: runs its fixed-"
-                f"step loop on the serial devices named, until SIGTERM or Ctrl-C.")
+    p = OneLineParser(prog=f"agc-{kind}",
+                      description=f"The {kind} robot's firmware: runs its fixed-step loop on "
+                                  f"the serial devices named, until SIGTERM or Ctrl-C.")
     if kind == "leader":
         p.add_argument("--radio", required=True, metavar="PORT",
                        help="XBee 802.15.4 radio in API mode 2 (device path or pyserial URL)")

@@ -23,17 +23,13 @@ from firmware.clock import WallClock
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from firmware.ports import PortError, open_port
 from link import xbee
+from link.cliutil import OneLineParser
 from link.messages import WaypointCommand, WaypointFlags
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="agc-gs", description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = OneLineParser(prog="agc-gs", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     s = sub.add_parser("send", help="stream a fixed (d, alpha) to the leader")
     s.add_argument("--radio", required=True, metavar="PORT", help="XBee in API mode 2")
     s.add_argument("--d", type=float, required=True, metavar="METRES")

@@ -19,16 +19,12 @@ import time
 from pathlib import Path
 
 from hil.scenario import ScenarioError, load
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        self.exit(2, f"{self.prog}: error: {message}\n")
+from link.cliutil import OneLineParser
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="agc-hil", description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = OneLineParser(prog="agc-hil", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run a scenario (default: paper) in lockstep")
     r.add_argument("scenario", nargs="?", default="paper",
                    help="built-in scenario name or a TOML file (default: paper)")

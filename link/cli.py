@@ -14,15 +14,11 @@ import sys
 
 from link.air import LossModel
 from link.atparams import BAUD_BY_BD
+from link.cliutil import OneLineParser
 from link.clock import WallClock
 from link.site import RadioSite, RadioSpec, run_wall_clock
 
 BD_BY_BAUD = {baud: bd for bd, baud in BAUD_BY_BD.items()}
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one clear line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _int(text: str) -> int:
@@ -52,7 +48,7 @@ def _probability(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="agc-air", description=__doc__.split("\n\n")[0],
+    p = OneLineParser(prog="agc-air", description=__doc__.split("\n\n")[0],
                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--radio", action="append", type=_radio, required=True, metavar="NAME=ADDR16",
                    help="a radio and its 16-bit address MY (repeat for each radio; "
