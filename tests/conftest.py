@@ -8,6 +8,12 @@ import subprocess
 import sys
 
 import pytest
+from hypothesis import settings
+
+# The machines are shared and noisy: a property test's example may take longer than
+# hypothesis's default 200 ms deadline without anything being wrong.
+settings.register_profile("agc", deadline=None)
+settings.load_profile("agc")
 
 START_TIMEOUT_S = 20
 
