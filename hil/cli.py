@@ -59,6 +59,10 @@ def _progress(duration_s: float):
     shown = {"t": 0.0}
 
     def update(now_s: float, world, operator) -> None:
+        if world.video_url and not shown.get("url"):
+            shown["url"] = world.video_url
+            bar.write(f"drone camera: {world.video_url} (MJPEG; a browser or "
+                      f"cv2.VideoCapture can watch)", file=sys.stderr)
         if now_s - shown["t"] < 1.0:
             return
         bar.update(round(now_s) - bar.n)

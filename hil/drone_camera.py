@@ -24,6 +24,7 @@ from groundstation.pinhole import Calibration, ground_to_pixels
 from hil.plant import Obstacle
 
 MAP_PX_PER_M = 40.0
+NOISE_FRAMES = 6
 ROBOT_TOP_M = 0.35
 BODY_RADIUS_M = 0.22
 DISC_RADIUS_M = 0.08
@@ -57,6 +58,10 @@ class DroneCameraRenderer:
                                     P=cal.camera_matrix).reshape(h, w, 2)
         self.map_x, self.map_y = ideal[..., 0].copy(), ideal[..., 1].copy()
         self._ideal = Calibration(cal.camera_matrix, np.zeros((1, 5)), w, h)
+        # sensor noise from a seeded bank, as two saturating planes (cv2.add/subtract are fast)
+        bank = [np.rint(self.rng.normal(0, noise_dn, (h, w, 3))) for _ in range(NOISE_FRAMES)]
+        self._noise_up = [np.clip(n, 0, 255).astype(np.uint8) for n in bank]
+        self._noise_down = [np.clip(-n, 0, 255).astype(np.uint8) for n in bank]
 
     def _ground_map(self, obstacles) -> np.ndarray:
         w = round((self.x1 - self.x0) * MAP_PX_PER_M)
@@ -100,8 +105,8 @@ class DroneCameraRenderer:
         if blur_px > 1:
             frame = cv2.blur(frame, (blur_px, 1))
         if self.noise_dn > 0:
-            noise = self.rng.normal(0, self.noise_dn, frame.shape)
-            frame = np.clip(frame + noise, 0, 255).astype(np.uint8)
+            k = int(self.rng.integers(len(self._noise_up)))
+            frame = cv2.subtract(cv2.add(frame, self._noise_up[k]), self._noise_down[k])
         return frame
 
     def _draw_robot(self, img, robot: RobotTop, ce, cn, alt, yaw) -> None:

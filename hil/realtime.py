@@ -22,6 +22,7 @@ def serve_realtime(world: World, clock: WallClock, until_s: float,
                    should_stop: Callable[[], bool],
                    on_advance: Callable[[float], None] | None = None) -> None:
     """Run ``world`` against ``clock`` until ``until_s``, ``stop_reason`` or ``should_stop()``."""
+    world.wall_now_s = clock.now_s
     sel = selectors.DefaultSelector()
     for port in {id(p): p for p in world.by_path.values()}.values():
         sel.register(port.pty.master_fd, selectors.EVENT_READ, port)

@@ -20,6 +20,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from firmware.build import build
+from hil.drone_rig import DroneRig
+from hil.mjpeg import start_mjpeg
 from hil.operator import ScriptedOperator
 from hil.realtime import serve_realtime
 from hil.recorder import Recorder
@@ -85,6 +87,15 @@ def final_report(log: Path) -> dict | None:
     return {"ticks": ticks, "overruns": overruns, "missed": missed}
 
 
+def _link(world: World, run_dir: Path, name: str, port) -> None:
+    """dev/NAME in the run directory -> the pty slave; the world knows it by that name too."""
+    link_path = run_dir / "dev" / name
+    if link_path.is_symlink():
+        link_path.unlink()
+    os.symlink(port.pty.path, link_path)
+    world.alias(f"dev/{name}", port)
+
+
 def _tail(path: Path) -> str:
     try:
         return "".join(path.read_text().splitlines(keepends=True)[-LOG_TAIL_LINES:])
@@ -94,9 +105,11 @@ def _tail(path: Path) -> str:
 
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         duration_s: float | None = None, realtime: bool = False, images: bool = False,
+        mjpeg_port: int = 0,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
     """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``); returns
-    the summary (also in ``run_dir/summary.json``)."""
+    the summary (also in ``run_dir/summary.json``). With a drone in the scenario, real-time
+    runs also serve its camera as MJPEG over HTTP on ``mjpeg_port`` (0: any free port)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.toml").write_text(scenario.text)
     (run_dir / "dev").mkdir(exist_ok=True)
@@ -108,17 +121,21 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     for role, path in built.items():
         build(role, path)
     procs: dict[str, subprocess.Popen] = {}
+    video = None
     interrupted = {"flag": False}
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.update(flag=True))
     wall_start = time.monotonic()
     try:
+        drone = DroneRig(world, scenario) if scenario.drone else None
+        if drone is not None:
+            for name, port in drone.ports.items():
+                _link(world, run_dir, f"drone-{name}", port)
+            if realtime:
+                video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
+                world.video_url = f"http://127.0.0.1:{video.server_address[1]}/stream"
         for spec in scenario.robots:
-            for port in world.rigs[spec.name].ports:
-                link_path = run_dir / "dev" / f"{spec.name}-{port}"
-                if link_path.is_symlink():
-                    link_path.unlink()
-                os.symlink(world.port_path(spec.name, port), link_path)
-                world.alias(f"dev/{spec.name}-{port}", spec.name, port)
+            for name, port in world.rigs[spec.name].ports.items():
+                _link(world, run_dir, f"{spec.name}-{name}", port)
             (run_dir / f"{spec.name}.toml").write_text(robot_config(spec))
             log = (run_dir / f"{spec.name}.log").open("w")
             command = firmware_command(spec, realtime, built.get(spec.role))
@@ -139,6 +156,8 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         _shutdown(world, procs, clock if realtime else None)
     finally:
         signal.signal(signal.SIGINT, previous)
+        if video is not None:
+            video.shutdown()
     wall = time.monotonic() - wall_start
     problems = {n: {"exit_status": code, "log_tail": _tail(run_dir / f"{n}.log")}
                 for n, code in died.items()}
@@ -147,7 +166,11 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         "clock": "realtime" if realtime else "lockstep", "wall_time_s": wall,
         "realtime_factor": world.now_s / wall if wall > 0 else None,
         "stop_reason": reason, "exit_status": {n: p.returncode for n, p in procs.items()},
-        "died": problems}, reports)
+        "died": problems,
+        "drone": None if drone is None else {"frames": drone.frames,
+                                             "dropped_frames": drone.dropped_frames,
+                                             "mode": drone.autopilot.mode,
+                                             "video_url": world.video_url}}, reports)
     world.close()
     return summary
 

@@ -62,6 +62,12 @@ class Scenario:
     lighting: float = 1.0
     settle_s: float = 5.0
     stop_on_collision: bool = False
+    drone: bool = False
+    """Put the drone (emulated ArduCopter and its camera) in the world."""
+    drone_x_m: float = 0.0
+    drone_y_m: float = 0.0
+    drone_calibration: str = ""
+    drone_fps: float = 30.0
 
     @property
     def leader(self) -> RobotSpec:
@@ -126,6 +132,7 @@ def parse(text: str, source: str) -> Scenario:
     if not wps or not all(isinstance(w, list) and len(w) == 2 for w in wps):
         raise ScenarioError(f"{source}: operator.waypoints: expected [[x_m, y_m], ...]")
     site, radio, noise = data.get("site", {}), data.get("radio", {}), data.get("noise", {})
+    drone = data.get("drone", {})
     obstacles = tuple(Obstacle(*map(float, o)) for o in r.get(site, "obstacles", list, "site", []))
     changes = tuple(FormationChange(r.get(c, "t_s", float, "formation_change"),
                                     r.get(c, "robot", str, "formation_change"),
@@ -151,7 +158,12 @@ def parse(text: str, source: str) -> Scenario:
         pixel_noise_dn=r.get(noise, "pixel_noise_dn", float, "noise", 4.0),
         lighting=r.get(noise, "lighting", float, "noise", 1.0),
         settle_s=r.get(op, "settle_s", float, "operator", 5.0),
-        stop_on_collision=r.get(site, "stop_on_collision", bool, "site", False))
+        stop_on_collision=r.get(site, "stop_on_collision", bool, "site", False),
+        drone=r.get(drone, "enabled", bool, "drone", False),
+        drone_x_m=r.get(drone, "x_m", float, "drone", 0.0),
+        drone_y_m=r.get(drone, "y_m", float, "drone", 0.0),
+        drone_calibration=r.get(drone, "calibration", str, "drone", ""),
+        drone_fps=r.get(drone, "fps", float, "drone", 30.0))
 
 
 def load(name_or_path: str) -> Scenario:

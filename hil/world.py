@@ -45,6 +45,8 @@ class DevicePort:
     pty: PtyPort
     handle: Callable[[bytes, float], bytes] | None
     """Request/response devices answer at once; None for a radio (input waits for advance)."""
+    consumer: Callable[[bytes], None] | None = None
+    """For a port whose input waits for the next advance: who takes it then."""
     consumed: int = 0
     delivered: int = 0
     inbox: bytearray = field(default_factory=bytearray)
@@ -84,7 +86,9 @@ class World:
         self.collision_events: list[tuple[float, str, str]] = []
         self._touching: set[tuple[str, str]] = set()
         self.stop_reason: str | None = None
-        self.periodic: list[tuple[float, Callable[[float], None]]] = []
+        self.video_url: str | None = None
+        self.wall_now_s: Callable[[], float] | None = None
+        """Set in real-time mode only: the wall clock the world is paced to."""
 
     # -- building ---------------------------------------------------------------------------
     def _add_robot(self, spec) -> None:
@@ -98,6 +102,7 @@ class World:
         radio = EmulatedXBee(spec.name, self.air, self.events,
                              random.Random(f"radio:{self.seed}:{spec.name}"),
                              ports["radio"].write, addr16=spec.addr16)
+        ports["radio"].consumer = radio.from_host
         camera = None
         if spec.role == "follower":
             s = self.scenario
@@ -129,9 +134,6 @@ class World:
             self.events.at((k + 1) * period_s, tick, k + 1)
 
         self.events.at(0.0, tick, 0)
-
-    def port_path(self, robot: str, port: str) -> str:
-        return self.rigs[robot].ports[port].pty.path
 
     # -- the loop -----------------------------------------------------------------------------
     def serve(self, expected: int, until_s: float, should_stop: Callable[[], bool],
@@ -209,9 +211,9 @@ class World:
             if reply:
                 port.write(reply)
 
-    def alias(self, path: str, robot: str, port: str) -> None:
+    def alias(self, path: str, port: DevicePort) -> None:
         """Let participants name a port by another path (a stable symlink in the run dir)."""
-        self.by_path[path] = self.rigs[robot].ports[port]
+        self.by_path[path] = port
 
     def _name_ports(self, paths: dict[str, str]) -> tuple[str, dict[str, DevicePort]]:
         ports = {}
@@ -233,12 +235,18 @@ class World:
         ps = self.master.participants
         return len(ps) == expected and all(p.waiting and p.consumed_all() for p in ps)
 
+    def add_ports(self, ports: list[DevicePort]) -> None:
+        """Ports of a device that is no robot's (the drone's MAVLink and video)."""
+        for port in ports:
+            self.by_path[port.pty.path] = port
+
     def hand_radio_input(self) -> None:
-        """Give each radio what its host wrote, in a fixed order: robot name, then arrival."""
-        for name in sorted(self.rigs):
-            port = self.rigs[name].ports["radio"]
+        """Give each waiting input to its consumer (radios, the autopilot) in a fixed order:
+        owner name, port name, then arrival."""
+        ports = {id(p): p for p in self.by_path.values() if p.consumer is not None}
+        for port in sorted(ports.values(), key=lambda p: (p.owner, p.port_name)):
             if port.inbox:
-                self.rigs[name].radio.from_host(bytes(port.inbox))
+                port.consumer(bytes(port.inbox))
                 port.inbox.clear()
 
     def advance_to(self, t: float) -> None:
