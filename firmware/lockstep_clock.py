@@ -69,7 +69,7 @@ class LockstepClock:
         deadline_s = self._now + timeout_s
         need_total = port.bytes_read + n_bytes
         self._fast_path(port, n_bytes)
-        while port.bytes_read + port.in_waiting() < need_total and self._now < deadline_s:
+        while port.arrived() < need_total and self._now < deadline_s:
             self._wait(deadline_s, {port.name: need_total})
 
     @staticmethod
@@ -93,9 +93,12 @@ class LockstepClock:
             self._await_bytes(self._ports[name], delivered)
 
     def _await_bytes(self, port, delivered: int) -> None:
+        """Until all ``delivered`` bytes have arrived; taking them from the OS as they come,
+        so a stream longer than the OS's buffer (camera frames) can arrive whole."""
         fd = port.serial.fileno()
-        while port.bytes_read + port.in_waiting() < delivered:
+        while port.arrived() < delivered:
             ready, _, _ = select.select([fd], [], [], DELIVERY_TIMEOUT_S)
+            port.prefetch()
             if not ready:
                 raise ClockError(f"lockstep: bytes the master delivered on {port.name} "
                                  f"never arrived")

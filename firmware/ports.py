@@ -27,6 +27,7 @@ class Port:
         self.bytes_read = 0
         self.waiter = None
         """An object with ``wait_for_input(port, n_bytes, timeout_s)``, or None."""
+        self._rx = bytearray()  # bytes taken from the OS ahead of the reader (``prefetch``)
 
     @property
     def url(self) -> str:
@@ -39,13 +40,26 @@ class Port:
             raise PortError(f"{self.name} port {self.url}: write failed: {exc}") from None
         self.bytes_written += len(data)
 
-    def read_available(self) -> bytes:
-        """Whatever has arrived, without waiting."""
+    def prefetch(self) -> int:
+        """Take what the OS holds into this port's own buffer (so a long stream never fills
+        the OS's); returns how many bytes came."""
         try:
             n = self.serial.in_waiting
             data = self.serial.read(n) if n else b""
         except serial.SerialException as exc:
             raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+        self._rx += data
+        return len(data)
+
+    def arrived(self) -> int:
+        """Bytes received since the port opened: read by the caller or waiting."""
+        return self.bytes_read + self.in_waiting()
+
+    def read_available(self) -> bytes:
+        """Whatever has arrived, without waiting."""
+        self.prefetch()
+        data = bytes(self._rx)
+        self._rx.clear()
         self.bytes_read += len(data)
         return data
 
@@ -54,18 +68,21 @@ class Port:
         if self.waiter is not None:
             self.waiter.wait_for_input(self, n, timeout_s)
             timeout_s = 0
-        if self.serial.timeout != timeout_s:  # a change costs a tcsetattr
-            self.serial.timeout = timeout_s
-        try:
-            data = self.serial.read(n)
-        except serial.SerialException as exc:
-            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+        data = bytes(self._rx[:n])
+        del self._rx[:n]
+        if len(data) < n:
+            if self.serial.timeout != timeout_s:  # a change costs a tcsetattr
+                self.serial.timeout = timeout_s
+            try:
+                data += self.serial.read(n - len(data))
+            except serial.SerialException as exc:
+                raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
         self.bytes_read += len(data)
         return data
 
     def in_waiting(self) -> int:
         try:
-            return self.serial.in_waiting
+            return len(self._rx) + self.serial.in_waiting
         except serial.SerialException as exc:
             raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
 

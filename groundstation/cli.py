@@ -2,6 +2,7 @@
 
     agc-gs send --radio PORT --d METRES --alpha RADIANS [--rate 50] [--count N] [--dest 0x0010]
     agc-gs detect IMAGE --calib FILE --altitude METRES [--yaw RADIANS] [--json]
+    agc-gs run --radio PORT --mavlink PORT --video harness:PORT --calib FILE [--clicks PORT] ...
 
 ``send`` streams waypoint commands to the leader over an XBee radio (the paper's experiment:
 a fixed (d, alpha) at 50 Hz) and prints what it sent and the TX status tally. ``detect``
@@ -38,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--count", type=int, default=0, help="stop after N messages (0: Ctrl-C)")
     s.add_argument("--dest", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
     s.add_argument("--baud", type=int, default=115200)
+    sub.add_parser("run", help="the whole ground station: radio, drone, video, waypoints "
+                              "(agc-gs run --help)", add_help=False)
     d = sub.add_parser("detect", help="find the robots in one drone image")
     d.add_argument("image")
     d.add_argument("--calib", required=True, metavar="FILE", help="OpenCV calibration YAML")
@@ -113,6 +116,11 @@ def _detect(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["run"]:
+        from groundstation.station import main as run_main
+
+        return run_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return _send(args) if args.command == "send" else _detect(args)

@@ -1,6 +1,7 @@
 """``agc-hil``: run the simulated team with the real firmware processes in the loop, and plot.
 
     agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--realtime] [--images]
+                [--ground-station]
     agc-hil plot RUN_DIR
     agc-hil copter [--mavlink udpout:HOST:PORT | pty]
 
@@ -13,6 +14,7 @@ everything recorded so far. Errors in the command line or the scenario are one l
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -35,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after S simulated seconds (default: the scenario's)")
     r.add_argument("--realtime", action="store_true",
                    help="pace the world to the wall clock; the firmware runs on wall clocks")
+    r.add_argument("--ground-station", action="store_true",
+                   help="put the drone and agc-gs run in the loop; the scripted operator "
+                        "then clicks waypoints on the drone's image")
     r.add_argument("--images", action="store_true",
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")
@@ -79,6 +84,8 @@ def _run(args) -> int:
     from hil.run import run
 
     scenario = load(args.scenario)
+    if args.ground_station:
+        scenario = dataclasses.replace(scenario, drone=True, ground_station=True)
     duration = args.duration if args.duration is not None else scenario.duration_s
     if duration <= 0:
         raise ScenarioError(f"--duration must be > 0, got {duration}")

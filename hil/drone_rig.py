@@ -15,11 +15,12 @@ import zlib
 from importlib import resources
 
 import cv2
+import numpy as np
 
-from groundstation.pinhole import load_calibration
+from groundstation.pinhole import ground_to_pixels, load_calibration
 from hil.autopilot import Autopilot
 from hil.copter import Quadcopter
-from hil.drone_camera import DroneCameraRenderer, RobotTop
+from hil.drone_camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
 from hil.scenario import Scenario
 from hil.world import DevicePort, World
 from link.pty import PtyPort
@@ -34,25 +35,42 @@ def default_calibration() -> str:
 
 
 class DroneRig:
-    def __init__(self, world: World, scenario: Scenario) -> None:
-        self.world = world
+    def __init__(self, world: World, scenario: Scenario, owner: str = OWNER) -> None:
+        """``owner``: whose serial lines the MAVLink and video ports are (the ground
+        station's, when it is in the loop)."""
+        self.world, self.owner = world, owner
         cal = load_calibration(scenario.drone_calibration or default_calibration())
         self.autopilot = Autopilot(copter=Quadcopter(north_m=scenario.drone_y_m,
                                                      east_m=scenario.drone_x_m))
         self.renderer = DroneCameraRenderer(cal, scenario.obstacles,
                                             zlib.crc32(f"drone:{world.seed}".encode()))
-        self.mavlink = DevicePort(OWNER, "mavlink", PtyPort(), None,
+        self.mavlink = DevicePort(owner, "mavlink", PtyPort(), None,
                                   consumer=self.autopilot.receive)
-        self.video = DevicePort(OWNER, "video", PtyPort(), None)
+        # a participant reads every frame (lockstep accounts for every byte): never drop
+        self.video = DevicePort(owner, "video", PtyPort(max_pending_bytes=1 << 31), None)
         world.add_ports([self.mavlink, self.video])
         self.latest_jpeg: bytes | None = None
         self.frames = 0
         self.dropped_frames = 0
+        self.flying_frames = 0
+        self.centred_frames = 0
+        """Frames (while flying above 2 m) with the leader in the central 20 % of the image:
+        within 10 % of the width and of the height of the centre."""
         self._period_s = 1.0 / scenario.drone_fps
         self._leader = scenario.leader.name
         self._followers = [f.name for f in scenario.followers]
         world.every(AUTOPILOT_PERIOD_S, self._tick)
         world.every(1.0 / scenario.drone_fps, self._frame)
+
+    def _count_centred(self, leader: RobotTop, c) -> None:
+        cal = self.renderer.cal
+        (u, v), = ground_to_pixels(cal, np.array([[leader.x_m - c.east_m,
+                                                   leader.y_m - c.north_m]]),
+                                   c.altitude_m - ROBOT_TOP_M, c.yaw_rad)
+        self.flying_frames += 1
+        if abs(u - cal.width_px / 2) <= 0.1 * cal.width_px and \
+                abs(v - cal.height_px / 2) <= 0.1 * cal.height_px:
+            self.centred_frames += 1
 
     @property
     def ports(self) -> dict[str, DevicePort]:
@@ -76,8 +94,11 @@ class DroneRig:
                    for i, n in enumerate(self._followers)]
         image = self.renderer.render(c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad,
                                      robots)
+        if c.altitude_m > 2.0:
+            self._count_centred(robots[0], c)
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         if ok:
             self.latest_jpeg = jpeg.tobytes()
             self.frames += 1
-            self.video.write(struct.pack("<I", len(self.latest_jpeg)) + self.latest_jpeg)
+            if self.owner != OWNER:  # a ground station takes the feed
+                self.video.write(struct.pack("<I", len(self.latest_jpeg)) + self.latest_jpeg)

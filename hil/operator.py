@@ -12,20 +12,31 @@ from __future__ import annotations
 import math
 from collections import Counter
 
+import numpy as np
+
+from groundstation.pinhole import ground_to_pixels
 from hil.scenario import Scenario
 from hil.world import World
 from link import messages, xbee
 from link.messages import RobotState, WaypointCommand, WaypointFlags
 
 ADDR16 = 0x0001
+OWN_ADDR16_WITH_GS = 0x0002
+CLICK_MARGIN_PX = 20
 RATE_HZ = 50.0
 FORMATION_REPEATS = 5
 
 
 class ScriptedOperator:
-    def __init__(self, world: World, scenario: Scenario) -> None:
+    def __init__(self, world: World, scenario: Scenario, clicks=None, camera=None) -> None:
+        """``clicks``: with the ground station in the loop, the port its clicks go to, and
+        ``camera`` the drone rig whose image they are on; the operator then clicks each
+        waypoint as soon as it is in view instead of sending (d, alpha), and reads the
+        robots' telemetry off the air."""
         self.world, self.scenario = world, scenario
-        self.radio = world.add_radio("operator", ADDR16, self._from_radio)
+        self.clicks, self.camera, self.clicked = clicks, camera, 0
+        addr = ADDR16 if clicks is None else OWN_ADDR16_WITH_GS
+        self.radio = world.add_radio("operator", addr, self._from_radio)
         self.radio.params.values["RN"] = 3
         self.decoder = xbee.XBeeDecoder(2)
         self.receiver = messages.MessageReceiver()
@@ -44,6 +55,9 @@ class ScriptedOperator:
         self._formation_sends: list[tuple[float, str, float, float, int]] = [
             (c.t_s, c.robot, c.z0_m, c.theta0_rad, FORMATION_REPEATS)
             for c in scenario.formation_changes]
+        self._last_seq: dict[tuple[int, int], int] = {}
+        if clicks is not None:
+            world.air.sniffers.append(self._sniff)
         world.every(1.0 / RATE_HZ, self.tick)
 
     @property
@@ -52,6 +66,41 @@ class ScriptedOperator:
 
     def tick(self, now_s: float) -> None:
         self._send_formation(now_s)
+        if self.clicks is not None:
+            self._click(now_s)
+        else:
+            self._send_waypoint(now_s)
+        if self.complete_s is not None and now_s - self.complete_s >= self.scenario.settle_s:
+            self.world.stop_reason = "mission complete"
+
+    def _click(self, _now_s: float) -> None:
+        """Click the next waypoint where it is on the drone's current image, once in view."""
+        if self.clicked >= len(self.scenario.waypoints):
+            return
+        c = self.camera.autopilot.copter
+        if c.altitude_m < 1.0:
+            return
+        wx, wy = self.scenario.waypoints[self.clicked]
+        (u, v), = ground_to_pixels(self.camera.renderer.cal,
+                                   np.array([[wx - c.east_m, wy - c.north_m]]), c.altitude_m,
+                                   c.yaw_rad)
+        cal = self.camera.renderer.cal
+        if CLICK_MARGIN_PX <= u < cal.width_px - CLICK_MARGIN_PX and \
+                CLICK_MARGIN_PX <= v < cal.height_px - CLICK_MARGIN_PX:
+            self.clicks.write(f"click {u:.2f} {v:.2f}\n".encode())
+            self.clicked += 1
+
+    def _sniff(self, frame) -> None:
+        """Telemetry off the air; a retransmission repeats its sender's last sequence number."""
+        src = (int(frame.src_mode), frame.src_addr or 0)
+        if self._last_seq.get(src) == frame.seq:
+            return
+        self._last_seq[src] = frame.seq
+        msg = self.receiver.accept(frame.payload)
+        if isinstance(msg, messages.Telemetry):
+            self._on_telemetry(self.world.events.now_s, msg)
+
+    def _send_waypoint(self, now_s: float) -> None:
         last = len(self.scenario.waypoints) - 1
         wx, wy = self.scenario.waypoints[min(self.current, last)]
         dx, dy = wx - self.leader.x_m, wy - self.leader.y_m
@@ -61,8 +110,6 @@ class ScriptedOperator:
         self._seq = (self._seq + 1) & 0xFFFF
         self._send(self.leader_addr, WaypointCommand(self._seq, int(now_s * 1000),
                                                      self.waypoint_id, flags, d, alpha))
-        if self.complete_s is not None and now_s - self.complete_s >= self.scenario.settle_s:
-            self.world.stop_reason = "mission complete"
 
     def _send_formation(self, now_s: float) -> None:
         keep = []

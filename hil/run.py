@@ -20,14 +20,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 from firmware.build import build
-from hil.drone_rig import DroneRig
+from hil.drone_rig import DroneRig, default_calibration
 from hil.mjpeg import start_mjpeg
 from hil.operator import ScriptedOperator
 from hil.realtime import serve_realtime
 from hil.recorder import Recorder
-from hil.scenario import RobotSpec, Scenario
-from hil.world import World
+from hil.scenario import RobotSpec, Scenario, ScenarioError
+from hil.world import DevicePort, World
 from link.clock import WallClock
+from link.pty import PtyPort
 
 SHUTDOWN_TIMEOUT_S = 15.0
 LOG_TAIL_LINES = 8
@@ -87,6 +88,32 @@ def final_report(log: Path) -> dict | None:
     return {"ticks": ticks, "overruns": overruns, "missed": missed}
 
 
+GS = "groundstation"
+GS_RADIO_KEY = "groundstation:radio"
+GS_ADDR16 = 0x0001
+
+
+def _ground_station_ports(world: World) -> DevicePort:
+    """The ground station's radio (on the air, as the operator's was) and the port its
+    operator's clicks arrive on; returns the clicks port."""
+    radio_port = DevicePort(GS, "radio", PtyPort(), None)
+    radio = world.add_radio(GS, GS_ADDR16, radio_port.write)
+    radio_port.consumer = radio.from_host
+    clicks = DevicePort(GS, "clicks", PtyPort(), None)
+    world.add_ports([radio_port, clicks])
+    world.by_path[GS_RADIO_KEY] = radio_port
+    return clicks
+
+
+def ground_station_command(scenario: Scenario, realtime: bool) -> list[str]:
+    args = [sys.executable, "-m", "groundstation.station", "--radio", f"dev/{GS}-radio",
+            "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
+            "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
+            "--calib", scenario.drone_calibration or default_calibration(),
+            "--leader", f"0x{scenario.leader.addr16:04X}"]
+    return args if realtime else [*args, "--clock", "lockstep:unix:clock.sock"]
+
+
 def _link(world: World, run_dir: Path, name: str, port) -> None:
     """dev/NAME in the run directory -> the pty slave; the world knows it by that name too."""
     link_path = run_dir / "dev" / name
@@ -115,7 +142,12 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     (run_dir / "dev").mkdir(exist_ok=True)
     duration = scenario.duration_s if duration_s is None else duration_s
     world = World(scenario, str(run_dir / "clock.sock"), (run_dir / "air.pcap").open("wb"), seed)
-    operator = ScriptedOperator(world, scenario)
+    if scenario.ground_station and not scenario.drone:
+        raise ScenarioError(f"{scenario.source}: ground_station needs [drone] enabled = true")
+    drone = DroneRig(world, scenario, GS if scenario.ground_station else "drone") \
+        if scenario.drone else None
+    clicks = _ground_station_ports(world) if scenario.ground_station else None
+    operator = ScriptedOperator(world, scenario, clicks, drone)
     recorder = Recorder(world, operator)
     built = {role: run_dir / f"{role}.pyz" for role in ("leader", "follower")} if images else {}
     for role, path in built.items():
@@ -126,10 +158,15 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.update(flag=True))
     wall_start = time.monotonic()
     try:
-        drone = DroneRig(world, scenario) if scenario.drone else None
         if drone is not None:
             for name, port in drone.ports.items():
-                _link(world, run_dir, f"drone-{name}", port)
+                _link(world, run_dir, f"{drone.owner}-{name}", port)
+        if clicks is not None:
+            _link(world, run_dir, f"{GS}-clicks", clicks)
+            _link(world, run_dir, f"{GS}-radio", world.by_path[GS_RADIO_KEY])
+            log = (run_dir / f"{GS}.log").open("w")
+            procs[GS] = subprocess.Popen(ground_station_command(scenario, realtime), cwd=run_dir,
+                                         stdout=log, stderr=subprocess.STDOUT)
             if realtime:
                 video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
                 world.video_url = f"http://127.0.0.1:{video.server_address[1]}/stream"
@@ -169,6 +206,9 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         "died": problems,
         "drone": None if drone is None else {"frames": drone.frames,
                                              "dropped_frames": drone.dropped_frames,
+                                             "leader_central_fraction": (
+                                                 drone.centred_frames / drone.flying_frames
+                                                 if drone.flying_frames else None),
                                              "mode": drone.autopilot.mode,
                                              "video_url": world.video_url}}, reports)
     world.close()

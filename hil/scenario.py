@@ -68,6 +68,9 @@ class Scenario:
     drone_y_m: float = 0.0
     drone_calibration: str = ""
     drone_fps: float = 30.0
+    ground_station: bool = False
+    """Run ``agc-gs run`` in the loop (needs the drone); the scripted operator then clicks."""
+    gs_altitude_m: float = 8.0
 
     @property
     def leader(self) -> RobotSpec:
@@ -132,7 +135,7 @@ def parse(text: str, source: str) -> Scenario:
     if not wps or not all(isinstance(w, list) and len(w) == 2 for w in wps):
         raise ScenarioError(f"{source}: operator.waypoints: expected [[x_m, y_m], ...]")
     site, radio, noise = data.get("site", {}), data.get("radio", {}), data.get("noise", {})
-    drone = data.get("drone", {})
+    drone, gs = data.get("drone", {}), data.get("ground_station", {})
     obstacles = tuple(Obstacle(*map(float, o)) for o in r.get(site, "obstacles", list, "site", []))
     changes = tuple(FormationChange(r.get(c, "t_s", float, "formation_change"),
                                     r.get(c, "robot", str, "formation_change"),
@@ -163,7 +166,9 @@ def parse(text: str, source: str) -> Scenario:
         drone_x_m=r.get(drone, "x_m", float, "drone", 0.0),
         drone_y_m=r.get(drone, "y_m", float, "drone", 0.0),
         drone_calibration=r.get(drone, "calibration", str, "drone", ""),
-        drone_fps=r.get(drone, "fps", float, "drone", 30.0))
+        drone_fps=r.get(drone, "fps", float, "drone", 30.0),
+        ground_station=r.get(gs, "enabled", bool, "ground_station", False),
+        gs_altitude_m=r.get(gs, "altitude_m", float, "ground_station", 8.0))
 
 
 def load(name_or_path: str) -> Scenario:

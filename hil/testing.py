@@ -10,6 +10,7 @@ processes in lockstep and hands back its summary and run directory.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +39,7 @@ def agc_team(tmp_path):
     def start(scenario: str | Scenario, *, seed: int | None = None,
               duration_s: float | None = None, on_progress=None,
               text: str | None = None, realtime: bool = False,
-              images: bool = False) -> TeamRun:
+              images: bool = False, ground_station: bool = False) -> TeamRun:
         """``scenario``: a built-in name, a path, a Scenario, or (with ``text``) a label for
         TOML given inline."""
         if text is not None:
@@ -47,6 +48,8 @@ def agc_team(tmp_path):
             sc = scenario
         else:
             sc = load(scenario)
+        if ground_station:
+            sc = dataclasses.replace(sc, drone=True, ground_station=True)
         run_dir = tmp_path / f"run{next(counter)}"
         summary = run(sc, run_dir, seed=seed, duration_s=duration_s, realtime=realtime,
                       images=images, on_progress=on_progress)

@@ -34,6 +34,7 @@ PHYSICS_DT_S = 0.001
 MARKER_DIAMETER_M = 0.10
 CAMERA_OFFSET_M = 0.18
 SELECT_WAIT_S = 1.0
+PENDING_WAIT_S = 0.0005
 
 
 @dataclass
@@ -161,8 +162,14 @@ class World:
             sel.close()
 
     def _run_selector(self, sel, expected, until_s, should_stop, on_advance, draining) -> None:
+        ports = list({id(p): p for p in self.by_path.values()}.values())
         while self.stop_reason is None:
-            events = sel.select(SELECT_WAIT_S)
+            pending = False
+            for port in ports:  # a stream the host has not taken yet: keep handing it over
+                if port.pty.has_pending:
+                    port.pty.flush()
+                    pending = pending or port.pty.has_pending
+            events = sel.select(PENDING_WAIT_S if pending else SELECT_WAIT_S)
             if not events and should_stop():
                 return
             for key, _ in events:

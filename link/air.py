@@ -123,6 +123,9 @@ class Air:
         self.radios: dict[str, AirRadio] = {}
         self.positions_m: dict[str, tuple[float, float]] = {}
         self.stats = AirStats()
+        self.sniffers: list = []
+        """Callables given every data frame put on the air (a perfect monitor, for the
+        harness's recorder)."""
         self._active: list[Transmission] = []
 
     def attach(self, radio: AirRadio) -> None:
@@ -168,6 +171,9 @@ class Air:
             self.stats.data_frames += 1
         if self.pcap is not None:
             self.pcap.write(start_s, psdu)
+        if frame.frame_type == mac.FRAME_DATA:
+            for sniff in self.sniffers:
+                sniff(frame)
         self.events.at(end_s, self._finish, tx)
         return end_s
 
