@@ -161,15 +161,15 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         if drone is not None:
             for name, port in drone.ports.items():
                 _link(world, run_dir, f"{drone.owner}-{name}", port)
+            if realtime:
+                video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
+                world.video_url = f"http://127.0.0.1:{video.server_address[1]}/stream"
         if clicks is not None:
             _link(world, run_dir, f"{GS}-clicks", clicks)
             _link(world, run_dir, f"{GS}-radio", world.by_path[GS_RADIO_KEY])
             log = (run_dir / f"{GS}.log").open("w")
             procs[GS] = subprocess.Popen(ground_station_command(scenario, realtime), cwd=run_dir,
                                          stdout=log, stderr=subprocess.STDOUT)
-            if realtime:
-                video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
-                world.video_url = f"http://127.0.0.1:{video.server_address[1]}/stream"
         for spec in scenario.robots:
             for name, port in world.rigs[spec.name].ports.items():
                 _link(world, run_dir, f"{spec.name}-{name}", port)
