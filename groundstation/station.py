@@ -40,20 +40,37 @@ BUDGET_S = 0.015
 
 
 class HarnessVideo:
-    """Frames from the harness's feed: 4-byte little-endian length, then a JPEG."""
+    """Frames from the harness's feed: ``AGCF``, a 4-byte little-endian length, a JPEG. Joins
+    mid-stream by looking for the next ``AGCF`` followed by a plausible JPEG."""
+
+    MAGIC = b"AGCF"
+    MAX_FRAME_BYTES = 8 << 20
 
     def __init__(self, port: Port) -> None:
-        self.port, self.buffer, self.frames = port, bytearray(), 0
+        self.port, self.buffer, self.frames, self.skipped_bytes = port, bytearray(), 0, 0
 
     def latest(self) -> np.ndarray | None:
         self.buffer += self.port.read_available()
         newest = None
-        while len(self.buffer) >= 4:
-            (n,) = struct.unpack_from("<I", self.buffer)
-            if len(self.buffer) < 4 + n:
+        while True:
+            start = self.buffer.find(self.MAGIC)
+            if start < 0:
+                keep = len(self.MAGIC) - 1
+                self.skipped_bytes += max(0, len(self.buffer) - keep)
+                del self.buffer[:max(0, len(self.buffer) - keep)]
                 break
-            newest = bytes(self.buffer[4:4 + n])
-            del self.buffer[:4 + n]
+            self.skipped_bytes += start
+            del self.buffer[:start]
+            if len(self.buffer) < 10:
+                break
+            (n,) = struct.unpack_from("<I", self.buffer, 4)
+            if n > self.MAX_FRAME_BYTES or self.buffer[8:10] != b"\xff\xd8":
+                del self.buffer[:1]  # not a frame header: look further
+                continue
+            if len(self.buffer) < 8 + n:
+                break
+            newest = bytes(self.buffer[8:8 + n])
+            del self.buffer[:8 + n]
         if newest is None:
             return None
         self.frames += 1

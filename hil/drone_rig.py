@@ -3,9 +3,9 @@
 
 The autopilot ticks every 10 ms of world time; MAVLink bytes from the ground station wait for
 the next advance like radio bytes (so lockstep stays exact). The camera renders at ``fps``;
-each frame goes out as a 4-byte little-endian length and a JPEG, and is kept as ``latest_jpeg``
-for the real-time MJPEG stream. In real-time mode a frame already a period late is dropped,
-so rendering never holds up the answers the firmware is waiting for.
+each frame goes out as ``AGCF``, a 4-byte little-endian length and a JPEG, and is kept as
+``latest_jpeg`` for the real-time MJPEG stream. In real-time mode a frame already a period late
+is dropped, so rendering never holds up the answers the firmware is waiting for.
 """
 
 from __future__ import annotations
@@ -28,6 +28,9 @@ from link.pty import PtyPort
 OWNER = "drone"
 AUTOPILOT_PERIOD_S = 0.01
 JPEG_QUALITY = 85
+FRAME_MAGIC = b"AGCF"
+"""Each video frame on the feed: this, a 4-byte little-endian length, the JPEG. A reader that
+joins mid-stream (opening a serial port flushes what was waiting) resyncs on it."""
 
 
 def default_calibration() -> str:
@@ -101,4 +104,5 @@ class DroneRig:
             self.latest_jpeg = jpeg.tobytes()
             self.frames += 1
             if self.owner != OWNER:  # a ground station takes the feed
-                self.video.write(struct.pack("<I", len(self.latest_jpeg)) + self.latest_jpeg)
+                self.video.write(FRAME_MAGIC + struct.pack("<I", len(self.latest_jpeg))
+                             + self.latest_jpeg)
