@@ -44,11 +44,6 @@ class WallClock:
         pass
 
 
-def wall_epoch_s() -> float:
-    """Calendar time, for log headers only; never for control."""
-    return time.time()
-
-
 def _lockstep(arg: str) -> Clock:
     from firmware.lockstep_clock import LockstepClock
 

@@ -160,7 +160,7 @@ class EmulatedPixy:
             z = max(0.05, z + self.rng.gauss(0.0, self.range_noise_m))
             off += self.rng.gauss(0.0, self.bearing_noise_rad)
             x_px = self.width_px / 2 - self.focal_px * math.tan(off)
-            out.append(DiscInView(RED if m.signature == 1 else RED, x_px, self.height_px / 2,
+            out.append(DiscInView(RED, x_px, self.height_px / 2,
                                   self.focal_px * m.diameter_m / 2 / z))
         return out
 

@@ -309,7 +309,3 @@ class World:
             port.pty.close()
         if self.pcap is not None:
             self.pcap.close()
-
-
-def centre_distance_m(a: Robot, b: Robot) -> float:
-    return math.hypot(a.x_m - b.x_m, a.y_m - b.y_m)
