@@ -7,30 +7,39 @@ queue); the current waypoint's (d, alpha) to the leader over the radio; the dron
 set-point to hold the leader under the camera. It runs on the wall clock, or on the
 harness's lockstep clock with ``--clock``.
 
-Video: ``harness:PORT`` reads the harness's feed (each frame a 4-byte little-endian length and
-a JPEG, on a serial line); anything else is opened with ``cv2.VideoCapture`` (a device, a
-file, a network stream). Clicks: ``--clicks PORT`` (lines ``click U V``), or ``--waypoints
-FILE`` (lines ``U V`` in pixels, taken against the first frame).
+Video: ``harness:PORT`` (the harness's feed) or any ``cv2.VideoCapture`` source
+(``groundstation/video.py``). MAVLink: a serial line, or ``udpin:``/``udpout:`` URLs
+(``groundstation/mavlink_port.py``). Waypoints (``groundstation/operator_input.py``): the
+harness's ``--clicks PORT`` (taken at once), and ``--waypoints FILE`` or ``--waypoints -``
+(standard input, typed while running), taken once the drone holds over the leader and has
+seen it.
 """
 
 from __future__ import annotations
 
 import argparse
+import queue
 import signal
-import struct
 import sys
-
-import cv2
-import numpy as np
+import threading
 
 from firmware.clock import CLOCKS, ClockError, make_clock
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from firmware.ports import Port, PortError, open_port
 from firmware.scheduler import Scheduler, Task
 from groundstation.detect import LeaderDetector
-from groundstation.drone_control import DroneClient
+from groundstation.drone_control import DroneClient, Phase
 from groundstation.locate import leader_pose
+from groundstation.mavlink_port import is_udp, open_mavlink
+from groundstation.operator_input import (
+    InputError,
+    PixelWaypoint,
+    StartFrameWaypoint,
+    parse_line,
+    start_frame_to_ground,
+)
 from groundstation.pinhole import CalibrationError, bearing_in_robot_frame, load_calibration
+from groundstation.video import VideoError, open_video
 from groundstation.waypoints import WaypointQueue
 from link.cliutil import OneLineParser
 from link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
@@ -38,56 +47,31 @@ from link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 RATE_HZ = 50.0
 BUDGET_S = 0.015
 
-
-class HarnessVideo:
-    """Frames from the harness's feed: ``AGCF``, a 4-byte little-endian length, a JPEG. Joins
-    mid-stream by looking for the next ``AGCF`` followed by a plausible JPEG."""
-
-    MAGIC = b"AGCF"
-    MAX_FRAME_BYTES = 8 << 20
-
-    def __init__(self, port: Port) -> None:
-        self.port, self.buffer, self.frames, self.skipped_bytes = port, bytearray(), 0, 0
-
-    def latest(self) -> np.ndarray | None:
-        self.buffer += self.port.read_available()
-        newest = None
-        while True:
-            start = self.buffer.find(self.MAGIC)
-            if start < 0:
-                keep = len(self.MAGIC) - 1
-                self.skipped_bytes += max(0, len(self.buffer) - keep)
-                del self.buffer[:max(0, len(self.buffer) - keep)]
-                break
-            self.skipped_bytes += start
-            del self.buffer[:start]
-            if len(self.buffer) < 10:
-                break
-            (n,) = struct.unpack_from("<I", self.buffer, 4)
-            if n > self.MAX_FRAME_BYTES or self.buffer[8:10] != b"\xff\xd8":
-                del self.buffer[:1]  # not a frame header: look further
-                continue
-            if len(self.buffer) < 8 + n:
-                break
-            newest = bytes(self.buffer[8:8 + n])
-            del self.buffer[:8 + n]
-        if newest is None:
-            return None
-        self.frames += 1
-        return cv2.imdecode(np.frombuffer(newest, np.uint8), cv2.IMREAD_COLOR)
+Entry = PixelWaypoint | StartFrameWaypoint
 
 
 class GroundStation:
-    def __init__(self, args, cal, radio: XBeeRadio, mavlink: Port, video, clicks: Port | None,
-                 tlog) -> None:
+    def __init__(self, args, cal, radio: XBeeRadio, mavlink, video, clicks: Port | None,
+                 tlog, planned: list[Entry] | None = None,
+                 typed: queue.Queue | None = None) -> None:
+        """``planned``: waypoints from a file; ``typed``: lines from standard input. Both wait
+        until the drone holds over the leader and has seen it (``ready``)."""
         self.args, self.cal, self.radio, self.mavlink = args, cal, radio, mavlink
         self.video, self.clicks = video, clicks
         self.client = DroneClient(altitude_m=args.altitude, tlog=tlog)
         self.detector = LeaderDetector()
         self.queue = WaypointQueue()
         self.leader: tuple[float, float, float] | None = None
+        self.leader_start: tuple[float, float, float] | None = None
+        self.waiting: list[Entry] = list(planned or [])
+        self.typed = typed
+        self.input_errors = 0
         self._click_buffer = b""
         self._seq = 0
+
+    @property
+    def ready(self) -> bool:
+        return self.client.phase == Phase.HOLDING and self.leader_start is not None
 
     def tick(self, now_s: float) -> None:
         self.client.receive(self.mavlink.read_available())
@@ -95,6 +79,7 @@ class GroundStation:
         if frame is not None:
             self._see(frame)
         self._read_clicks()
+        self._take_waypoints()
         for rec in self.radio.poll():
             m = rec.message
             if isinstance(m, Telemetry) and m.robot_id == 0 and m.state & \
@@ -120,18 +105,52 @@ class GroundStation:
             return
         self.leader = leader_pose(self.cal, sighting, c.local[1], c.local[0], -c.local[2],
                                   c.yaw_rad)
+        if self.leader_start is None and c.phase == Phase.HOLDING:
+            self.leader_start = self.leader
+
+    def add(self, entry: Entry) -> None:
+        """One operator waypoint, anchored to the ground now."""
+        c = self.client
+        if isinstance(entry, PixelWaypoint):
+            self.queue.add_pixel(self.cal, entry.u_px, entry.v_px, c.local[1], c.local[0],
+                                 -c.local[2], c.yaw_rad)
+        else:
+            x, y = start_frame_to_ground(self.leader_start[:2], self.leader_start[2], entry)
+            self.queue.add_ground(x, y)
 
     def _read_clicks(self) -> None:
+        """The harness's operator clicks on the current image: taken as they come."""
         if self.clicks is None or self.client.local is None:
             return
         self._click_buffer += self.clicks.read_available()
         while b"\n" in self._click_buffer:
             line, self._click_buffer = self._click_buffer.split(b"\n", 1)
-            parts = line.split()
-            if len(parts) == 3 and parts[0] == b"click":
-                c = self.client
-                self.queue.add_pixel(self.cal, float(parts[1]), float(parts[2]), c.local[1],
-                                     c.local[0], -c.local[2], c.yaw_rad)
+            self._take_line(line.decode("utf-8", "replace"), at_once=True)
+
+    def _take_line(self, line: str, at_once: bool) -> None:
+        try:
+            entry = parse_line(line)
+        except InputError as exc:
+            self.input_errors += 1
+            print(f"agc-gs: ignored: {exc}", file=sys.stderr, flush=True)
+            return
+        if entry is None:
+            return
+        if at_once and isinstance(entry, PixelWaypoint):
+            self.add(entry)
+        else:
+            self.waiting.append(entry)
+
+    def _take_waypoints(self) -> None:
+        while self.typed is not None and not self.typed.empty():
+            self._take_line(self.typed.get_nowait(), at_once=False)
+        if self.waiting and self.ready:
+            for entry in self.waiting:
+                self.add(entry)
+                wp = self.queue.pending[-1]
+                print(f"agc-gs: waypoint {wp.id} at ({wp.x_m:.2f}, {wp.y_m:.2f}) m",
+                      file=sys.stderr, flush=True)
+            self.waiting.clear()
 
     def _command_leader(self, now_s: float) -> None:
         """The current waypoint's (d, alpha); when the queue is done, the last one again (the
@@ -153,41 +172,90 @@ class GroundStation:
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="agc-gs run", description="The whole ground station as one "
                       "fixed-step process: radio, drone over MAVLink, video, waypoints.")
-    p.add_argument("--radio", required=True, metavar="PORT")
-    p.add_argument("--mavlink", required=True, metavar="PORT",
-                   help="the drone's telemetry serial line (device path or pyserial URL)")
+    p.add_argument("--radio", required=True, metavar="PORT", help="XBee in API mode 2")
+    p.add_argument("--mavlink", required=True, metavar="URL",
+                   help="the drone: a serial line (device path or pyserial URL), "
+                        "udpin:HOST:PORT (listen; e.g. udpin:0.0.0.0:14550) or udpout:HOST:PORT")
     p.add_argument("--video", required=True, metavar="SOURCE",
-                   help="harness:PORT, or a device/file/URL for cv2.VideoCapture")
-    p.add_argument("--calib", required=True, metavar="FILE")
-    p.add_argument("--altitude", type=float, default=4.0, metavar="M")
+                   help="harness:PORT, or a device index, file or URL for cv2.VideoCapture")
+    p.add_argument("--calib", required=True, metavar="FILE",
+                   help="the drone camera's OpenCV calibration (YAML)")
+    p.add_argument("--altitude", type=float, default=4.0, metavar="M",
+                   help="take-off and hold altitude, metres (default 4)")
+    p.add_argument("--waypoints", metavar="FILE",
+                   help="waypoints, one per line: 'U V' pixels or 'm X Y' metres ahead/left of "
+                        "the leader's start; '-' reads them from standard input as typed")
     p.add_argument("--clicks", metavar="PORT", help="operator clicks, lines 'click U V'")
     p.add_argument("--leader", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
-    p.add_argument("--tlog", default="groundstation.tlog", metavar="FILE")
+    p.add_argument("--tlog", default="groundstation.tlog", metavar="FILE",
+                   help="every MAVLink packet, in pymavlink's tlog format")
     p.add_argument("--clock", default="wall", help=f"{', '.join(sorted(CLOCKS))}")
     return p
+
+
+def read_waypoint_file(path: str) -> list[Entry]:
+    try:
+        lines = open(path, encoding="utf-8").read().splitlines()  # noqa: SIM115
+    except OSError as exc:
+        raise InputError(f"--waypoints {path}: {exc.strerror}") from None
+    entries = []
+    for number, line in enumerate(lines, 1):
+        try:
+            entry = parse_line(line)
+        except InputError as exc:
+            raise InputError(f"{path}:{number}: {exc}") from None
+        if entry is not None:
+            entries.append(entry)
+    return entries
+
+
+def _stdin_lines() -> queue.Queue:
+    lines: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        for line in sys.stdin:
+            lines.put(line)
+
+    threading.Thread(target=read, name="stdin", daemon=True).start()
+    return lines
+
+
+def _open(args):
+    """Everything the station needs, or an error the user can act on (one line)."""
+    if args.altitude <= 0:
+        raise ValueError(f"--altitude must be > 0 m, got {args.altitude}")
+    cal = load_calibration(args.calib)
+    planned = read_waypoint_file(args.waypoints) if args.waypoints not in (None, "-") else []
+    clock = make_clock(args.clock)
+    ports = {"radio": open_port("radio", args.radio, 115200)}
+    mavlink = open_mavlink(args.mavlink)
+    if not is_udp(args.mavlink):
+        ports["mavlink"] = mavlink
+    if args.clicks:
+        ports["clicks"] = open_port("clicks", args.clicks, 115200)
+
+    def serial_video(path: str) -> Port:
+        ports["video"] = open_port("video", path, 115200)
+        return ports["video"]
+
+    video = open_video(args.video, serial_video, threaded=args.clock == "wall")
+    clock.bind_ports(ports)
+    radio = XBeeRadio(ports["radio"])
+    radio.configure({"RN": 3})
+    return cal, planned, clock, ports, mavlink, video, radio
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        cal = load_calibration(args.calib)
-        clock = make_clock(args.clock)
-        ports = {"radio": open_port("radio", args.radio, 115200),
-                 "mavlink": open_port("mavlink", args.mavlink, 57600)}
-        if args.clicks:
-            ports["clicks"] = open_port("clicks", args.clicks, 115200)
-        if not args.video.startswith("harness:"):
-            raise ValueError("only the harness's video feed (harness:PORT) is wired in so far")
-        ports["video"] = open_port("video", args.video.removeprefix("harness:"), 115200)
-        clock.bind_ports(ports)
-        radio = XBeeRadio(ports["radio"])
-        radio.configure({"RN": 3})
-    except (CalibrationError, PortError, ClockError, RadioError, ValueError) as exc:
+        cal, planned, clock, ports, mavlink, video, radio = _open(args)
+    except (CalibrationError, PortError, ClockError, RadioError, VideoError, InputError,
+            ValueError) as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 2
     tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life
-    station = GroundStation(args, cal, radio, ports["mavlink"], HarnessVideo(ports["video"]),
-                            ports.get("clicks"), tlog.write)
+    station = GroundStation(args, cal, radio, mavlink, video, ports.get("clicks"), tlog.write,
+                            planned, _stdin_lines() if args.waypoints == "-" else None)
     stop = {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))
@@ -201,7 +269,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     finally:
         tlog.close()
-    print(f"agc-gs: stopped; frames {station.video.frames}, waypoints reached "
+        video.close()
+    print(f"agc-gs: stopped; frames {station.video.frames} (received "
+          f"{station.video.received}), drone {station.client.phase.value}, waypoints reached "
           f"{len(station.queue.reached)}", file=sys.stderr)
     return 0
 

@@ -1,4 +1,5 @@
-"""Fixtures that start ``agc-air`` as a user would, as a separate process."""
+"""Fixtures that start ``agc-air`` and ``agc-hil copter`` as a user would, as separate
+processes."""
 
 from __future__ import annotations
 
@@ -63,3 +64,23 @@ def agc_air(tmp_path):
         if proc.proc.poll() is None:
             proc.proc.kill()
             proc.proc.wait()
+
+
+@pytest.fixture
+def copter(unused_udp_port):
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "copter", "--mavlink",
+                             f"udpout:127.0.0.1:{unused_udp_port}"], stdout=subprocess.PIPE,
+                            text=True)
+    proc.stdout.readline()
+    yield unused_udp_port
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+@pytest.fixture
+def unused_udp_port():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -3,7 +3,6 @@
 import math
 import queue
 import subprocess
-import sys
 import threading
 import time
 
@@ -163,26 +162,6 @@ def test_messages_for_another_vehicle_are_ignored():
 
 
 # -- real peers, against agc-hil copter on the wall clock -------------------------------------
-
-@pytest.fixture
-def copter(unused_udp_port):
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "copter", "--mavlink",
-                             f"udpout:127.0.0.1:{unused_udp_port}"], stdout=subprocess.PIPE,
-                            text=True)
-    proc.stdout.readline()
-    yield unused_udp_port
-    proc.terminate()
-    proc.wait(timeout=10)
-
-
-@pytest.fixture
-def unused_udp_port():
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 @pytest.mark.slow
 @pytest.mark.peer

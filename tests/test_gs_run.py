@@ -1,0 +1,129 @@
+"""``agc-gs run`` the way it runs next to real hardware: the drone over UDP (``agc-hil copter``
+stands in for SITL), video from a file through ``cv2.VideoCapture``, waypoints from a file,
+the radio on ``agc-air``; the test plays the leader's side of the radio."""
+
+from __future__ import annotations
+
+import math
+import select
+import signal
+import subprocess
+import sys
+import time
+
+import cv2
+import pytest
+from pymavlink import mavutil
+
+from firmware.drivers.xbee_radio import XBeeRadio
+from firmware.ports import open_port
+from groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
+from groundstation.pinhole import ground_to_pixels, load_calibration
+from groundstation.station import read_waypoint_file
+from hil.drone_camera import DroneCameraRenderer, RobotTop
+from hil.drone_rig import default_calibration
+from link.messages import RobotState, Telemetry, WaypointCommand
+
+pytestmark = [pytest.mark.slow, pytest.mark.peer]
+ALTITUDE_M = 4.0
+EVENT_TIMEOUT_S = 90.0
+
+
+def _video_file(path, cal, seconds: int, fps: float = 10.0) -> None:
+    """A nadir video: the leader at the image centre, facing east, seen from ALTITUDE_M."""
+    image = DroneCameraRenderer(cal, (), 7).render(0.0, 0.0, ALTITUDE_M, 0.0,
+                                                   [RobotTop(0.0, 0.0, 0.0, True)])
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps,
+                             (cal.width_px, cal.height_px))
+    for _ in range(int(seconds * fps)):
+        writer.write(image)
+    writer.release()
+
+
+def _commands_for(radio: XBeeRadio, waypoint_id: int, n: int) -> list[WaypointCommand]:
+    """The next ``n`` waypoint commands for ``waypoint_id`` (waits on the radio, bounded)."""
+    got: list[WaypointCommand] = []
+    deadline = time.monotonic() + EVENT_TIMEOUT_S
+    while len(got) < n:
+        assert time.monotonic() < deadline, f"no commands for waypoint {waypoint_id}"
+        select.select([radio.port.serial.fileno()], [], [], 0.5)  # wait for bytes
+        got += [r.message for r in radio.poll() if isinstance(r.message, WaypointCommand)
+                and r.message.waypoint_id == waypoint_id]
+    return got
+
+
+def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, tmp_path):
+    cal = load_calibration(default_calibration())
+    _video_file(tmp_path / "nadir.avi", cal, seconds=60)
+    (u, v), = ground_to_pixels(cal, [[0.0, 1.0]], ALTITUDE_M, 0.0)  # 1 m north of the leader
+    (tmp_path / "waypoints.txt").write_text(f"# two waypoints\n{u:.1f} {v:.1f}\nm 1.0 0.0\n")
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
+    leader = XBeeRadio(open_port("radio", air.port("leader"), 115200))
+    gs = subprocess.Popen(
+        [sys.executable, "-m", "groundstation.cli", "run", "--radio", air.port("gs"),
+         "--mavlink", f"udpin:127.0.0.1:{copter}", "--video", str(tmp_path / "nadir.avi"),
+         "--calib", default_calibration(), "--altitude", str(ALTITUDE_M),
+         "--waypoints", str(tmp_path / "waypoints.txt"), "--tlog", str(tmp_path / "gs.tlog")],
+        stderr=subprocess.PIPE, text=True)
+    try:
+        first = _commands_for(leader, 1, 10)
+        # the pixel waypoint: 1 m to the left of a leader facing east (the drone drifts a little)
+        assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in first)
+        assert all(m.alpha_rad == pytest.approx(math.pi / 2, abs=0.1) for m in first)
+        leader.send(0x0001, Telemetry(0, 1, 0, RobotState.WAYPOINT_REACHED, 1, *[0.0] * 10,
+                                      0, 0))
+        second = _commands_for(leader, 2, 10)  # 1 m ahead of the leader's start
+        assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in second)
+        assert all(m.alpha_rad == pytest.approx(0.0, abs=0.1) for m in second)
+        assert [m.seq for m in second] == sorted(m.seq for m in second)
+    finally:
+        gs.send_signal(signal.SIGINT)
+        _, err = gs.communicate(timeout=30)
+        leader.port.serial.close()
+    assert gs.returncode == 0, err
+    assert "drone holding the leader, waypoints reached 1" in err
+    log = mavutil.mavlink_connection(str(tmp_path / "gs.tlog"))
+    kinds = set()
+    while (m := log.recv_match()) is not None:
+        kinds.add(m.get_type())
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "COMMAND_ACK",
+            "SET_POSITION_TARGET_LOCAL_NED"} <= kinds
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--video", "missing.avi"], "video source 'missing.avi': no such file"),
+    (["--mavlink", "udpin:127.0.0.1:notaport"], "expected udpin:HOST:PORT"),
+    (["--mavlink", "udpin:203.0.113.9:14550"], "mavlink udpin:203.0.113.9:14550"),
+    (["--waypoints", "bad.txt"], "bad.txt:2: expected 'click U V'"),
+    (["--waypoints", "none.txt"], "--waypoints none.txt: No such file"),
+    (["--altitude", "0"], "--altitude must be > 0"),
+])
+def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
+    air = agc_air("--radio", "gs=0x0001")
+    (tmp_path / "bad.txt").write_text("10 20\nfly 1 2 3\n")
+    base = {"--radio": air.port("gs"), "--mavlink": "udpin:127.0.0.1:0",
+            "--video": str(tmp_path / "v.avi"), "--calib": default_calibration()}
+    _video_file(tmp_path / "v.avi", load_calibration(default_calibration()), seconds=1)
+    given = dict(zip(args[::2], args[1::2], strict=True))
+    argv = [x for k, v in {**base, **given}.items() for x in (k, v)]
+    proc = subprocess.run([sys.executable, "-m", "groundstation.cli", "run", *argv],
+                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], proc.stderr
+
+
+def test_waypoint_lines():
+    assert read_waypoint_file.__name__  # the parser behind the file, stdin and clicks
+    from groundstation.operator_input import parse_line, start_frame_to_ground
+
+    assert parse_line("click 10 20") == PixelWaypoint(10, 20)
+    assert parse_line(" 10.5 20  # a comment") == PixelWaypoint(10.5, 20)
+    assert parse_line("m 2 -1") == StartFrameWaypoint(2, -1)
+    assert parse_line("# only a comment") is None and parse_line("") is None
+    for bad in ("m 1", "click a b", "m nan 1", "go 1 2"):
+        with pytest.raises(InputError):
+            parse_line(bad)
+    # 2 m ahead, 1 m left of a leader at (1, 1) facing north: (0, 3)
+    x, y = start_frame_to_ground((1.0, 1.0), math.pi / 2, StartFrameWaypoint(2, 1))
+    assert (x, y) == pytest.approx((0.0, 3.0))
