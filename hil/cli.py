@@ -14,13 +14,12 @@ everything recorded so far. Errors in the command line or the scenario are one l
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
-from hil.scenario import ScenarioError, load
+from hil.scenario import ScenarioError, load, with_ground_station
 from link.cliutil import OneLineParser
 
 
@@ -37,9 +36,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after S simulated seconds (default: the scenario's)")
     r.add_argument("--realtime", action="store_true",
                    help="pace the world to the wall clock; the firmware runs on wall clocks")
-    r.add_argument("--ground-station", action="store_true",
-                   help="put the drone and agc-gs run in the loop; the scripted operator "
-                        "then clicks waypoints on the drone's image")
+    r.add_argument("--ground-station", action=argparse.BooleanOptionalAction, default=None,
+                   help="the drone and agc-gs run in the loop, the scripted operator clicking "
+                        "waypoints on the drone's image (the paper scenario's default); "
+                        "--no-ground-station: no drone, the operator sends (d, alpha) to the "
+                        "leader itself")
     r.add_argument("--images", action="store_true",
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")
@@ -84,8 +85,8 @@ def _run(args) -> int:
     from hil.run import run
 
     scenario = load(args.scenario)
-    if args.ground_station:
-        scenario = dataclasses.replace(scenario, drone=True, ground_station=True)
+    if args.ground_station is not None:
+        scenario = with_ground_station(scenario, args.ground_station)
     duration = args.duration if args.duration is not None else scenario.duration_s
     if duration <= 0:
         raise ScenarioError(f"--duration must be > 0, got {duration}")

@@ -55,6 +55,8 @@ class DroneRig:
         self.latest_jpeg: bytes | None = None
         self.frames = 0
         self.dropped_frames = 0
+        self.feed_frames = 0
+        """Frames written whole to the ground station's video feed."""
         self.flying_frames = 0
         self.centred_frames = 0
         """Frames (while flying above 2 m) with the leader in the central 20 % of the image:
@@ -103,6 +105,11 @@ class DroneRig:
         if ok:
             self.latest_jpeg = jpeg.tobytes()
             self.frames += 1
-            if self.owner != OWNER:  # a ground station takes the feed
+            if self.owner == OWNER:
+                return
+            if self.world.wall_now_s is not None and self.video.pty.has_pending:
+                self.dropped_frames += 1  # real time, the reader is behind: drop whole frames
+            else:  # a ground station takes the feed
                 self.video.write(FRAME_MAGIC + struct.pack("<I", len(self.latest_jpeg))
-                             + self.latest_jpeg)
+                                 + self.latest_jpeg)
+                self.feed_frames += 1

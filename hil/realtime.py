@@ -5,6 +5,9 @@ physics and events to the wall clock whenever it wakes (at its next event, or wh
 port has input), and answers each request from the state at that moment. Nothing waits for
 anybody: a firmware that falls behind misses its deadlines, which its scheduler counts (they
 come back in telemetry and in its last log line). Runs are not reproducible bit for bit.
+
+Output a host has not taken yet (a video frame is bigger than a pty's buffer) waits in the
+port; the loop watches those ports for room and hands the rest over as soon as the host reads.
 """
 
 from __future__ import annotations
@@ -24,10 +27,12 @@ def serve_realtime(world: World, clock: WallClock, until_s: float,
     """Run ``world`` against ``clock`` until ``until_s``, ``stop_reason`` or ``should_stop()``."""
     world.wall_now_s = clock.now_s
     sel = selectors.DefaultSelector()
-    for port in {id(p): p for p in world.by_path.values()}.values():
+    ports = list({id(p): p for p in world.by_path.values()}.values())
+    for port in ports:
         sel.register(port.pty.master_fd, selectors.EVENT_READ, port)
     try:
         while world.stop_reason is None and not should_stop():
+            _watch_pending_output(sel, ports)
             now = clock.now_s()
             if now >= until_s:
                 world.stop_reason = "duration reached"
@@ -37,10 +42,21 @@ def serve_realtime(world: World, clock: WallClock, until_s: float,
                 on_advance(now)
             nxt = world.events.next_time_s()
             wait = MAX_WAIT_S if nxt is None else min(MAX_WAIT_S, max(0.0, nxt - clock.now_s()))
-            for key, _ in sel.select(wait):
-                world.advance_to(clock.now_s())
+            for key, mask in sel.select(wait):
                 port: DevicePort = key.data
-                world.pty_input(port)
+                if mask & selectors.EVENT_WRITE:
+                    port.pty.flush()
+                if mask & selectors.EVENT_READ:
+                    world.advance_to(clock.now_s())
+                    world.pty_input(port)
             world.hand_radio_input()
     finally:
         sel.close()
+
+
+def _watch_pending_output(sel: selectors.BaseSelector, ports: list[DevicePort]) -> None:
+    """Ask the selector for room on the ports holding output, and only on those."""
+    for port in ports:
+        want = selectors.EVENT_READ | (selectors.EVENT_WRITE if port.pty.has_pending else 0)
+        if sel.get_key(port.pty.master_fd).events != want:
+            sel.modify(port.pty.master_fd, want, port)

@@ -189,6 +189,7 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         else:
             world.serve(len(procs), duration, should_stop, progress)
         reason = world.stop_reason or ("interrupted" if interrupted["flag"] else "process died")
+        feed_at_stop = drone.feed_frames if drone is not None else None
         died = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
         _shutdown(world, procs, clock if realtime else None)
     finally:
@@ -206,6 +207,8 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         "died": problems,
         "drone": None if drone is None else {"frames": drone.frames,
                                              "dropped_frames": drone.dropped_frames,
+                                             "feed_frames": drone.feed_frames,
+                                             "feed_frames_at_stop": feed_at_stop,
                                              "leader_central_fraction": (
                                                  drone.centred_frames / drone.flying_frames
                                                  if drone.flying_frames else None),

@@ -5,6 +5,7 @@ expected."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -169,6 +170,12 @@ def parse(text: str, source: str) -> Scenario:
         drone_fps=r.get(drone, "fps", float, "drone", 30.0),
         ground_station=r.get(gs, "enabled", bool, "ground_station", False),
         gs_altitude_m=r.get(gs, "altitude_m", float, "ground_station", 8.0))
+
+
+def with_ground_station(scenario: Scenario, on: bool) -> Scenario:
+    """The ground station (and so the drone it flies) in the loop, or neither: then the
+    scripted operator sends (d, alpha) straight to the leader, as in the paper's own runs."""
+    return dataclasses.replace(scenario, drone=on, ground_station=on)
 
 
 def load(name_or_path: str) -> Scenario:

@@ -10,14 +10,13 @@ processes in lockstep and hands back its summary and run directory.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from hil.run import run
-from hil.scenario import Scenario, load, parse
+from hil.scenario import Scenario, load, parse, with_ground_station
 
 
 @dataclass
@@ -39,17 +38,18 @@ def agc_team(tmp_path):
     def start(scenario: str | Scenario, *, seed: int | None = None,
               duration_s: float | None = None, on_progress=None,
               text: str | None = None, realtime: bool = False,
-              images: bool = False, ground_station: bool = False) -> TeamRun:
+              images: bool = False, ground_station: bool | None = None) -> TeamRun:
         """``scenario``: a built-in name, a path, a Scenario, or (with ``text``) a label for
-        TOML given inline."""
+        TOML given inline. ``ground_station``: True or False to override the scenario (False
+        also leaves the drone out: the operator sends (d, alpha) to the leader itself)."""
         if text is not None:
             sc = parse(text, str(scenario))
         elif isinstance(scenario, Scenario):
             sc = scenario
         else:
             sc = load(scenario)
-        if ground_station:
-            sc = dataclasses.replace(sc, drone=True, ground_station=True)
+        if ground_station is not None:
+            sc = with_ground_station(sc, ground_station)
         run_dir = tmp_path / f"run{next(counter)}"
         summary = run(sc, run_dir, seed=seed, duration_s=duration_s, realtime=realtime,
                       images=images, on_progress=on_progress)

@@ -17,7 +17,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.peer]
 
 def _scenario_with_drone() -> str:
     paper = resources.files("hil.scenarios").joinpath("paper.toml").read_text()
-    return paper + "\n[drone]\nenabled = true\nx_m = -0.3\ny_m = 0.0\n"
+    without_gs = paper.replace("[ground_station]\nenabled = true", "[ground_station]\n"
+                               "enabled = false")
+    assert without_gs != paper
+    return without_gs.replace("[drone]\n", "[drone]\nx_m = -0.3\ny_m = 0.0\n")
 
 
 def test_realtime_run_serves_mavlink_and_the_camera(agc_team):

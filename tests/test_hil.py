@@ -1,4 +1,7 @@
-"""The HIL world with the real firmware processes over ptys, in lockstep."""
+"""The HIL world with the real firmware processes over ptys, in lockstep. These runs leave the
+ground station out (``ground_station=False``): the scripted operator sends (d, alpha) to the
+leader itself, as in the paper's own simulation; ``test_hil_groundstation.py`` has the
+default, with the drone and the ground station in the loop."""
 
 import os
 import signal
@@ -10,7 +13,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_paper_mission_reproduces_figures_6_to_9(agc_team):
-    result = agc_team("paper")
+    result = agc_team("paper", ground_station=False)
     s = result.summary
     assert s["stop_reason"] == "mission complete"
     assert s["waypoints"]["reached"] == s["waypoints"]["total"] == 5
@@ -33,9 +36,9 @@ def test_paper_mission_reproduces_figures_6_to_9(agc_team):
 
 
 def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team):
-    a = agc_team("paper", duration_s=15)
-    b = agc_team("paper", duration_s=15)
-    c = agc_team("paper", duration_s=15, seed=2)
+    a = agc_team("paper", ground_station=False, duration_s=15)
+    b = agc_team("paper", ground_station=False, duration_s=15)
+    c = agc_team("paper", ground_station=False, duration_s=15, seed=2)
     assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
     assert a.summary["trajectory_sha256"] != c.summary["trajectory_sha256"]
     for log in ("leader.log", "follower1.log", "follower2.log"):
@@ -44,8 +47,8 @@ def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team):
 
 
 def test_images_and_installed_firmware_run_the_same(agc_team):
-    installed = agc_team("paper", duration_s=5)
-    images = agc_team("paper", duration_s=5, images=True)
+    installed = agc_team("paper", ground_station=False, duration_s=5)
+    images = agc_team("paper", ground_station=False, duration_s=5, images=True)
     assert images.summary["trajectory_sha256"] == installed.summary["trajectory_sha256"]
     assert (images.run_dir / "leader.pyz").exists()
 
@@ -59,7 +62,7 @@ def test_a_killed_process_is_reported_and_the_record_kept(agc_team):
             os.kill(leader.pid, signal.SIGKILL)
             killed["at"] = now_s
 
-    result = agc_team("paper", duration_s=30, on_progress=kill_leader)
+    result = agc_team("paper", ground_station=False, duration_s=30, on_progress=kill_leader)
     s = result.summary
     assert "leader" in s["stop_reason"] and "disconnected" in s["stop_reason"]
     assert s["died"]["leader"]["exit_status"] == -signal.SIGKILL
@@ -81,7 +84,7 @@ def test_bad_scenario_names_file_key_and_expectation(agc_team):
 
 
 def test_realtime_mode_runs_the_same_processes_on_wall_clocks(agc_team):
-    result = agc_team("paper", duration_s=4.0, realtime=True)
+    result = agc_team("paper", ground_station=False, duration_s=4.0, realtime=True)
     s = result.summary
     assert s["clock"] == "realtime" and s["stop_reason"] == "duration reached"
     assert set(s["exit_status"].values()) == {0}
@@ -96,7 +99,7 @@ def test_formation_change_during_the_mission_reaches_the_follower(agc_team):
     paper = resources.files("hil.scenarios").joinpath("paper.toml").read_text()
     text = paper + ('\n[[formation_change]]\nt_s = 2.0\nrobot = "follower1"\nz0_m = 0.7\n'
                     "theta0_deg = 20.0\n")
-    result = agc_team("formation.toml", text=text, duration_s=12)
+    result = agc_team("formation.toml", text=text, duration_s=12, ground_station=False)
     rows = (result.run_dir / "telemetry.csv").read_text().splitlines()
     head = rows[0].split(",")
     tel = [dict(zip(head, r.split(","), strict=True)) for r in rows[1:]]

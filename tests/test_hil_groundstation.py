@@ -1,6 +1,8 @@
 """The loop closed: the drone and ``agc-gs run`` in the world with the robots' firmware, in
 lockstep; the scripted operator clicks each waypoint on the drone's image."""
 
+import re
+
 import pytest
 
 pytest_plugins = ["hil.testing"]
@@ -8,7 +10,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_paper_mission_with_the_ground_station_in_the_loop(agc_team):
-    result = agc_team("paper", ground_station=True)
+    result = agc_team("paper")  # the default: the ground station in the loop
     s = result.summary
     assert s["stop_reason"] == "mission complete"
     assert s["waypoints"]["reached"] == s["waypoints"]["total"] == 5
@@ -22,7 +24,31 @@ def test_paper_mission_with_the_ground_station_in_the_loop(agc_team):
 
 
 def test_ground_station_runs_are_bit_identical(agc_team):
-    a = agc_team("paper", ground_station=True, duration_s=15)
-    b = agc_team("paper", ground_station=True, duration_s=15)
+    a = agc_team("paper", duration_s=15)
+    b = agc_team("paper", duration_s=15)
     assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
     assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
+
+
+def test_realtime_feed_reaches_the_ground_station_whole(agc_team):
+    """On the wall clock the feed must not be capped by the pty's buffer: every frame the world
+    wrote reaches the ground station whole (the world drops whole frames only while the reader
+    is behind), and the leader is driven from what the ground station sees."""
+    result = agc_team("paper", duration_s=15, realtime=True)
+    s = result.summary
+    assert s["clock"] == "realtime" and s["exit_status"]["groundstation"] == 0
+    log = (result.run_dir / "groundstation.log").read_text()
+    received = int(re.search(r"received (\d+)", log).group(1))
+    feed = s["drone"]["feed_frames"]
+    assert feed > 0 and feed + s["drone"]["dropped_frames"] <= s["drone"]["frames"]
+    # all but the frames in flight when the run stopped (the feed goes on during shutdown)
+    assert s["drone"]["feed_frames_at_stop"] - 2 <= received <= feed
+    assert "drone holding the leader" in log
+    assert s["waypoints"]["reached"] == 0 and _leader_moved(result) > 0.5
+
+
+def _leader_moved(result) -> float:
+    rows = (result.run_dir / "trajectories.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    x = head.index("leader_x_m")
+    return float(rows[-1].split(",")[x]) - float(rows[1].split(",")[x])
