@@ -34,7 +34,7 @@ class Phase(Enum):
     ARMING = "arming"
     TAKING_OFF = "taking off"
     HOLDING = "holding the leader"
-    HOVERING = "leader lost: hovering"
+    HOVERING = "hovering"
     LANDING = "landing"
     LANDED = "landed"
 
@@ -144,6 +144,14 @@ class DroneClient:
         self._send(self.mav.command_long_encode(*self.target, command, 0, *p))
 
     # -- the mission --------------------------------------------------------------------------
+    def request_takeoff(self) -> bool:
+        """After a landing, fly again (GUIDED, arm, take off); False if already flying."""
+        if self.phase not in (Phase.LANDING, Phase.LANDED):
+            return False
+        self.land_requested = False
+        self.phase, self._next_retry_s = Phase.GUIDED, 0.0
+        return True
+
     def step(self, now_s: float, leader_offset_en: tuple[float, float] | None) -> None:
         """Advance the mission at ``now_s``. ``leader_offset_en``: the leader's ground position
         relative to the point under the camera (metres east, north), or None if not seen."""

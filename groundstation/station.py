@@ -27,6 +27,8 @@ from firmware.clock import CLOCKS, ClockError, make_clock
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from firmware.ports import Port, PortError, open_port
 from firmware.scheduler import Scheduler, Task
+from groundstation.console import Console
+from groundstation.desk import Desk
 from groundstation.detect import LeaderDetector
 from groundstation.drone_control import DroneClient, Phase
 from groundstation.locate import leader_pose
@@ -39,8 +41,10 @@ from groundstation.operator_input import (
     start_frame_to_ground,
 )
 from groundstation.pinhole import CalibrationError, bearing_in_robot_frame, load_calibration
+from groundstation.site_map import SiteError, SiteMap, load_site
 from groundstation.video import VideoError, open_video
 from groundstation.waypoints import WaypointQueue
+from groundstation.web import UiError, WebUi, is_loopback, parse_listen
 from link.cliutil import OneLineParser
 from link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 
@@ -54,6 +58,8 @@ class GroundStation:
     def __init__(self, args, cal, radio: XBeeRadio, mavlink, video, clicks: Port | None,
                  tlog, planned: list[Entry] | None = None,
                  typed: queue.Queue | None = None) -> None:
+        self.console: Console | None = None
+        """The operator's interface, when there is one (``--ui``)."""
         """``planned``: waypoints from a file; ``typed``: lines from standard input. Both wait
         until the drone holds over the leader and has seen it (``ready``)."""
         self.args, self.cal, self.radio, self.mavlink = args, cal, radio, mavlink
@@ -78,16 +84,24 @@ class GroundStation:
         frame = self.video.latest()
         if frame is not None:
             self._see(frame)
+            if self.console is not None:
+                self.console.on_frame(now_s, frame, self.video.last_jpeg)
         self._read_clicks()
         self._take_waypoints()
         for rec in self.radio.poll():
             m = rec.message
-            if isinstance(m, Telemetry) and m.robot_id == 0 and m.state & \
-                    RobotState.WAYPOINT_REACHED:
+            if not isinstance(m, Telemetry):
+                continue
+            if m.robot_id == 0 and m.state & RobotState.WAYPOINT_REACHED:
                 self.queue.mark_reached(m.waypoint_id)
+            if self.console is not None:
+                self.console.on_telemetry(now_s, m, rec.rssi_dbm)
+        if self.console is not None:
+            self.console.tick(now_s)
         self._command_leader(now_s)
         offset = None
-        if self.leader is not None and self.client.local is not None:
+        if self.leader is not None and self.client.local is not None and not (
+                self.console is not None and self.console.holding_drone):
             north, east, _ = self.client.local
             offset = (self.leader[0] - east, self.leader[1] - north)
         self.client.step(now_s, offset)
@@ -165,6 +179,8 @@ class GroundStation:
                                                         (wp.x_m, wp.y_m))
         self._seq = (self._seq + 1) & 0xFFFF
         flags = WaypointFlags.LAST if len(self.queue.pending) <= 1 else WaypointFlags.NONE
+        if self.console is not None and not self.console.s.running:
+            flags |= WaypointFlags.HOLD
         self.radio.send(self.args.leader, WaypointCommand(self._seq, int(now_s * 1000) &
                                                           0xFFFFFFFF, wid, flags, d, alpha))
 
@@ -189,8 +205,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--leader", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
     p.add_argument("--tlog", default="groundstation.tlog", metavar="FILE",
                    help="every MAVLink packet, in pymavlink's tlog format")
+    p.add_argument("--ui", default="127.0.0.1:8080", metavar="HOST:PORT",
+                   help="serve the operator's web page there (default 127.0.0.1:8080, "
+                        "loopback only; port 0 picks a free one)")
+    p.add_argument("--no-ui", action="store_true", help="no web page")
+    p.add_argument("--site", metavar="FILE",
+                   help="the site map ([site] extent_m and obstacles, TOML): waypoints off "
+                        "the ground or on an obstacle are refused")
+    p.add_argument("--follower", action="append", default=[], metavar="ID=ADDR16",
+                   help="a follower the page may send formation changes to, e.g. 1=0x0011 "
+                        "(repeat for each)")
     p.add_argument("--clock", default="wall", help=f"{', '.join(sorted(CLOCKS))}")
     return p
+
+
+def parse_followers(items: list[str]) -> dict[int, int]:
+    out = {}
+    for item in items:
+        rid, _, addr = item.partition("=")
+        try:
+            out[int(rid)] = int(addr, 0)
+        except ValueError:
+            raise ValueError(f"--follower: expected ID=ADDR16 like 1=0x0011, got {item!r}") \
+                from None
+    return out
 
 
 def read_waypoint_file(path: str) -> list[Entry]:
@@ -224,6 +262,9 @@ def _open(args):
     """Everything the station needs, or an error the user can act on (one line)."""
     if args.altitude <= 0:
         raise ValueError(f"--altitude must be > 0 m, got {args.altitude}")
+    followers = parse_followers(args.follower)
+    listen = None if args.no_ui else parse_listen(args.ui)
+    site = load_site(args.site) if args.site else SiteMap()
     cal = load_calibration(args.calib)
     planned = read_waypoint_file(args.waypoints) if args.waypoints not in (None, "-") else []
     clock = make_clock(args.clock)
@@ -242,20 +283,32 @@ def _open(args):
     clock.bind_ports(ports)
     radio = XBeeRadio(ports["radio"])
     radio.configure({"RN": 3})
-    return cal, planned, clock, ports, mavlink, video, radio
+    ui = None
+    if listen is not None:
+        desk = Desk()
+        ui = (desk, site, followers, WebUi(desk, cal.width_px, cal.height_px).start(*listen),
+              listen[0])
+    return cal, planned, clock, ports, mavlink, video, radio, ui
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        cal, planned, clock, ports, mavlink, video, radio = _open(args)
+        cal, planned, clock, ports, mavlink, video, radio, ui = _open(args)
     except (CalibrationError, PortError, ClockError, RadioError, VideoError, InputError,
-            ValueError) as exc:
+            SiteError, UiError, ValueError) as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 2
     tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life
     station = GroundStation(args, cal, radio, mavlink, video, ports.get("clicks"), tlog.write,
                             planned, _stdin_lines() if args.waypoints == "-" else None)
+    if ui is not None:
+        desk, site, followers, url, host = ui
+        station.console = Console(station, desk, site, followers)
+        print(f"agc-gs: operator's page at {url}", file=sys.stderr, flush=True)
+        if not is_loopback(host):
+            print(f"agc-gs: warning: the page listens on {host}: anyone who can reach this "
+                  "machine can command the robots", file=sys.stderr, flush=True)
     stop = {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))

@@ -56,6 +56,8 @@ class HarnessVideo:
         """Whole frames that arrived, including those superseded before they were decoded."""
         self.skipped_bytes = 0
         self.ended = False
+        self.last_jpeg: bytes | None = None
+        """The newest frame as it came (so nobody encodes it again)."""
         if self._thread is not None:
             self._thread.start()
 
@@ -78,6 +80,7 @@ class HarnessVideo:
         if newest is None:
             return None
         self.frames += 1
+        self.last_jpeg = newest
         return cv2.imdecode(np.frombuffer(newest, np.uint8), cv2.IMREAD_COLOR)
 
     def _newest_in_buffer(self) -> bytes | None:
@@ -132,6 +135,7 @@ class CaptureVideo:
         self.frames = 0
         self.received = 0
         self.ended = False
+        self.last_jpeg: bytes | None = None  # frames come decoded: the page's JPEG is made
         self._thread = threading.Thread(target=self._read, name="video", daemon=True)
         self._thread.start()
 

@@ -59,6 +59,15 @@ class WaypointQueue:
             return True
         return False
 
+    def move(self, waypoint_id: int, x_m: float, y_m: float, u_px: float = float("nan"),
+             v_px: float = float("nan")) -> bool:
+        """Move a pending waypoint (the operator dragged it); False if there is none."""
+        for i, w in enumerate(self.pending):
+            if w.id == waypoint_id:
+                self.pending[i] = Waypoint(w.id, x_m, y_m, u_px, v_px)
+                return True
+        return False
+
     def remove(self, waypoint_id: int) -> bool:
         before = len(self.pending)
         self.pending = [w for w in self.pending if w.id != waypoint_id]

@@ -41,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "waypoints on the drone's image (the paper scenario's default); "
                         "--no-ground-station: no drone, the operator sends (d, alpha) to the "
                         "leader itself")
+    r.add_argument("--ui", metavar="HOST:PORT",
+                   help="serve the ground station's operator page there (e.g. 127.0.0.1:8080); "
+                        "you are then the operator: the scripted one is off. Use with "
+                        "--realtime")
     r.add_argument("--images", action="store_true",
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")
@@ -75,10 +79,19 @@ def _progress(duration_s: float):
         shown["t"] = now_s
         wall = time.monotonic() - start
         total = len(operator.scenario.waypoints)
-        bar.set_postfix_str(f"x{now_s / wall:.1f} real time, waypoint "
-                            f"{min(operator.current + 1, total)}/{total}", refresh=False)
+        task = f"waypoint {min(operator.current + 1, total)}/{total}" if operator.scripted \
+            else "you are the operator"
+        bar.set_postfix_str(f"x{now_s / wall:.1f} real time, {task}", refresh=False)
 
     return bar, update
+
+
+def _free_port(host: str) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
 
 
 def _run(args) -> int:
@@ -91,13 +104,26 @@ def _run(args) -> int:
     if duration <= 0:
         raise ScenarioError(f"--duration must be > 0, got {duration}")
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    ui = None
+    if args.ui is not None:
+        from groundstation.web import parse_listen
+
+        try:
+            host, port = parse_listen(args.ui)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
+        ui = f"{host}:{port or _free_port(host)}"
     print(f"agc-hil: scenario {scenario.name}, seed "
           f"{scenario.seed if args.seed is None else args.seed}, run directory {out}",
           file=sys.stderr)
+    if ui is not None:
+        print(f"agc-hil: you are the operator: open http://{ui}/ (the scripted operator is "
+              f"off{'' if args.realtime else '; without --realtime time runs in lockstep'})",
+              file=sys.stderr)
     bar, update = _progress(duration)
     try:
         summary = run(scenario, out, seed=args.seed, duration_s=duration,
-                      realtime=args.realtime, images=args.images, on_progress=update)
+                      realtime=args.realtime, images=args.images, on_progress=update, ui=ui)
     finally:
         bar.close()
     _report(summary, out)

@@ -46,7 +46,8 @@ class DroneRig:
         self.autopilot = Autopilot(copter=Quadcopter(north_m=scenario.drone_y_m,
                                                      east_m=scenario.drone_x_m))
         self.renderer = DroneCameraRenderer(cal, scenario.obstacles,
-                                            zlib.crc32(f"drone:{world.seed}".encode()))
+                                            zlib.crc32(f"drone:{world.seed}".encode()),
+                                            scenario.site_extent_m)
         self.mavlink = DevicePort(owner, "mavlink", PtyPort(), None,
                                   consumer=self.autopilot.receive)
         # a participant reads every frame (lockstep accounts for every byte): never drop

@@ -28,12 +28,14 @@ FORMATION_REPEATS = 5
 
 
 class ScriptedOperator:
-    def __init__(self, world: World, scenario: Scenario, clicks=None, camera=None) -> None:
+    def __init__(self, world: World, scenario: Scenario, clicks=None, camera=None,
+                 scripted: bool = True) -> None:
         """``clicks``: with the ground station in the loop, the port its clicks go to, and
         ``camera`` the drone rig whose image they are on; the operator then clicks each
         waypoint as soon as it is in view instead of sending (d, alpha), and reads the
-        robots' telemetry off the air."""
-        self.world, self.scenario = world, scenario
+        robots' telemetry off the air. ``scripted`` False: a person at the ground station's
+        page is the operator; this one only watches the air (for the record)."""
+        self.world, self.scenario, self.scripted = world, scenario, scripted
         self.clicks, self.camera, self.clicked = clicks, camera, 0
         addr = ADDR16 if clicks is None else OWN_ADDR16_WITH_GS
         self.radio = world.add_radio("operator", addr, self._from_radio)
@@ -65,6 +67,8 @@ class ScriptedOperator:
         return min(self.current, len(self.scenario.waypoints) - 1) + 1
 
     def tick(self, now_s: float) -> None:
+        if not self.scripted:
+            return
         self._send_formation(now_s)
         if self.clicks is not None:
             self._click(now_s)
@@ -141,7 +145,7 @@ class ScriptedOperator:
     def _on_telemetry(self, now_s: float, msg: messages.Telemetry) -> None:
         self.telemetry[msg.robot_id] = msg
         self.telemetry_log.append((now_s, msg))
-        if (msg.robot_id == 0 and msg.state & RobotState.WAYPOINT_REACHED
+        if (self.scripted and msg.robot_id == 0 and msg.state & RobotState.WAYPOINT_REACHED
                 and msg.waypoint_id == self.current + 1
                 and self.current < len(self.scenario.waypoints)):
             self.reached_s.append(now_s)

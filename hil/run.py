@@ -105,12 +105,18 @@ def _ground_station_ports(world: World) -> DevicePort:
     return clicks
 
 
-def ground_station_command(scenario: Scenario, realtime: bool) -> list[str]:
+def ground_station_command(scenario: Scenario, realtime: bool,
+                           ui: str | None = None) -> list[str]:
+    """``agc-gs run`` as the harness starts it in the run directory; ``ui``: HOST:PORT of the
+    operator's page (else none)."""
     args = [sys.executable, "-m", "groundstation.station", "--radio", f"dev/{GS}-radio",
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
             "--calib", scenario.drone_calibration or default_calibration(),
-            "--leader", f"0x{scenario.leader.addr16:04X}"]
+            "--leader", f"0x{scenario.leader.addr16:04X}", "--site", "scenario.toml"]
+    for f in scenario.followers:
+        args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
+    args += ["--ui", ui] if ui else ["--no-ui"]
     return args if realtime else [*args, "--clock", "lockstep:unix:clock.sock"]
 
 
@@ -132,11 +138,13 @@ def _tail(path: Path) -> str:
 
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         duration_s: float | None = None, realtime: bool = False, images: bool = False,
-        mjpeg_port: int = 0,
+        mjpeg_port: int = 0, ui: str | None = None,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
     """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``); returns
     the summary (also in ``run_dir/summary.json``). With a drone in the scenario, real-time
-    runs also serve its camera as MJPEG over HTTP on ``mjpeg_port`` (0: any free port)."""
+    runs also serve its camera as MJPEG over HTTP on ``mjpeg_port`` (0: any free port).
+    ``ui``: HOST:PORT for the ground station's operator page; a person there is then the
+    operator (the scripted one only watches)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.toml").write_text(scenario.text)
     (run_dir / "dev").mkdir(exist_ok=True)
@@ -144,10 +152,12 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     world = World(scenario, str(run_dir / "clock.sock"), (run_dir / "air.pcap").open("wb"), seed)
     if scenario.ground_station and not scenario.drone:
         raise ScenarioError(f"{scenario.source}: ground_station needs [drone] enabled = true")
+    if ui and not scenario.ground_station:
+        raise ScenarioError("--ui needs the ground station in the loop")
     drone = DroneRig(world, scenario, GS if scenario.ground_station else "drone") \
         if scenario.drone else None
     clicks = _ground_station_ports(world) if scenario.ground_station else None
-    operator = ScriptedOperator(world, scenario, clicks, drone)
+    operator = ScriptedOperator(world, scenario, clicks, drone, scripted=ui is None)
     recorder = Recorder(world, operator)
     built = {role: run_dir / f"{role}.pyz" for role in ("leader", "follower")} if images else {}
     for role, path in built.items():
@@ -168,8 +178,8 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
             _link(world, run_dir, f"{GS}-clicks", clicks)
             _link(world, run_dir, f"{GS}-radio", world.by_path[GS_RADIO_KEY])
             log = (run_dir / f"{GS}.log").open("w")
-            procs[GS] = subprocess.Popen(ground_station_command(scenario, realtime), cwd=run_dir,
-                                         stdout=log, stderr=subprocess.STDOUT)
+            procs[GS] = subprocess.Popen(ground_station_command(scenario, realtime, ui),
+                                         cwd=run_dir, stdout=log, stderr=subprocess.STDOUT)
         for spec in scenario.robots:
             for name, port in world.rigs[spec.name].ports.items():
                 _link(world, run_dir, f"{spec.name}-{name}", port)

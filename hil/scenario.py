@@ -50,6 +50,9 @@ class Scenario:
     robots: tuple[RobotSpec, ...]
     waypoints: tuple[tuple[float, float], ...]
     obstacles: tuple[Obstacle, ...] = ()
+    site_extent_m: tuple[float, float, float, float] = (-6.0, -6.0, 16.0, 10.0)
+    """The mapped ground (east min, north min, east max, north max): the drone camera's
+    texture, and where the ground station accepts waypoints."""
     formation_changes: tuple[FormationChange, ...] = ()
     radio_loss: float = 0.0
     radio_range_full_m: float = 30.0
@@ -152,6 +155,8 @@ def parse(text: str, source: str) -> Scenario:
         seed=r.get(data, "seed", int, "top level", 1),
         duration_s=r.get(data, "duration_s", float, "top level", 600.0), robots=robots,
         waypoints=tuple((float(x), float(y)) for x, y in wps), obstacles=obstacles,
+        site_extent_m=tuple(map(float, r.get(site, "extent_m", list, "site",
+                                             [-6.0, -6.0, 16.0, 10.0]))),
         formation_changes=changes, radio_loss=r.get(radio, "loss", float, "radio", 0.0),
         radio_range_full_m=r.get(radio, "range_full_m", float, "radio", 30.0),
         radio_range_max_m=r.get(radio, "range_max_m", float, "radio", 100.0),

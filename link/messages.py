@@ -19,6 +19,7 @@ from enum import IntFlag
 TYPE_WAYPOINT = 0x01
 TYPE_TELEMETRY = 0x02
 TYPE_FORMATION = 0x03
+TYPE_STOP = 0x04
 VERSION = 1
 
 
@@ -44,6 +45,7 @@ class RobotState(IntFlag):
     WAYPOINT_REACHED = 0x02
     TARGET_LOST = 0x04
     WATCHDOG_STOP = 0x08
+    EMERGENCY_STOP = 0x10
 
 
 @dataclass(frozen=True)
@@ -108,9 +110,23 @@ class FormationCommand:
     LAYOUT = "<HIBff"
 
 
-Message = WaypointCommand | Telemetry | FormationCommand
+@dataclass(frozen=True)
+class StopCommand:
+    """Ground station -> every robot (broadcast), repeated while it holds: ``engaged`` 1 stops
+    the robot's motors until a command with ``engaged`` 0 releases it. The robots' telemetry
+    state carries ``EMERGENCY_STOP`` while they hold, which is the acknowledgement."""
+
+    seq: int
+    t_ms: int
+    engaged: int
+
+    TYPE = TYPE_STOP
+    LAYOUT = "<HIB"
+
+
+Message = WaypointCommand | Telemetry | FormationCommand | StopCommand
 _BY_TYPE: dict[int, type] = {cls.TYPE: cls for cls in (WaypointCommand, Telemetry,
-                                                        FormationCommand)}
+                                                        FormationCommand, StopCommand)}
 _FLAG_FIELDS = {"flags": WaypointFlags, "state": RobotState}
 
 
@@ -159,6 +175,8 @@ def _validate(msg: Message) -> None:
             raise MessageError("bad_value", "formation z0 or theta0 is not finite")
         if msg.z0_m <= 0 or abs(msg.theta0_rad) > math.pi / 2:
             raise MessageError("bad_value", f"formation z0={msg.z0_m} theta0={msg.theta0_rad}")
+    elif isinstance(msg, StopCommand) and msg.engaged not in (0, 1):
+        raise MessageError("bad_value", f"stop engaged={msg.engaged}")
 
 
 class MessageReceiver:

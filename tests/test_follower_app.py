@@ -15,7 +15,7 @@ from firmware.follower.logic import FollowerInputs
 from firmware.params import parse
 from firmware.robot import Log, RobotIO
 from firmware.scheduler import Scheduler
-from link.messages import FormationCommand, RobotState
+from link.messages import FormationCommand, RobotState, StopCommand
 from tests.fakes import FakePixy, FakeRoboClaw, port_for
 
 CONFIG = """
@@ -136,3 +136,21 @@ def test_formation_command_changes_the_slot(rig):
     app.controller.step(app.state, FollowerInputs(0.0, 0.01, None, commands))
     assert (app.state.z0_m, app.state.theta0_rad) == (1.0, -0.4)
     assert app.state.formation_updates == 1
+
+
+def test_emergency_stop_holds_the_wheels_while_the_camera_tracks(rig):
+    params, world, app, sched = rig
+    for _ in range(1000):
+        sched.run_tick()
+    assert world.board.speeds != (0, 0)
+    app.controller.step(app.state, FollowerInputs(10.0, 0.01, None, (),
+                                                  (StopCommand(1, 0, 1),)))
+    for _ in range(200):
+        sched.run_tick()
+    assert app.state.state == RobotState.EMERGENCY_STOP and world.board.speeds == (0, 0)
+    assert app.state.z_m == app.state.z_m  # still measured (not NaN): the camera tracks
+    app.controller.step(app.state, FollowerInputs(12.0, 0.01, None, (),
+                                                  (StopCommand(2, 0, 0),)))
+    for _ in range(200):
+        sched.run_tick()
+    assert app.state.state == RobotState.MOVING

@@ -144,3 +144,26 @@ def test_hold_flag_and_bad_packets(rig):
     _run(sched, clock, 0.5, ground_station)
     assert board.speeds == (0, 0) and app.state.state == RobotState.NONE
     assert app.io.radio.receiver.rejected["bad_length"] >= 20
+
+
+def test_emergency_stop_broadcast_holds_until_released(rig):
+    params, team, board, app, sched, clock, log_path = rig
+    seq = iter(range(1, 100000))
+    engaged = {"on": 0, "send": False}
+
+    def ground_station(tick):
+        if tick % 2 == 0:
+            _gs_send(team, 5.0, 0.0, 1, next(seq))
+        if engaged["send"] and tick % 10 == 0:  # 10 Hz, broadcast
+            stop = messages.StopCommand(next(seq), 0, engaged["on"])
+            team.hosts["gs"].send(xbee.TxRequest16(0, 0xFFFF, 0, messages.encode(stop)))
+
+    _run(sched, clock, 1.0, ground_station)
+    assert board.speeds[0] > 0
+    engaged.update(on=1, send=True)
+    _run(sched, clock, 0.5, ground_station)
+    assert app.state.state == RobotState.EMERGENCY_STOP and board.speeds == (0, 0)
+    engaged["on"] = 0
+    _run(sched, clock, 0.2, ground_station)
+    assert app.state.state == RobotState.MOVING and board.speeds[0] > 0
+    assert "EMERGENCY_STOP" in log_path.read_text()

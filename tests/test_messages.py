@@ -16,6 +16,7 @@ TELEMETRY = m.Telemetry(robot_id=1, seq=9, t_ms=2**32 - 1, state=m.RobotState.MO
                         gain_k_per_s=0.5, z0_m=0.75, theta0_rad=0.5, overruns=2,
                         missed_periods=1)
 FORMATION = m.FormationCommand(seq=1, t_ms=0, robot_id=2, z0_m=0.75, theta0_rad=-0.5)
+STOP = m.StopCommand(seq=7, t_ms=99, engaged=1)
 
 
 def test_waypoint_layout_is_documented_one():
@@ -26,7 +27,7 @@ def test_waypoint_layout_is_documented_one():
 
 
 def test_round_trips():
-    for msg in (WAYPOINT, TELEMETRY, FORMATION):
+    for msg in (WAYPOINT, TELEMETRY, FORMATION, STOP):
         assert m.decode(m.encode(msg)) == msg
 
 
@@ -36,10 +37,17 @@ def test_sizes_are_those_of_docs_protocol_md():
     assert struct.unpack_from("<f", raw, 32)[0] == TELEMETRY.z_m
     assert struct.unpack_from("<HH", raw, 52) == (2, 1)
     assert struct.unpack_from("<f", m.encode(FORMATION), 13)[0] == FORMATION.theta0_rad
+    assert m.encode(STOP) == bytes((m.TYPE_STOP, 1)) + struct.pack("<HIB", 7, 99, 1)
+
+
+def test_stop_command_engaged_is_0_or_1():
+    receiver = m.MessageReceiver()
+    assert receiver.accept(bytes((m.TYPE_STOP, 1)) + struct.pack("<HIB", 1, 0, 2)) is None
+    assert receiver.rejected["bad_value"] == 1
 
 
 def test_every_message_fits_a_series1_payload():
-    assert max(len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION)) <= 100
+    assert max(len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION, STOP)) <= 100
 
 
 def test_leader_telemetry_carries_nan_for_follower_fields():

@@ -9,7 +9,7 @@ from firmware.follower.logic import FollowerController, FollowerInputs
 from firmware.params import Params
 from firmware.robot import BootError, Log, RobotIO
 from firmware.scheduler import Scheduler, Task
-from link.messages import FormationCommand, RobotState
+from link.messages import FormationCommand, RobotState, StopCommand
 
 CONTROL_BUDGET_S = 0.005
 TELEMETRY_BUDGET_S = 0.002
@@ -48,10 +48,9 @@ class FollowerApp:
 
     def control(self, now_s: float) -> None:
         assert self.controller is not None and self.state is not None
-        formation = ()
-        if self.io.radio is not None:
-            formation = tuple(r.message for r in self.io.radio.poll()
-                              if isinstance(r.message, FormationCommand))
+        received = [r.message for r in self.io.radio.poll()] if self.io.radio else []
+        formation = tuple(m for m in received if isinstance(m, FormationCommand))
+        stops = tuple(m for m in received if isinstance(m, StopCommand))
         # camera and motor board are on two ports: both requests in flight at once
         self.camera.begin_get_blocks(1 << (self.params.follower.marker_signature - 1))
         self.io.motors.begin_read_encoders()
@@ -60,7 +59,7 @@ class FollowerApp:
         if encoders is not None:
             self.odometry.update(*encoders)
         inputs = FollowerInputs(now_s, self._dt_s, None if blocks is None else tuple(blocks),
-                                formation)
+                                formation, stops)
         u, r = self.controller.step(self.state, inputs)
         servo = servo_position(self.state.pan_rad)
         move_servo = servo != self._servo

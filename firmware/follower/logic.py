@@ -18,7 +18,7 @@ from firmware.control.laws import GainTuning, Limits, follower_law
 from firmware.control.vision import CameraModel, PanTracker
 from firmware.drivers.pixy2_codec import Block
 from firmware.params import FollowerSection
-from link.messages import FormationCommand, RobotState
+from link.messages import FormationCommand, RobotState, StopCommand
 
 
 @dataclass
@@ -38,6 +38,7 @@ class FollowerState:
     state: RobotState = RobotState.TARGET_LOST
     lost_samples: int = 0
     formation_updates: int = 0
+    emergency_stopped: bool = False
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class FollowerInputs:
     blocks: tuple[Block, ...] | None
     """None: no new frame this tick (camera busy or not answering)."""
     formation: tuple[FormationCommand, ...] = ()
+    stops: tuple[StopCommand, ...] = ()
 
 
 class FollowerController:
@@ -74,6 +76,8 @@ class FollowerController:
             if cmd.robot_id == self.robot_id:
                 s.z0_m, s.theta0_rad = cmd.z0_m, cmd.theta0_rad
                 s.formation_updates += 1
+        for stop in inputs.stops:
+            s.emergency_stopped = bool(stop.engaged)
         if inputs.blocks is not None:
             self._measure(s, inputs)
         lost = s.last_seen_s is None or inputs.now_s - s.last_seen_s > self.p.target_lost_s
@@ -87,6 +91,9 @@ class FollowerController:
             s.state = RobotState.TARGET_LOST
         else:
             s.state = RobotState.MOVING if (s.u_mps or s.r_radps) else RobotState.NONE
+        if s.emergency_stopped:  # the camera keeps tracking; the wheels stay still
+            s.u_mps = s.r_radps = 0.0
+            s.state = RobotState.EMERGENCY_STOP
         return s.u_mps, s.r_radps
 
     def _measure(self, s: FollowerState, inputs: FollowerInputs) -> None:

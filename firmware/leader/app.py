@@ -6,7 +6,7 @@ from firmware.leader.logic import LeaderInputs, leader_step, new_state
 from firmware.params import Params
 from firmware.robot import Log, RobotIO
 from firmware.scheduler import Scheduler, Task
-from link.messages import RobotState, WaypointCommand
+from link.messages import RobotState, StopCommand, WaypointCommand
 
 CONTROL_BUDGET_S = 0.005
 TELEMETRY_BUDGET_S = 0.002
@@ -28,10 +28,12 @@ class LeaderApp:
 
     def control(self, now_s: float) -> None:
         assert self.io.radio is not None
-        commands = tuple(r.message for r in self.io.radio.poll()
-                         if isinstance(r.message, WaypointCommand))
+        received = [r.message for r in self.io.radio.poll()]
+        commands = tuple(m for m in received if isinstance(m, WaypointCommand))
+        stops = tuple(m for m in received if isinstance(m, StopCommand))
         encoders = self.io.motors.read_encoders()
-        u, r = leader_step(self.state, LeaderInputs(now_s, encoders, commands), self.params)
+        u, r = leader_step(self.state, LeaderInputs(now_s, encoders, commands, stops),
+                           self.params)
         self.io.drive(u, r)
         if self.state.state != self._last_state:
             self.log(now_s, f"state {self.state.state.name or 'IDLE'} "

@@ -3,9 +3,10 @@
 Per tick: odometry from the encoders; each waypoint command re-anchors the waypoint in the
 odometry frame (the ground station's (d, alpha) is the freshest absolute measurement);
 between commands odometry carries it. Then (d, alpha) from odometry, eq. (23), saturated.
-Stops: when R_h is within ``reached_m`` of the waypoint (and stays stopped until a new
-waypoint id), on the operator's HOLD flag, and when no valid command has arrived for
-``watchdog_s`` (link-loss watchdog; it resumes on fresh commands).
+Stops: on the operator's emergency stop (until released), when R_h is within ``reached_m``
+of the waypoint (and stays stopped until a new waypoint id), on the operator's HOLD flag,
+and when no valid command has arrived for ``watchdog_s`` (link-loss watchdog; it resumes on
+fresh commands).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 from firmware.control.laws import Limits, leader_error_m, leader_law
 from firmware.control.odometry import Odometry
 from firmware.params import Params
-from link.messages import RobotState, WaypointCommand, WaypointFlags
+from link.messages import RobotState, StopCommand, WaypointCommand, WaypointFlags
 
 
 @dataclass
@@ -33,6 +34,7 @@ class LeaderState:
     r_radps: float = 0.0
     encoder_failures: int = 0
     stopped_by_watchdog: bool = False
+    emergency_stopped: bool = False
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class LeaderInputs:
     now_s: float
     encoders: tuple[int, int] | None
     commands: tuple[WaypointCommand, ...] = ()
+    stops: tuple[StopCommand, ...] = ()
 
 
 def new_state(params: Params) -> LeaderState:
@@ -58,6 +61,8 @@ def leader_step(state: LeaderState, inputs: LeaderInputs, params: Params) -> tup
         state.waypoint_id, state.flags = cmd.waypoint_id, cmd.flags
         state.last_command_s = inputs.now_s
         state.commands_accepted += 1
+    for stop in inputs.stops:
+        state.emergency_stopped = bool(stop.engaged)
     u, r, state.state = _decide(state, inputs, params)
     state.u_mps, state.r_radps = u, r
     return u, r
@@ -66,6 +71,8 @@ def leader_step(state: LeaderState, inputs: LeaderInputs, params: Params) -> tup
 def _decide(state: LeaderState, inputs: LeaderInputs,
             params: Params) -> tuple[float, float, RobotState]:
     p = params.leader
+    if state.emergency_stopped:
+        return 0.0, 0.0, RobotState.EMERGENCY_STOP
     if state.last_command_s is None or state.waypoint_xy_m is None:
         return 0.0, 0.0, RobotState.NONE
     if inputs.now_s - state.last_command_s > p.watchdog_s:
