@@ -63,7 +63,8 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
         [sys.executable, "-m", "groundstation.cli", "run", "--radio", air.port("gs"),
          "--mavlink", f"udpin:127.0.0.1:{copter}", "--video", str(tmp_path / "nadir.avi"),
          "--calib", default_calibration(), "--altitude", str(ALTITUDE_M),
-         "--waypoints", str(tmp_path / "waypoints.txt"), "--tlog", str(tmp_path / "gs.tlog")],
+         "--waypoints", str(tmp_path / "waypoints.txt"), "--tlog", str(tmp_path / "gs.tlog"),
+         "--no-ui"],
         stderr=subprocess.PIPE, text=True)
     try:
         first = _commands_for(leader, 1, 10)
@@ -97,6 +98,8 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
     (["--waypoints", "bad.txt"], "bad.txt:2: expected 'click U V'"),
     (["--waypoints", "none.txt"], "--waypoints none.txt: No such file"),
     (["--altitude", "0"], "--altitude must be > 0"),
+    (["--site", "none.toml"], "site map none.toml: No such file"),
+    (["--follower", "one"], "--follower: expected ID=ADDR16"),
 ])
 def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
     air = agc_air("--radio", "gs=0x0001")
@@ -105,7 +108,7 @@ def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
             "--video": str(tmp_path / "v.avi"), "--calib": default_calibration()}
     _video_file(tmp_path / "v.avi", load_calibration(default_calibration()), seconds=1)
     given = dict(zip(args[::2], args[1::2], strict=True))
-    argv = [x for k, v in {**base, **given}.items() for x in (k, v)]
+    argv = [x for k, v in {**base, **given}.items() for x in (k, v)] + ["--ui", "127.0.0.1:0"]
     proc = subprocess.run([sys.executable, "-m", "groundstation.cli", "run", *argv],
                           capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 2

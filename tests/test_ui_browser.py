@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.pinhole import load_calibration, pixels_to_ground
+from groundstation.pinhole import ground_to_pixels, load_calibration, pixels_to_ground
 from hil.drone_rig import default_calibration
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
@@ -127,11 +127,34 @@ def test_a_person_drives_the_team_from_the_page(team_with_a_person, tmp_path):
         assert follower1["z0_m"] == pytest.approx(0.70, abs=1e-4)
         assert follower1["theta0_rad"] == pytest.approx(math.radians(20), abs=1e-4)
 
-        # a second waypoint; once the leader moves, the emergency stop stops every robot
+        def at(u_px: float, v_px: float) -> tuple[float, float]:
+            return (box["x"] + u_px * box["width"] / cal.width_px,
+                    box["y"] + v_px * box["height"] / cal.height_px)
+
+        # a click on an obstacle (the paper site's first, centred at (1.65, 1.8) m) is refused
+        d = page.evaluate("window.agcState.drone")
+        (uo, vo), = ground_to_pixels(cal, np.array([[1.65 - d["east_m"], 1.8 - d["north_m"]]]),
+                                     d["altitude_m"], d["yaw_rad"])
+        page.mouse.click(*at(uo, vo))
+        page.wait_for_function("document.getElementById('message').textContent"
+                               ".includes('on obstacle 1')", timeout=EVENT_TIMEOUT_MS)
+        assert page.evaluate("window.agcState.waypoints.length") == 1
+
+        # a second waypoint, dragged 40 px down before the leader gets there
         state = page.evaluate("window.agcState")
-        page.mouse.click(box["x"] + (state["leader"]["px"]["u"] + 120) * box["width"] /
-                         cal.width_px, box["y"] + (state["leader"]["px"]["v"] - 60) *
-                         box["height"] / cal.height_px)
+        u2, v2 = state["leader"]["px"]["u"] + 120, state["leader"]["px"]["v"] - 60
+        page.mouse.click(*at(u2, v2))
+        page.wait_for_function("window.agcState.waypoints.length === 2",
+                               timeout=EVENT_TIMEOUT_MS)
+        second = page.evaluate("window.agcState.waypoints[1]")
+        page.mouse.move(*at(second["u"], second["v"]))
+        page.mouse.down()
+        page.mouse.move(*at(second["u"], second["v"] + 40), steps=5)
+        page.mouse.up()
+        page.wait_for_function(f"window.agcState.waypoints[1].y_m < {second['y_m'] - 0.3}",
+                               timeout=EVENT_TIMEOUT_MS)
+
+        # once the leader moves, the emergency stop stops every robot
         page.wait_for_function("window.agcState.robots[0].state.includes('moving')",
                                timeout=EVENT_TIMEOUT_MS)
         page.locator("#estop").click()
