@@ -22,6 +22,7 @@ from firmware.params import ConfigError, Params, load
 from firmware.ports import Port, PortError, open_port
 from firmware.robot import BootError, Log, RobotIO
 from firmware.scheduler import Scheduler
+from firmware.security import ReplayState, SecurityError, load_keys, make_verifier
 from link.cliutil import OneLineParser
 
 CAMERA_BAUD = 115200
@@ -59,6 +60,8 @@ def build_parser(kind: str) -> argparse.ArgumentParser:
     p.add_argument("--motors", required=True, metavar="PORT",
                    help="RoboClaw motor board in packet serial mode")
     p.add_argument("--config", required=True, metavar="FILE", help="robot parameters (TOML)")
+    p.add_argument("--key", metavar="FILE",
+                   help="the team key file (agc-gs keygen); overrides [security] key_file")
     p.add_argument("--clock", default="wall", metavar="SPEC",
                    help=f"time source: {', '.join(sorted(CLOCKS))} (default: wall)")
     p.add_argument("--version", action="version", version=f"agc-{kind} {__version__}")
@@ -89,6 +92,7 @@ def _banner(kind: str, params: Params, args, ports: dict[str, Port], io: RobotIO
                      f"{params.radio.telemetry_rate_hz:g} Hz to 0x"
                      f"{params.radio.ground_station_addr16:04X}")
     lines += extra
+    lines.append(_security_line(params, io))
     lines.append("loop     " + ", ".join(f"{t.name} {t.rate_hz:g} Hz" for t in app.tasks())
                  + f"; clock {args.clock}")
     return "\n".join(lines)
@@ -104,18 +108,21 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         if params.robot.role != kind:
             raise ConfigError(f"{args.config}: [robot] role is {params.robot.role!r}, "
                               f"this is the {kind} firmware")
+        keys, replay = _security(args, params)
         clock = make_clock(args.clock)
         ports = _open_ports(kind, args, params)
         clock.bind_ports(ports)
         log = Log(params.robot.name or kind)
         motors = MotorBoard(ports["motors"], params.motors.address, params.motors.reply_timeout_s)
         radio = XBeeRadio(ports["radio"]) if "radio" in ports else None
-        io = RobotIO(params, motors, radio)
+        if radio is not None and keys:
+            radio.receiver.verifier = make_verifier(keys, params.security.senders, replay)
+        io = RobotIO(params, motors, radio, replay, log)
         app = _make_app(kind, params, io, ports, log)
         io.boot()
         extra = [f"camera   {app.boot()}"] if kind == "follower" else []
         log.raw(_banner(kind, params, args, ports, io, extra, app))
-    except (ConfigError, PortError, ClockError) as exc:
+    except (ConfigError, PortError, ClockError, SecurityError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except (BootError, RadioError) as exc:
@@ -123,6 +130,31 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         _close(ports)
         return 1
     return _loop(prog, app, clock, params, ports, log)
+
+
+def _security(args, params: Params) -> tuple[list, ReplayState]:
+    """The team keys (none when authentication is off) and the replay state."""
+    sec = params.security
+    replay = ReplayState(sec.replay_state_file or None)
+    if not sec.authenticate or not args.radio:  # no radio: no commands to check
+        return [], replay
+    path = args.key or sec.key_file
+    if not path:
+        raise ConfigError(f"{args.config}: no team key: give --key FILE or [security] key_file "
+                          f"(or [security] authenticate = false to accept unauthenticated "
+                          f"commands)")
+    return load_keys(path), replay
+
+
+def _security_line(params: Params, io: RobotIO) -> str:
+    verifier = io.radio.receiver.verifier if io.radio is not None else None
+    if verifier is None:
+        return "security OFF: unauthenticated commands are obeyed"
+    keys = ", ".join(f"id {k.key_id} fingerprint {k.fingerprint}" for k in
+                     verifier.keys.values())
+    kept = params.security.replay_state_file or "NOT KEPT across restarts"
+    return (f"security commands authenticated (HMAC-SHA256); key {keys}; senders "
+            f"{', '.join(f'0x{a:04X}' for a in sorted(verifier.senders))}; replay state {kept}")
 
 
 def _make_app(kind, params, io, ports, log):
@@ -152,6 +184,7 @@ def _loop(prog, app, clock, params, ports, log) -> int:
     finally:
         with contextlib.suppress(PortError, ClockError):
             app.shutdown()
+        app.io.keep_security_state(clock.now_s(), force=True)
         report = scheduler.report()
         why = signal.Signals(stop["signal"]).name if stop["signal"] else "error"
         log(clock.now_s(), f"stopped ({why}); motors commanded to zero; ticks "

@@ -129,6 +129,23 @@ class FollowerSection:
 
 
 @dataclass(frozen=True)
+class SecuritySection:
+    authenticate: bool = True
+    """Accept only authenticated commands (``docs/security.md``); false is for bench tests
+    with tools that cannot sign, and is printed in the banner."""
+    key_file: str = ""
+    """The team key file (``agc-gs keygen``); ``--key`` on the command line overrides it."""
+    senders: tuple[int, ...] = (0x0001,)
+    """16-bit addresses whose authenticated commands this robot obeys."""
+    replay_state_file: str = ""
+    """Where the last accepted counter of each sender is kept across restarts (empty: not
+    kept, and the banner says so)."""
+
+    def __post_init__(self) -> None:
+        _check(all(0 <= a < 0xFFFE for a in self.senders), "expected 16-bit sender addresses")
+
+
+@dataclass(frozen=True)
 class SchedulerSection:
     rate_hz: float = 100.0
 
@@ -144,14 +161,16 @@ class Params:
     leader: LeaderSection = field(default_factory=LeaderSection)
     follower: FollowerSection = field(default_factory=FollowerSection)
     scheduler: SchedulerSection = field(default_factory=SchedulerSection)
+    security: SecuritySection = field(default_factory=SecuritySection)
     digest: str = ""
     """sha256 of the file's bytes, first 12 hex digits (for the boot banner and logs)."""
 
 
 _SECTIONS = {"robot": RobotSection, "radio": RadioSection, "motors": MotorsSection,
              "leader": LeaderSection, "follower": FollowerSection,
-             "scheduler": SchedulerSection}
-_TYPES = {"int": int, "float": (int, float), "bool": bool, "str": str}
+             "scheduler": SchedulerSection, "security": SecuritySection}
+_TYPES = {"int": int, "float": (int, float), "bool": bool, "str": str,
+          "tuple[int, ...]": list}
 
 
 def _build(cls: type, section: str, table: object, source: str):
@@ -164,9 +183,12 @@ def _build(cls: type, section: str, table: object, source: str):
                               f"{', '.join(fields)}")
     for key, value in table.items():
         expected = _TYPES[fields[key].type]
-        if isinstance(value, bool) and expected is not bool or not isinstance(value, expected):
+        if isinstance(value, bool) and expected is not bool or not isinstance(value, expected) \
+                or expected is list and not all(isinstance(v, int) and not isinstance(v, bool)
+                                                for v in value):
             raise ConfigError(f"{source}: [{section}] {key}: expected {fields[key].type}, "
                               f"got {value!r}")
+    table = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
     try:
         return cls(**table)
     except ValueError as exc:

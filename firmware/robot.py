@@ -12,6 +12,7 @@ from firmware.drivers.roboclaw import MotorBoard
 from firmware.drivers.xbee_radio import XBeeRadio
 from firmware.params import Params
 from firmware.scheduler import Scheduler
+from firmware.security import ReplayState
 from link import messages
 
 
@@ -33,12 +34,18 @@ class Log:
 
 
 class RobotIO:
-    def __init__(self, params: Params, motors: MotorBoard, radio: XBeeRadio | None) -> None:
+    def __init__(self, params: Params, motors: MotorBoard, radio: XBeeRadio | None,
+                 replay: ReplayState | None = None, log: Log | None = None) -> None:
+        """``replay``: where the radio's verifier (if any) keeps its state across restarts."""
         self.params = params
         self.motors = motors
         self.radio = radio
+        self.replay = replay
+        self.log = log
         self.motor_version = ""
         self._telemetry_seq = 0
+        self._rejected_logged: dict[str, int] = {}
+        self._next_reject_log_s = 0.0
 
     def boot(self) -> None:
         m = self.params.motors
@@ -78,6 +85,32 @@ class RobotIO:
                     missed_periods=min(0xFFFF, scheduler.stats.missed_periods) if scheduler
                     else 0)
         base.update(fields)
+        base.update(self.rejected_counts())
         msg = messages.Telemetry(robot_id=self.params.robot.robot_id, seq=self._telemetry_seq,
                                  t_ms=int(now_s * 1000) & 0xFFFFFFFF, **base)
         self.radio.send(self.params.radio.ground_station_addr16, msg)
+        self.keep_security_state(now_s)
+
+    def rejected_counts(self) -> dict[str, int]:
+        """The radio's rejected messages since boot, as telemetry carries them."""
+        rejected = self.radio.receiver.rejected if self.radio is not None else {}
+        named = ("bad_tag", "replay", "unknown_sender")
+        out = {f"rejected_{r}": min(0xFFFF, rejected.get(r, 0)) for r in named}
+        out["rejected_malformed"] = min(0xFFFF, sum(n for r, n in rejected.items()
+                                                    if r not in named))
+        return out
+
+    def keep_security_state(self, now_s: float, force: bool = False) -> None:
+        """Save the replay state when due; log rejections when their counts change."""
+        if self.radio is None:
+            return
+        verifier = self.radio.receiver.verifier
+        if verifier is not None and self.replay is not None:
+            self.replay.maybe_save(now_s, verifier.last_counter, force)
+        rejected = dict(self.radio.receiver.rejected)
+        if rejected != self._rejected_logged and self.log is not None and \
+                (force or now_s >= self._next_reject_log_s):
+            self._next_reject_log_s = now_s + 1.0
+            self.log(now_s, "rejected messages: " + ", ".join(
+                f"{r} {n}" for r, n in sorted(rejected.items())))
+            self._rejected_logged = rejected

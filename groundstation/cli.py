@@ -1,6 +1,7 @@
 """``agc-gs``: the ground station's commands.
 
-    agc-gs send --radio PORT --d METRES --alpha RADIANS [--rate 50] [--count N] [--dest 0x0010]
+    agc-gs send --radio PORT --d METRES --alpha RADIANS --key FILE [--rate 50] [--count N] ...
+    agc-gs keygen FILE [--key-id N]
     agc-gs detect IMAGE --calib FILE --altitude METRES [--yaw RADIANS] [--json]
     agc-gs run --radio PORT --mavlink PORT --video harness:PORT --calib FILE [--clicks PORT] ...
 
@@ -23,6 +24,7 @@ from pathlib import Path
 from firmware.clock import WallClock
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from firmware.ports import PortError, open_port
+from groundstation import signing
 from link import xbee
 from link.cliutil import OneLineParser
 from link.messages import WaypointCommand, WaypointFlags
@@ -39,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--count", type=int, default=0, help="stop after N messages (0: Ctrl-C)")
     s.add_argument("--dest", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
     s.add_argument("--baud", type=int, default=115200)
+    signing.add_arguments(s)
+    k = sub.add_parser("keygen", help="make a team key file (for the robots and this station)")
+    k.add_argument("file")
+    k.add_argument("--key-id", type=int, default=1, help="0-255; a new id for each rotation")
     sub.add_parser("run", help="the whole ground station: radio, drone, video, waypoints "
                               "(agc-gs run --help)", add_help=False)
     d = sub.add_parser("detect", help="find the robots in one drone image")
@@ -55,8 +61,10 @@ def _send(args) -> int:
     if args.d < 0 or abs(args.alpha) > math.pi or args.rate <= 0:
         print("agc-gs: error: need d >= 0, |alpha| <= pi and rate > 0", file=sys.stderr)
         return 2
+    signing.require_key(args)
     radio = XBeeRadio(open_port("radio", args.radio, args.baud))
     radio.configure({"RN": 3})
+    radio.sealer = signing.sealer(args, radio)
     clock, stop = WallClock(), {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))
@@ -78,6 +86,16 @@ def _send(args) -> int:
     tally = {names.get(k, f"0x{k:02X}"): v for k, v in sorted(radio.tx_status.items())}
     print(json.dumps({"sent": sent, "d_m": args.d, "alpha_rad": args.alpha,
                       "rate_hz": args.rate, "dest": f"0x{args.dest:04X}", "tx_status": tally}))
+    return 0
+
+
+def _keygen(args) -> int:
+    if not 0 <= args.key_id <= 255:
+        raise ValueError(f"--key-id must be 0-255, got {args.key_id}")
+    key = signing.write_new_key(args.file, args.key_id)
+    print(f"agc-gs: team key id {key.key_id} written to {args.file} (mode 600), fingerprint "
+          f"{key.fingerprint}; copy it to each robot and name it in [security] key_file",
+          file=sys.stderr)
     return 0
 
 
@@ -123,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
+        if args.command == "keygen":
+            return _keygen(args)
         return _send(args) if args.command == "send" else _detect(args)
     except (PortError, RadioError, ValueError) as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)

@@ -20,7 +20,10 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from groundstation import mavlink_signing
+
 SETPOINT_RATE_HZ = 10.0
+IGNORED_AFTER_COMMANDS = 4
 REQUEST_RATE_HZ = 10
 GUIDED = 4
 LAND = 9
@@ -72,11 +75,22 @@ class DroneClient:
     tlog: Callable[[bytes], None] | None = None
     sysid: int = 255
     compid: int = 190
+    signing_key: bytes | None = None
+    """Sign every packet to the drone, and check the drone's (``groundstation/
+    mavlink_signing.py``)."""
+    epoch_at_zero_s: float = mavlink_signing.SIM_EPOCH_S
 
     def __post_init__(self) -> None:
         self._sink = _Sink()
         self.mav = mav2.MAVLink(self._sink, srcSystem=self.sysid, srcComponent=self.compid)
         self.mav.robust_parsing = True
+        if self.signing_key is not None:
+            mavlink_signing.enable(self.mav, self.signing_key)
+            mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, 0.0)
+        self.unanswered_commands = 0
+        """Commands sent since the drone last acknowledged one."""
+        self.problem: str | None = None
+        """What is wrong with the link, in words (the drone drops our commands, ...)."""
         self.phase = Phase.CONNECTING
         self.now_s = 0.0
         self.target = (1, 1)
@@ -130,8 +144,12 @@ class DroneClient:
             self.yaw_rad = msg.yaw
         elif kind == "SYS_STATUS":
             self.battery_pct = msg.battery_remaining
-        elif kind == "COMMAND_ACK" and msg.result != mav2.MAV_RESULT_ACCEPTED:
-            self.rejections.append(f"command {msg.command} result {msg.result}")
+        elif kind == "COMMAND_ACK":
+            self.unanswered_commands = 0
+            if self.problem is not None and self.problem.startswith("the drone ignores"):
+                self.problem = None
+            if msg.result != mav2.MAV_RESULT_ACCEPTED:
+                self.rejections.append(f"command {msg.command} result {msg.result}")
         elif kind == "STATUSTEXT":
             self.rejections.append(msg.text)
 
@@ -142,6 +160,19 @@ class DroneClient:
     def _command(self, command: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
         self._send(self.mav.command_long_encode(*self.target, command, 0, *p))
+        self.unanswered_commands += 1
+        if self.unanswered_commands >= IGNORED_AFTER_COMMANDS and self.problem is None:
+            self.problem = ("the drone ignores our commands (heartbeats come, no "
+                            "acknowledgement): its link is signed with another key, or "
+                            "signed and we are not" if self.signing_key is None else
+                            "the drone ignores our commands (heartbeats come, no "
+                            "acknowledgement): does it have our signing key?")
+
+    def check_signatures(self) -> None:
+        """Note when the drone's packets fail our signature check (another key?)."""
+        if self.mav.signing.badsig_count and self.problem is None:
+            self.problem = (f"{self.mav.signing.badsig_count} packets from the drone failed "
+                            f"the signature check: it signs with another key")
 
     # -- the mission --------------------------------------------------------------------------
     def request_takeoff(self) -> bool:
@@ -156,6 +187,8 @@ class DroneClient:
         """Advance the mission at ``now_s``. ``leader_offset_en``: the leader's ground position
         relative to the point under the camera (metres east, north), or None if not seen."""
         self.now_s = now_s
+        mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, now_s)
+        self.check_signatures()
         if self.land_requested and self.phase not in (Phase.LANDING, Phase.LANDED):
             self._command(mav2.MAV_CMD_NAV_LAND)
             self.phase = Phase.LANDING

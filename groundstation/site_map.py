@@ -56,14 +56,24 @@ def _rect(value, what: str) -> tuple[float, float, float, float]:
 
 def load_site(path: str) -> SiteMap:
     try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except OSError as exc:
-        raise SiteError(f"site map {path}: {exc.strerror}") from None
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SiteError(f"site map {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    return parse_site(text, path)
+
+
+def parse_site(text: str, path: str) -> SiteMap:
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SiteError(f"site map {path}: {exc}") from None
     site = data.get("site", {})
+    if not isinstance(site, dict):
+        raise SiteError(f"{path}: [site] must be a table")
     extent = _rect(site["extent_m"], f"{path}: site.extent_m") if "extent_m" in site else None
-    obstacles = tuple(_rect(o, f"{path}: site.obstacles[{i}]")
-                      for i, o in enumerate(site.get("obstacles", [])))
+    listed = site.get("obstacles", [])
+    if not isinstance(listed, list):
+        raise SiteError(f"{path}: site.obstacles: expected a list of rectangles")
+    obstacles = tuple(_rect(o, f"{path}: site.obstacles[{i}]") for i, o in enumerate(listed))
     return SiteMap(extent, obstacles)

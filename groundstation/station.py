@@ -22,12 +22,16 @@ import queue
 import signal
 import sys
 import threading
+import time
 
 from firmware.clock import CLOCKS, ClockError, make_clock
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from firmware.ports import Port, PortError, open_port
 from firmware.scheduler import Scheduler, Task
+from firmware.security import SecurityError, load_keys
+from groundstation import mavlink_signing, signing
 from groundstation.console import Console
+from groundstation.counter_file import CounterError
 from groundstation.desk import Desk
 from groundstation.detect import LeaderDetector
 from groundstation.drone_control import DroneClient, Phase
@@ -64,7 +68,11 @@ class GroundStation:
         until the drone holds over the leader and has seen it (``ready``)."""
         self.args, self.cal, self.radio, self.mavlink = args, cal, radio, mavlink
         self.video, self.clicks = video, clicks
-        self.client = DroneClient(altitude_m=args.altitude, tlog=tlog)
+        self.client = DroneClient(altitude_m=args.altitude, tlog=tlog,
+                                  signing_key=getattr(args, "mavlink_secret", None),
+                                  epoch_at_zero_s=getattr(args, "epoch_at_zero_s",
+                                                          mavlink_signing.SIM_EPOCH_S))
+        self._problem_shown: str | None = None
         self.detector = LeaderDetector()
         self.queue = WaypointQueue()
         self.leader: tuple[float, float, float] | None = None
@@ -105,6 +113,10 @@ class GroundStation:
             north, east, _ = self.client.local
             offset = (self.leader[0] - east, self.leader[1] - north)
         self.client.step(now_s, offset)
+        if self.client.problem != self._problem_shown:
+            self._problem_shown = self.client.problem
+            print(f"agc-gs: drone link: {self.client.problem or 'fine again'}", file=sys.stderr,
+                  flush=True)
         out = self.client.take_output()
         if out:
             self.mavlink.write(out)
@@ -215,7 +227,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--follower", action="append", default=[], metavar="ID=ADDR16",
                    help="a follower the page may send formation changes to, e.g. 1=0x0011 "
                         "(repeat for each)")
+    p.add_argument("--mavlink-key", metavar="FILE",
+                   help="sign the MAVLink link with this key (a key file as agc-gs keygen "
+                        "writes; the drone must hold the same key); unsigned without it")
     p.add_argument("--clock", default="wall", help=f"{', '.join(sorted(CLOCKS))}")
+    signing.add_arguments(p)
     return p
 
 
@@ -262,12 +278,16 @@ def _open(args):
     """Everything the station needs, or an error the user can act on (one line)."""
     if args.altitude <= 0:
         raise ValueError(f"--altitude must be > 0 m, got {args.altitude}")
+    signing.require_key(args)
     followers = parse_followers(args.follower)
     listen = None if args.no_ui else parse_listen(args.ui)
     site = load_site(args.site) if args.site else SiteMap()
+    args.mavlink_secret = load_keys(args.mavlink_key)[0].secret if args.mavlink_key else None
     cal = load_calibration(args.calib)
     planned = read_waypoint_file(args.waypoints) if args.waypoints not in (None, "-") else []
     clock = make_clock(args.clock)
+    args.epoch_at_zero_s = mavlink_signing.SIM_EPOCH_S if args.clock != "wall" else \
+        time.time() - clock.now_s()
     ports = {"radio": open_port("radio", args.radio, 115200)}
     mavlink = open_mavlink(args.mavlink)
     if not is_udp(args.mavlink):
@@ -283,6 +303,7 @@ def _open(args):
     clock.bind_ports(ports)
     radio = XBeeRadio(ports["radio"])
     radio.configure({"RN": 3})
+    radio.sealer = signing.sealer(args, radio)
     ui = None
     if listen is not None:
         desk = Desk()
@@ -296,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cal, planned, clock, ports, mavlink, video, radio, ui = _open(args)
     except (CalibrationError, PortError, ClockError, RadioError, VideoError, InputError,
-            SiteError, UiError, ValueError) as exc:
+            SiteError, UiError, SecurityError, CounterError, ValueError) as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 2
     tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from groundstation import mavlink_signing
 from hil.copter import Quadcopter
 
 MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
@@ -77,11 +78,19 @@ class Autopilot:
     home: Home = field(default_factory=Home)
     sysid: int = 1
     compid: int = 1
+    signing_key: bytes | None = None
+    """With a key: sign everything sent, drop every unsigned or badly signed packet but
+    RADIO_STATUS, as ArduPilot does on a signed link (``counters`` says how many)."""
+    epoch_at_zero_s: float = mavlink_signing.SIM_EPOCH_S
 
     def __post_init__(self) -> None:
         self._out = _Buffer()
         self.mav = mav2.MAVLink(self._out, srcSystem=self.sysid, srcComponent=self.compid)
         self.mav.robust_parsing = True
+        if self.signing_key is not None:
+            mavlink_signing.enable(self.mav, self.signing_key, allow_unsigned=lambda _m, msg_id:
+                                   msg_id == mavlink_signing.RADIO_STATUS)
+            mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, 0.0)
         self.mode = "STABILIZE"
         self.armed = False
         self.params = dict(DEFAULT_PARAMS)
@@ -248,6 +257,7 @@ class Autopilot:
         """Advance the copter to ``now_s`` and send what is due."""
         dt = now_s - self.now_s
         self.now_s = now_s
+        mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, now_s)
         if dt > 0:
             self.copter.step(dt, *self._target(), motors_on=self.armed)
         self._auto_disarm(now_s)

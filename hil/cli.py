@@ -45,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve the ground station's operator page there (e.g. 127.0.0.1:8080); "
                         "you are then the operator: the scripted one is off. Use with "
                         "--realtime")
+    r.add_argument("--key", type=Path, metavar="FILE",
+                   help="the team key to authenticate commands with (agc-gs keygen); by "
+                        "default each run makes its own")
     r.add_argument("--images", action="store_true",
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")
@@ -57,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="udpout:HOST:PORT (default udpout:127.0.0.1:14550) or pty")
     c.add_argument("--rate", type=float, default=50.0, metavar="HZ",
                    help="physics and telemetry scheduling rate (default 50)")
+    c.add_argument("--signing-key", metavar="FILE",
+                   help="sign the link and drop unsigned commands, as ArduPilot with a key "
+                        "(a key file as agc-gs keygen writes)")
     return p
 
 
@@ -123,7 +129,8 @@ def _run(args) -> int:
     bar, update = _progress(duration)
     try:
         summary = run(scenario, out, seed=args.seed, duration_s=duration,
-                      realtime=args.realtime, images=args.images, on_progress=update, ui=ui)
+                      realtime=args.realtime, images=args.images, on_progress=update, ui=ui,
+                      key_file=args.key)
     finally:
         bar.close()
     _report(summary, out)
@@ -160,7 +167,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "copter":
             from hil.copter_main import serve_copter
 
-            return serve_copter(args.mavlink, args.rate)
+            key = None
+            if args.signing_key:
+                from firmware.security import load_keys
+
+                key = load_keys(args.signing_key)[0].secret
+            return serve_copter(args.mavlink, args.rate, key)
         from hil.plots import plot_run
 
         if not (args.run_dir / "trajectories.csv").exists():

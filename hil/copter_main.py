@@ -8,18 +8,19 @@ from __future__ import annotations
 import json
 import selectors
 import signal
+import time
 
 from hil.autopilot import Autopilot
 from hil.mavlink_link import open_link
 from link.clock import WallClock
 
 
-def serve_copter(url: str, rate_hz: float) -> int:
+def serve_copter(url: str, rate_hz: float, signing_key: bytes | None = None) -> int:
     if rate_hz <= 0:
         raise ValueError(f"--rate must be > 0, got {rate_hz}")
     link = open_link(url)
-    autopilot = Autopilot()
     clock = WallClock()
+    autopilot = Autopilot(signing_key=signing_key, epoch_at_zero_s=time.time() - clock.now_s())
     stop = {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))

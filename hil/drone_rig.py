@@ -17,6 +17,7 @@ from importlib import resources
 import cv2
 import numpy as np
 
+from groundstation import mavlink_signing
 from groundstation.pinhole import ground_to_pixels, load_calibration
 from hil.autopilot import Autopilot
 from hil.copter import Quadcopter
@@ -38,12 +39,15 @@ def default_calibration() -> str:
 
 
 class DroneRig:
-    def __init__(self, world: World, scenario: Scenario, owner: str = OWNER) -> None:
+    def __init__(self, world: World, scenario: Scenario, owner: str = OWNER,
+                 signing_key: bytes | None = None,
+                 epoch_at_zero_s: float = mavlink_signing.SIM_EPOCH_S) -> None:
         """``owner``: whose serial lines the MAVLink and video ports are (the ground
         station's, when it is in the loop)."""
         self.world, self.owner = world, owner
         cal = load_calibration(scenario.drone_calibration or default_calibration())
-        self.autopilot = Autopilot(copter=Quadcopter(north_m=scenario.drone_y_m,
+        self.autopilot = Autopilot(signing_key=signing_key, epoch_at_zero_s=epoch_at_zero_s,
+                                   copter=Quadcopter(north_m=scenario.drone_y_m,
                                                      east_m=scenario.drone_x_m))
         self.renderer = DroneCameraRenderer(cal, scenario.obstacles,
                                             zlib.crc32(f"drone:{world.seed}".encode()),

@@ -17,7 +17,8 @@ import numpy as np
 from groundstation.pinhole import ground_to_pixels
 from hil.scenario import Scenario
 from hil.world import World
-from link import messages, xbee
+from link import auth, messages, xbee
+from link.auth import TeamKey
 from link.messages import RobotState, WaypointCommand, WaypointFlags
 
 ADDR16 = 0x0001
@@ -29,17 +30,19 @@ FORMATION_REPEATS = 5
 
 class ScriptedOperator:
     def __init__(self, world: World, scenario: Scenario, clicks=None, camera=None,
-                 scripted: bool = True) -> None:
+                 scripted: bool = True, key: TeamKey | None = None) -> None:
         """``clicks``: with the ground station in the loop, the port its clicks go to, and
         ``camera`` the drone rig whose image they are on; the operator then clicks each
         waypoint as soon as it is in view instead of sending (d, alpha), and reads the
         robots' telemetry off the air. ``scripted`` False: a person at the ground station's
-        page is the operator; this one only watches the air (for the record)."""
+        page is the operator; this one only watches the air (for the record). ``key``: the
+        team key its commands are authenticated with (none: sent unauthenticated)."""
         self.world, self.scenario, self.scripted = world, scenario, scripted
         self.clicks, self.camera, self.clicked = clicks, camera, 0
         addr = ADDR16 if clicks is None else OWN_ADDR16_WITH_GS
         self.radio = world.add_radio("operator", addr, self._from_radio)
         self.radio.params.values["RN"] = 3
+        self.addr16, self.key, self._counter = addr, key, 0
         self.decoder = xbee.XBeeDecoder(2)
         self.receiver = messages.MessageReceiver()
         self.leader = world.rigs[scenario.leader.name].robot
@@ -129,8 +132,12 @@ class ScriptedOperator:
 
     def _send(self, dest16: int, msg: messages.Message) -> None:
         self._frame_id = self._frame_id % 255 + 1
-        self.radio.from_host(xbee.encode(xbee.TxRequest16(self._frame_id, dest16, 0,
-                                                          messages.encode(msg))))
+        if self.key is None:
+            payload = messages.encode(msg)
+        else:
+            self._counter += 1
+            payload = auth.seal(self.key, self.addr16, self._counter, msg)
+        self.radio.from_host(xbee.encode(xbee.TxRequest16(self._frame_id, dest16, 0, payload)))
 
     def _from_radio(self, data: bytes) -> None:
         now_s = self.world.events.now_s

@@ -20,6 +20,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from firmware.build import build
+from firmware.security import load_keys
+from groundstation import mavlink_signing
+from groundstation.signing import write_new_key
+from hil.attacker import Attacker
 from hil.drone_rig import DroneRig, default_calibration
 from hil.mjpeg import start_mjpeg
 from hil.operator import ScriptedOperator
@@ -27,6 +31,7 @@ from hil.realtime import serve_realtime
 from hil.recorder import Recorder
 from hil.scenario import RobotSpec, Scenario, ScenarioError
 from hil.world import DevicePort, World
+from link.auth import TeamKey, format_key
 from link.clock import WallClock
 from link.pty import PtyPort
 
@@ -38,9 +43,19 @@ class RunError(RuntimeError):
     pass
 
 
+KEY_FILE = "team.key"
+MAVLINK_KEY_FILE = "mavlink.key"
+COMMAND_SENDERS = (0x0001, 0x0002)
+"""The ground station (or the scripted operator in its place) and the scripted operator
+beside a ground station: the senders whose commands the robots obey."""
+
+
 def robot_config(spec: RobotSpec) -> str:
     lines = ["[robot]", f'role = "{spec.role}"', f"robot_id = {spec.robot_id}",
-             f'name = "{spec.name}"', "", "[radio]", f"addr16 = 0x{spec.addr16:04X}"]
+             f'name = "{spec.name}"', "", "[security]", f'key_file = "{KEY_FILE}"',
+             f"senders = [{', '.join(f'0x{a:04X}' for a in COMMAND_SENDERS)}]",
+             f'replay_state_file = "{spec.name}.replay.json"', "",
+             "[radio]", f"addr16 = 0x{spec.addr16:04X}"]
     for table, values in spec.config.items():
         if table == "radio":
             lines += [f"{k} = {v!r}" for k, v in values.items()]
@@ -113,7 +128,8 @@ def ground_station_command(scenario: Scenario, realtime: bool,
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
             "--calib", scenario.drone_calibration or default_calibration(),
-            "--leader", f"0x{scenario.leader.addr16:04X}", "--site", "scenario.toml"]
+            "--leader", f"0x{scenario.leader.addr16:04X}", "--site", "scenario.toml",
+            "--key", KEY_FILE, "--mavlink-key", MAVLINK_KEY_FILE]
     for f in scenario.followers:
         args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
     args += ["--ui", ui] if ui else ["--no-ui"]
@@ -129,6 +145,31 @@ def _link(world: World, run_dir: Path, name: str, port) -> None:
     world.alias(f"dev/{name}", port)
 
 
+def _rejected(scenario: Scenario, operator: ScriptedOperator) -> dict:
+    """What each robot's radio rejected, by reason, as its last telemetry reported it."""
+    out = {}
+    for spec in scenario.robots:
+        t = operator.telemetry.get(spec.robot_id)
+        if t is not None:
+            out[spec.name] = {"bad_tag": t.rejected_bad_tag, "replay": t.rejected_replay,
+                              "unknown_sender": t.rejected_unknown_sender,
+                              "malformed": t.rejected_malformed}
+    return out
+
+
+def _team_key(run_dir: Path, given: Path | None) -> TeamKey:
+    """The run's team key in ``run_dir/team.key`` (owner-only): the given one, or a new one."""
+    path = run_dir / KEY_FILE
+    path.unlink(missing_ok=True)
+    if given is None:
+        return write_new_key(str(path), 1)
+    keys = load_keys(given)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write("".join(format_key(k) for k in keys))
+    return keys[0]
+
+
 def _tail(path: Path) -> str:
     try:
         return "".join(path.read_text().splitlines(keepends=True)[-LOG_TAIL_LINES:])
@@ -138,13 +179,14 @@ def _tail(path: Path) -> str:
 
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         duration_s: float | None = None, realtime: bool = False, images: bool = False,
-        mjpeg_port: int = 0, ui: str | None = None,
+        mjpeg_port: int = 0, ui: str | None = None, key_file: Path | None = None,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
     """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``); returns
     the summary (also in ``run_dir/summary.json``). With a drone in the scenario, real-time
     runs also serve its camera as MJPEG over HTTP on ``mjpeg_port`` (0: any free port).
     ``ui``: HOST:PORT for the ground station's operator page; a person there is then the
-    operator (the scripted one only watches)."""
+    operator (the scripted one only watches). ``key_file``: the team key to use (copied into
+    the run directory); by default a fresh one is made for the run."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.toml").write_text(scenario.text)
     (run_dir / "dev").mkdir(exist_ok=True)
@@ -154,10 +196,23 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         raise ScenarioError(f"{scenario.source}: ground_station needs [drone] enabled = true")
     if ui and not scenario.ground_station:
         raise ScenarioError("--ui needs the ground station in the loop")
-    drone = DroneRig(world, scenario, GS if scenario.ground_station else "drone") \
-        if scenario.drone else None
+    mavlink_key = None
+    if scenario.ground_station:  # the ground station and the drone sign their link
+        (run_dir / MAVLINK_KEY_FILE).unlink(missing_ok=True)
+        mavlink_key = write_new_key(str(run_dir / MAVLINK_KEY_FILE), 1).secret
+    # the signing timestamps: the wall's in real time (the ground station's clock is), a fixed
+    # date in lockstep (so runs repeat)
+    epoch = time.time() if realtime else mavlink_signing.SIM_EPOCH_S
+    drone = DroneRig(world, scenario, GS if scenario.ground_station else "drone",
+                     mavlink_key, epoch) if scenario.drone else None
     clicks = _ground_station_ports(world) if scenario.ground_station else None
-    operator = ScriptedOperator(world, scenario, clicks, drone, scripted=ui is None)
+    key = _team_key(run_dir, key_file)
+    operator = ScriptedOperator(world, scenario, clicks, drone, scripted=ui is None, key=key)
+    attacker = None
+    if scenario.attacker is not None:
+        target = next(r for r in scenario.robots if r.name == scenario.attacker.target)
+        attacker = Attacker(world, scenario.attacker, target.addr16, world.seed,
+                            lambda: operator.complete_s is not None)
     recorder = Recorder(world, operator)
     built = {role: run_dir / f"{role}.pyz" for role in ("leader", "follower")} if images else {}
     for role, path in built.items():
@@ -223,7 +278,12 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                                                  drone.centred_frames / drone.flying_frames
                                                  if drone.flying_frames else None),
                                              "mode": drone.autopilot.mode,
-                                             "video_url": world.video_url}}, reports)
+                                             "mavlink_signing": mavlink_signing.counters(
+                                                 drone.autopilot.mav)
+                                             if mavlink_key else None,
+                                             "video_url": world.video_url},
+        "attacker": None if attacker is None else attacker.summary(),
+        "rejected": _rejected(scenario, operator)}, reports)
     world.close()
     return summary
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from hil.attacker import AttackerSpec
 from hil.plant import Obstacle
 
 
@@ -75,6 +76,8 @@ class Scenario:
     ground_station: bool = False
     """Run ``agc-gs run`` in the loop (needs the drone); the scripted operator then clicks."""
     gs_altitude_m: float = 8.0
+    attacker: AttackerSpec | None = None
+    """An attacker's radio on the air (``hil/attacker.py``), or none."""
 
     @property
     def leader(self) -> RobotSpec:
@@ -174,7 +177,22 @@ def parse(text: str, source: str) -> Scenario:
         drone_calibration=r.get(drone, "calibration", str, "drone", ""),
         drone_fps=r.get(drone, "fps", float, "drone", 30.0),
         ground_station=r.get(gs, "enabled", bool, "ground_station", False),
-        gs_altitude_m=r.get(gs, "altitude_m", float, "ground_station", 8.0))
+        gs_altitude_m=r.get(gs, "altitude_m", float, "ground_station", 8.0),
+        attacker=_attacker(r, data.get("attacker"), names, source))
+
+
+def _attacker(r, table, names: list[str], source: str) -> AttackerSpec | None:
+    if table is None:
+        return None
+    spec = AttackerSpec(start_s=r.get(table, "start_s", float, "attacker", 5.0),
+                        rate_hz=r.get(table, "rate_hz", float, "attacker", 10.0),
+                        replay_delay_s=r.get(table, "replay_delay_s", float, "attacker", 2.0),
+                        target=r.get(table, "target", str, "attacker", "leader"))
+    if spec.target not in names:
+        raise ScenarioError(f"{source}: attacker.target: no robot {spec.target!r}")
+    if spec.rate_hz <= 0:
+        raise ScenarioError(f"{source}: attacker.rate_hz: expected > 0")
+    return spec
 
 
 def with_ground_station(scenario: Scenario, on: bool) -> Scenario:

@@ -38,7 +38,8 @@ def agc_team(tmp_path):
     def start(scenario: str | Scenario, *, seed: int | None = None,
               duration_s: float | None = None, on_progress=None,
               text: str | None = None, realtime: bool = False,
-              images: bool = False, ground_station: bool | None = None) -> TeamRun:
+              images: bool = False, ground_station: bool | None = None,
+              key_file: Path | None = None) -> TeamRun:
         """``scenario``: a built-in name, a path, a Scenario, or (with ``text``) a label for
         TOML given inline. ``ground_station``: True or False to override the scenario (False
         also leaves the drone out: the operator sends (d, alpha) to the leader itself)."""
@@ -52,7 +53,7 @@ def agc_team(tmp_path):
             sc = with_ground_station(sc, ground_station)
         run_dir = tmp_path / f"run{next(counter)}"
         summary = run(sc, run_dir, seed=seed, duration_s=duration_s, realtime=realtime,
-                      images=images, on_progress=on_progress)
+                      images=images, on_progress=on_progress, key_file=key_file)
         return TeamRun(summary, run_dir)
 
     return start

@@ -21,6 +21,7 @@ TYPE_TELEMETRY = 0x02
 TYPE_FORMATION = 0x03
 TYPE_STOP = 0x04
 VERSION = 1
+AUTHENTICATED_VERSION = 2
 
 
 class MessageError(ValueError):
@@ -89,9 +90,15 @@ class Telemetry:
     theta0_rad: float
     overruns: int
     missed_periods: int
+    rejected_bad_tag: int = 0
+    """Commands rejected since boot, by reason (``link/auth.py``); ``malformed`` counts every
+    other rejection (unauthenticated, unknown key, bad framing or values)."""
+    rejected_replay: int = 0
+    rejected_unknown_sender: int = 0
+    rejected_malformed: int = 0
 
     TYPE = TYPE_TELEMETRY
-    LAYOUT = "<BHIBHffffffffffHH"
+    LAYOUT = "<BHIBHffffffffffHHHHHH"
 
 
 @dataclass(frozen=True)
@@ -130,30 +137,34 @@ _BY_TYPE: dict[int, type] = {cls.TYPE: cls for cls in (WaypointCommand, Telemetr
 _FLAG_FIELDS = {"flags": WaypointFlags, "state": RobotState}
 
 
-def encode(msg: Message) -> bytes:
-    """Payload bytes of ``msg``. Raises ``struct.error`` for a value outside its field."""
+def encode_fields(msg: Message) -> bytes:
+    """The fields of ``msg`` after the type and version bytes."""
     values = [getattr(msg, f.name) for f in fields(msg)]
     values = [int(v) if isinstance(v, IntFlag) else v for v in values]
     values = [v & 0xFFFFFFFF if f.name == "t_ms" else v for f, v in zip(fields(msg), values,
                                                                        strict=True)]
-    return bytes((msg.TYPE, VERSION)) + struct.pack(msg.LAYOUT, *values)
+    return struct.pack(msg.LAYOUT, *values)
 
 
-def decode(payload: bytes) -> Message:
-    """Message from payload bytes. Raises ``MessageError`` with reason ``empty``,
-    ``unknown_type``, ``bad_version``, ``bad_length`` or ``bad_value``."""
-    if len(payload) < 2:
-        raise MessageError("empty", f"{len(payload)} bytes, need type and version")
-    cls = _BY_TYPE.get(payload[0])
+def encode(msg: Message) -> bytes:
+    """Payload bytes of ``msg``. Raises ``struct.error`` for a value outside its field."""
+    return bytes((msg.TYPE, VERSION)) + encode_fields(msg)
+
+
+def message_class(type_byte: int) -> type:
+    cls = _BY_TYPE.get(type_byte)
     if cls is None:
-        raise MessageError("unknown_type", f"type 0x{payload[0]:02X}")
-    if payload[1] != VERSION:
-        raise MessageError("bad_version", f"{cls.__name__} version {payload[1]}")
-    expected = 2 + struct.calcsize(cls.LAYOUT)
-    if len(payload) != expected:
+        raise MessageError("unknown_type", f"type 0x{type_byte:02X}")
+    return cls
+
+
+def decode_fields(cls: type, data: bytes) -> Message:
+    """A ``cls`` message from its fields' bytes (exactly its layout's size), validated."""
+    expected = struct.calcsize(cls.LAYOUT)
+    if len(data) != expected:
         raise MessageError("bad_length",
-                           f"{cls.__name__} is {expected} bytes, got {len(payload)}")
-    values = struct.unpack_from(cls.LAYOUT, payload, 2)
+                           f"{cls.__name__} is {expected + 2} bytes, got {len(data) + 2}")
+    values = struct.unpack(cls.LAYOUT, data)
     kwargs = {}
     for f, v in zip(fields(cls), values, strict=True):
         if f.name in _FLAG_FIELDS:
@@ -162,6 +173,17 @@ def decode(payload: bytes) -> Message:
     msg = cls(**kwargs)
     _validate(msg)
     return msg
+
+
+def decode(payload: bytes) -> Message:
+    """Message from payload bytes. Raises ``MessageError`` with reason ``empty``,
+    ``unknown_type``, ``bad_version``, ``bad_length`` or ``bad_value``."""
+    if len(payload) < 2:
+        raise MessageError("empty", f"{len(payload)} bytes, need type and version")
+    cls = message_class(payload[0])
+    if payload[1] != VERSION:
+        raise MessageError("bad_version", f"{cls.__name__} version {payload[1]}")
+    return decode_fields(cls, payload[2:])
 
 
 def _validate(msg: Message) -> None:
@@ -179,19 +201,44 @@ def _validate(msg: Message) -> None:
         raise MessageError("bad_value", f"stop engaged={msg.engaged}")
 
 
+COMMAND_TYPES = (TYPE_WAYPOINT, TYPE_FORMATION, TYPE_STOP)
+"""Messages that move robots: with a key configured, only their authenticated form (version 2,
+``link/auth.py``) is accepted."""
+
+
 class MessageReceiver:
     """Decodes payloads for a receiving process, never raising: a bad payload gives ``None``
-    and one count under its reason in ``rejected``; ``accepted`` counts by message type."""
+    and one count under its reason in ``rejected``; ``accepted`` counts by message type.
 
-    def __init__(self) -> None:
+    With a ``verifier`` (``link.auth.Verifier``), commands must come authenticated; without
+    one, authenticated commands cannot be checked and are rejected as ``unknown_key``."""
+
+    def __init__(self, verifier=None) -> None:
         self.rejected: Counter[str] = Counter()
         self.accepted: Counter[str] = Counter()
+        self.verifier = verifier
 
     def accept(self, payload: bytes) -> Message | None:
         try:
-            msg = decode(payload)
+            msg = self._decode(payload)
         except MessageError as exc:
             self.rejected[exc.reason] += 1
             return None
         self.accepted[type(msg).__name__] += 1
         return msg
+
+    def _decode(self, payload: bytes) -> Message:
+        authenticated = len(payload) >= 2 and payload[1] == AUTHENTICATED_VERSION
+        if not authenticated:
+            if self.verifier is not None and payload and payload[0] in COMMAND_TYPES:
+                raise MessageError("unauthenticated", f"version {VERSION} command")
+            return decode(payload)
+        if self.verifier is None:
+            raise MessageError("unknown_key", "an authenticated command, and no key here")
+        try:
+            return self.verifier.open(payload).message
+        except Exception as exc:  # link.auth.Rejected: counted there too
+            reason = getattr(exc, "reason", None)
+            if reason is None:
+                raise
+            raise MessageError(reason, str(exc)) from None

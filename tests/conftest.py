@@ -84,3 +84,13 @@ def unused_udp_port():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@pytest.fixture
+def team_key(tmp_path):
+    """One team key file for several runs (same key, same bytes on the air)."""
+    from groundstation.signing import write_new_key
+
+    path = tmp_path / "shared-team.key"
+    write_new_key(str(path), 1)
+    return path

@@ -3,6 +3,7 @@
 import math
 import queue
 import subprocess
+import sys
 import threading
 import time
 
@@ -247,3 +248,34 @@ def test_mavproxy_sees_a_copter_and_flies_it(copter, tmp_path):
     finally:
         proc.kill()
         proc.wait()
+
+
+@pytest.mark.slow
+@pytest.mark.peer
+def test_pymavlink_with_the_key_flies_a_signed_copter_and_without_it_is_ignored(
+        unused_udp_port, team_key):
+    from pymavlink import mavutil
+
+    from firmware.security import load_keys
+
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "copter", "--mavlink",
+                             f"udpout:127.0.0.1:{unused_udp_port}", "--signing-key",
+                             str(team_key)], stdout=subprocess.PIPE, text=True)
+    proc.stdout.readline()
+    try:
+        stranger = mavutil.mavlink_connection(f"udpin:127.0.0.1:{unused_udp_port}",
+                                              source_system=255)
+        assert stranger.wait_heartbeat(timeout=10) is not None
+        stranger.set_mode("GUIDED")  # unsigned: dropped without an answer, as ArduPilot does
+        assert stranger.recv_match(type="COMMAND_ACK", blocking=True, timeout=3) is None
+        stranger.setup_signing(load_keys(team_key)[0].secret, sign_outgoing=True)
+        stranger.set_mode("GUIDED")
+        ack = stranger.recv_match(type="COMMAND_ACK", blocking=True, timeout=5)
+        assert ack is not None and ack.result == 0
+        stranger.arducopter_arm()
+        stranger.motors_armed_wait()
+        assert stranger.mav.signing.goodsig_count > 0  # the copter's packets are signed
+        stranger.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -75,3 +75,25 @@ def test_hold_law_saturates_and_keeps_direction():
     law = HoldLaw(kp_per_s=1.0, kd=0.0, v_max_mps=1.0)
     assert law.velocity((3.0, 4.0), (0, 0)) == pytest.approx((0.6, 0.8))
     assert law.velocity((0.2, -0.1), (0, 0)) == pytest.approx((0.2, -0.1))
+
+
+KEY = bytes(range(32))
+
+
+def test_signed_link_flies_and_the_drone_drops_unsigned_or_wrongly_signed_commands():
+    still = lambda t: (0.0, 0.0)  # noqa: E731
+    client, ap = DroneClient(altitude_m=4.0, signing_key=KEY), Autopilot(signing_key=KEY)
+    _fly(client, ap, 15.0, still)
+    assert client.phase == Phase.HOLDING and ap.armed and client.problem is None
+    assert ap.mav.signing.goodsig_count > 50 and ap.mav.signing.reject_count == 0
+
+    unsigned, ap = DroneClient(altitude_m=4.0), Autopilot(signing_key=KEY)
+    _fly(unsigned, ap, 15.0, still)
+    assert not ap.armed and ap.mode == "STABILIZE" and ap.commands_received == 0
+    assert ap.mav.signing.reject_count > 0  # dropped, as ArduPilot drops them
+    assert "the drone ignores our commands" in unsigned.problem
+    other_key, ap = DroneClient(altitude_m=4.0, signing_key=bytes(32)), Autopilot(
+        signing_key=KEY)
+    _fly(other_key, ap, 15.0, still)
+    assert not ap.armed and other_key.phase == Phase.CONNECTING  # its heartbeats fail
+    assert "failed the signature check" in other_key.problem

@@ -12,7 +12,8 @@ import time
 import pytest
 import serial
 
-from link import messages, xbee
+from groundstation.signing import write_new_key
+from link import auth, messages, xbee
 from link.pty import PtyPort
 from tests.fakes import FakePixy, FakeRoboClaw
 from tests.ptydevices import PtyDeviceServer
@@ -21,6 +22,15 @@ pytestmark = pytest.mark.slow
 WAIT_S = 20
 
 LEADER_TOML = '[robot]\nrole = "leader"\nname = "leader"\n[radio]\naddr16 = 0x0010\n'
+
+
+def _keyed(tmp_path, toml: str = LEADER_TOML):
+    """A config naming a fresh team key (in a file only its owner reads), and the key."""
+    key = write_new_key(str(tmp_path / "team.key"), 3)
+    cfg = tmp_path / "leader.toml"
+    cfg.write_text(toml + f'[security]\nkey_file = "{tmp_path / "team.key"}"\n'
+                   f'replay_state_file = "{tmp_path / "leader.replay.json"}"\n')
+    return cfg, key
 FOLLOWER_TOML = '[robot]\nrole = "follower"\nrobot_id = 1\nname = "follower1"\n'
 
 
@@ -79,8 +89,7 @@ def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path
     air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
     board = WatchedRoboClaw()
     devices = PtyDeviceServer(motors=board)
-    cfg = tmp_path / "leader.toml"
-    cfg.write_text(LEADER_TOML)
+    cfg, key = _keyed(tmp_path)
     proc = _firmware("leader", "--radio", air.port("leader"), "--motors",
                      devices.path("motors"), "--config", str(cfg))
     try:
@@ -88,12 +97,14 @@ def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path
         text = "".join(banner)
         assert "agc-leader 0.1.0" in text and "image " in text and "digest" in text
         assert "MY 0x0010" in text and "control 100 Hz" in text and "telemetry 10 Hz" in text
+        assert f"key id 3 fingerprint {key.fingerprint}" in text and key.secret.hex() not in text
         gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=1)
         wp = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 2.0, 0.0)
-        frame = xbee.encode(xbee.TxRequest16(0, 0x0010, 0, messages.encode(wp)))
-        deadline = time.monotonic() + WAIT_S
+        deadline, counter = time.monotonic() + WAIT_S, 0
         while not board.moved.is_set() and time.monotonic() < deadline:
-            gs.write(frame)
+            counter += 1
+            gs.write(xbee.encode(xbee.TxRequest16(0, 0x0010, 0,
+                                                  auth.seal(key, 0x0001, counter, wp))))
             board.moved.wait(0.02)  # the ground station's 50 Hz
         assert board.moved.is_set(), "the motors never moved"
         proc.send_signal(signal.SIGTERM)
@@ -101,6 +112,7 @@ def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path
         assert proc.wait(WAIT_S) == 0
         assert "motors commanded to zero" in rest[-1]
         assert board.history[-1] == (0, 0)
+        assert '"0x0001": ' in (tmp_path / "leader.replay.json").read_text()  # kept
         gs.close()
     finally:
         proc.kill()
@@ -137,8 +149,21 @@ def _fails(kind, args, code, expected):
 
 
 def test_bad_starts_give_one_line(tmp_path):
-    cfg = tmp_path / "leader.toml"
-    cfg.write_text(LEADER_TOML)
+    cfg, _ = _keyed(tmp_path)
+    keyless = tmp_path / "keyless.toml"
+    keyless.write_text(LEADER_TOML)
+    (tmp_path / "open.key").write_text((tmp_path / "team.key").read_text())
+    (tmp_path / "open.key").chmod(0o644)
+    (tmp_path / "junk.key").write_text("password123\n")
+    (tmp_path / "junk.key").chmod(0o600)
+    for args, expected in ((["--config", str(keyless)], "no team key"),
+                           (["--config", str(cfg), "--key", str(tmp_path / "open.key")],
+                            "is readable by others: chmod 600"),
+                           (["--config", str(cfg), "--key", str(tmp_path / "junk.key")],
+                            "not a team key"),
+                           (["--config", str(cfg), "--key", str(tmp_path / "none.key")],
+                            "No such file")):
+        _fails("leader", ["--radio", "loop://", "--motors", "loop://", *args], 2, expected)
     bad = tmp_path / "bad.toml"
     bad.write_text('[robot]\nrole = "leader"\n[leader]\ngain_k_per_s = -1\n')
     follower_cfg = tmp_path / "follower.toml"

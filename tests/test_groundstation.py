@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 import serial
 
+from firmware.security import load_keys
 from groundstation.pinhole import ground_to_pixels, load_calibration
 from groundstation.waypoints import WaypointQueue
-from link import mac, messages, xbee
+from link import auth, mac, xbee
 from link.pcap import read_records
 
 CAL = Path(__file__).parent.parent / "hil" / "data" / "drone_camera.yaml"
@@ -58,10 +59,13 @@ def test_detect_prints_the_leader_relative_to_the_camera():
     (["detect", "nope.png", "--calib", str(CAL), "--altitude", "4"], "cannot read image"),
     (["detect", str(DATA / "drone_frame.png"), "--calib", "nope.yaml", "--altitude", "4"],
      "calibration file nope.yaml not found"),
-    (["send", "--radio", "/dev/nonexistent7", "--d", "1", "--alpha", "0"],
+    (["send", "--radio", "/dev/nonexistent7", "--d", "1", "--alpha", "0", "--no-auth"],
      "cannot open radio port"),
     (["send", "--radio", "loop://", "--d", "1", "--alpha", "9"], "|alpha| <= pi"),
     (["send", "--d", "1", "--alpha", "0"], "--radio"),
+    (["send", "--radio", "loop://", "--d", "1", "--alpha", "0"], "no team key"),
+    (["send", "--radio", "loop://", "--d", "1", "--alpha", "0", "--key", "none.key"],
+     "team key none.key: No such file"),
 ])
 def test_bad_input_is_one_line(args, expected):
     proc = _gs(*args)
@@ -71,19 +75,23 @@ def test_bad_input_is_one_line(args, expected):
 
 
 @pytest.mark.slow
-def test_send_reaches_the_leader_at_50_hz_on_the_air_clock(agc_air, tmp_path):
+def test_send_reaches_the_leader_at_50_hz_on_the_air_clock(agc_air, tmp_path, team_key):
     pcap = tmp_path / "air.pcap"
     air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010", "--pcap", str(pcap))
     leader = serial.serial_for_url(air.port("leader"), baudrate=115200, timeout=0.5)
     proc = _gs("send", "--radio", air.port("gs"), "--d", "1.5", "--alpha", "0.25", "--count",
-               "100")
+               "100", "--key", str(team_key))
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["sent"] == 100 and report["tx_status"] == {"success": 100}
     frames = xbee.XBeeDecoder(2).feed(leader.read(100 * 64))
     air.stop()
-    got = [messages.decode(f.data) for f in frames if isinstance(f, xbee.Rx16)]
+    verifier = auth.Verifier(load_keys(team_key), {0x0001})
+    opened = [verifier.open(f.data) for f in frames if isinstance(f, xbee.Rx16)]
+    got = [o.message for o in opened]
     assert [m.seq for m in got] == list(range(1, 101))
+    assert [o.counter for o in opened] == list(range(1, 101))  # authenticated, in order
+    assert int((tmp_path / "shared-team.key.counter").read_text()) > 100  # never reused
     assert all((m.d_m, m.alpha_rad) == (1.5, 0.25) for m in got)
     times = [t for t, psdu in read_records(pcap.read_bytes())
              if mac.decode(psdu).frame_type == mac.FRAME_DATA
@@ -92,3 +100,15 @@ def test_send_reaches_the_leader_at_50_hz_on_the_air_clock(agc_air, tmp_path):
     spacing = (times[-1] - times[0]) / 99  # on the air's clock, as the pcap records it
     assert spacing == pytest.approx(0.020, abs=0.001)
     leader.close()
+
+
+def test_keygen_writes_an_owner_only_key_and_never_overwrites(tmp_path):
+    path = tmp_path / "team.key"
+    made = _gs("keygen", str(path), "--key-id", "4")
+    assert made.returncode == 0 and "fingerprint" in made.stderr
+    assert path.stat().st_mode & 0o777 == 0o600
+    (key,) = load_keys(path)
+    assert key.key_id == 4 and key.secret.hex() not in made.stderr
+    again = _gs("keygen", str(path))
+    assert again.returncode == 2 and "never overwritten" in again.stderr
+    assert load_keys(path) == [key]

@@ -17,11 +17,13 @@ from pymavlink import mavutil
 
 from firmware.drivers.xbee_radio import XBeeRadio
 from firmware.ports import open_port
+from firmware.security import load_keys
 from groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
 from groundstation.pinhole import ground_to_pixels, load_calibration
 from groundstation.station import read_waypoint_file
 from hil.drone_camera import DroneCameraRenderer, RobotTop
 from hil.drone_rig import default_calibration
+from link import auth
 from link.messages import RobotState, Telemetry, WaypointCommand
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
@@ -52,19 +54,21 @@ def _commands_for(radio: XBeeRadio, waypoint_id: int, n: int) -> list[WaypointCo
     return got
 
 
-def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, tmp_path):
+def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, tmp_path,
+                                                               team_key):
     cal = load_calibration(default_calibration())
     _video_file(tmp_path / "nadir.avi", cal, seconds=60)
     (u, v), = ground_to_pixels(cal, [[0.0, 1.0]], ALTITUDE_M, 0.0)  # 1 m north of the leader
     (tmp_path / "waypoints.txt").write_text(f"# two waypoints\n{u:.1f} {v:.1f}\nm 1.0 0.0\n")
     air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
     leader = XBeeRadio(open_port("radio", air.port("leader"), 115200))
+    leader.receiver.verifier = auth.Verifier(load_keys(team_key), {0x0001})  # as the leader
     gs = subprocess.Popen(
         [sys.executable, "-m", "groundstation.cli", "run", "--radio", air.port("gs"),
          "--mavlink", f"udpin:127.0.0.1:{copter}", "--video", str(tmp_path / "nadir.avi"),
          "--calib", default_calibration(), "--altitude", str(ALTITUDE_M),
          "--waypoints", str(tmp_path / "waypoints.txt"), "--tlog", str(tmp_path / "gs.tlog"),
-         "--no-ui"],
+         "--no-ui", "--key", str(team_key)],
         stderr=subprocess.PIPE, text=True)
     try:
         first = _commands_for(leader, 1, 10)
@@ -73,6 +77,7 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
         assert all(m.alpha_rad == pytest.approx(math.pi / 2, abs=0.1) for m in first)
         leader.send(0x0001, Telemetry(0, 1, 0, RobotState.WAYPOINT_REACHED, 1, *[0.0] * 10,
                                       0, 0))
+        assert leader.receiver.rejected == {}  # every command came authenticated
         second = _commands_for(leader, 2, 10)  # 1 m ahead of the leader's start
         assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in second)
         assert all(m.alpha_rad == pytest.approx(0.0, abs=0.1) for m in second)
@@ -108,7 +113,8 @@ def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
             "--video": str(tmp_path / "v.avi"), "--calib": default_calibration()}
     _video_file(tmp_path / "v.avi", load_calibration(default_calibration()), seconds=1)
     given = dict(zip(args[::2], args[1::2], strict=True))
-    argv = [x for k, v in {**base, **given}.items() for x in (k, v)] + ["--ui", "127.0.0.1:0"]
+    argv = [x for k, v in {**base, **given}.items() for x in (k, v)] + ["--ui", "127.0.0.1:0",
+                                                                        "--no-auth"]
     proc = subprocess.run([sys.executable, "-m", "groundstation.cli", "run", *argv],
                           capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 2

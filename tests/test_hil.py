@@ -35,9 +35,9 @@ def test_paper_mission_reproduces_figures_6_to_9(agc_team):
         assert (result.run_dir / name).stat().st_size > 0
 
 
-def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team):
-    a = agc_team("paper", ground_station=False, duration_s=15)
-    b = agc_team("paper", ground_station=False, duration_s=15)
+def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team, team_key):
+    a = agc_team("paper", ground_station=False, duration_s=15, key_file=team_key)
+    b = agc_team("paper", ground_station=False, duration_s=15, key_file=team_key)
     c = agc_team("paper", ground_station=False, duration_s=15, seed=2)
     assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
     assert a.summary["trajectory_sha256"] != c.summary["trajectory_sha256"]
@@ -46,9 +46,11 @@ def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team):
     assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
 
 
-def test_images_and_installed_firmware_run_the_same(agc_team):
-    installed = agc_team("paper", ground_station=False, duration_s=5)
-    images = agc_team("paper", ground_station=False, duration_s=5, images=True)
+def test_images_and_installed_firmware_run_the_same(agc_team, team_key):
+    # (the same key: a tag's bytes change the UART's escapes, so the timing, so the run)
+    installed = agc_team("paper", ground_station=False, duration_s=5, key_file=team_key)
+    images = agc_team("paper", ground_station=False, duration_s=5, images=True,
+                      key_file=team_key)
     assert images.summary["trajectory_sha256"] == installed.summary["trajectory_sha256"]
     assert (images.run_dir / "leader.pyz").exists()
 

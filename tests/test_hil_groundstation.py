@@ -23,9 +23,9 @@ def test_paper_mission_with_the_ground_station_in_the_loop(agc_team):
     assert "waypoints reached 5" in log
 
 
-def test_ground_station_runs_are_bit_identical(agc_team):
-    a = agc_team("paper", duration_s=15)
-    b = agc_team("paper", duration_s=15)
+def test_ground_station_runs_are_bit_identical(agc_team, team_key):
+    a = agc_team("paper", duration_s=15, key_file=team_key)
+    b = agc_team("paper", duration_s=15, key_file=team_key)
     assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
     assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
 

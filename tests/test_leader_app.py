@@ -12,7 +12,7 @@ from firmware.params import parse
 from firmware.ports import Port
 from firmware.robot import Log, RobotIO
 from firmware.scheduler import Scheduler
-from link import messages, xbee
+from link import auth, messages, xbee
 from link.messages import RobotState, WaypointFlags
 from tests.airkit import Team
 from tests.fakes import FakeRoboClaw, port_for
@@ -167,3 +167,32 @@ def test_emergency_stop_broadcast_holds_until_released(rig):
     _run(sched, clock, 0.2, ground_station)
     assert app.state.state == RobotState.MOVING and board.speeds[0] > 0
     assert "EMERGENCY_STOP" in log_path.read_text()
+
+
+def test_with_a_key_only_authenticated_waypoints_move_the_leader(rig):
+    params, team, board, app, sched, clock, log_path = rig
+    key = auth.TeamKey(1, bytes(range(32)))
+    app.io.radio.receiver.verifier = auth.Verifier([key], {0x0001})
+    app.io.log = app.log
+    seq = iter(range(1, 100000))
+
+    def forger(tick):
+        if tick % 2 == 0:
+            _gs_send(team, 3.0, 0.0, 1, next(seq))  # version 1: anyone could have sent it
+
+    _run(sched, clock, 0.5, forger)
+    assert board.speeds == (0, 0) and app.state.state == RobotState.NONE
+
+    def ground_station(tick):
+        if tick % 2 == 0:
+            n = next(seq)
+            msg = messages.WaypointCommand(n, n * 20, 1, WaypointFlags.NONE, 3.0, 0.0)
+            team.hosts["gs"].send(xbee.TxRequest16(0, 0x0010, 0, auth.seal(key, 0x0001, n,
+                                                                           msg)))
+
+    _run(sched, clock, 0.5, ground_station)
+    assert app.state.state == RobotState.MOVING and board.speeds[0] > 0
+    assert app.io.radio.receiver.rejected["unauthenticated"] >= 20
+    assert app.io.rejected_counts()["rejected_malformed"] >= 20
+    _run(sched, clock, 0.2)  # telemetry carries the counts and the log says why
+    assert "rejected messages: unauthenticated" in log_path.read_text()

@@ -32,10 +32,11 @@ def test_round_trips():
 
 
 def test_sizes_are_those_of_docs_protocol_md():
-    assert [len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION)] == [19, 56, 17]
+    assert [len(m.encode(x)) for x in (WAYPOINT, TELEMETRY, FORMATION)] == [19, 64, 17]
     raw = m.encode(TELEMETRY)
     assert struct.unpack_from("<f", raw, 32)[0] == TELEMETRY.z_m
     assert struct.unpack_from("<HH", raw, 52) == (2, 1)
+    assert struct.unpack_from("<HHHH", raw, 56) == (0, 0, 0, 0)  # rejected, by reason
     assert struct.unpack_from("<f", m.encode(FORMATION), 13)[0] == FORMATION.theta0_rad
     assert m.encode(STOP) == bytes((m.TYPE_STOP, 1)) + struct.pack("<HIB", 7, 99, 1)
 
@@ -59,7 +60,7 @@ def test_rejections_are_counted_by_reason():
     rx = m.MessageReceiver()
     raw = m.encode(WAYPOINT)
     bad_inputs = [
-        b"", b"\x01", b"\x7f\x01", bytes((m.TYPE_WAYPOINT, 2)) + raw[2:], raw[:-1], raw + b"\0",
+        b"", b"\x01", b"\x7f\x01", bytes((m.TYPE_WAYPOINT, 3)) + raw[2:], raw[:-1], raw + b"\0",
         m.encode(m.WaypointCommand(1, 0, 0, m.WaypointFlags.NONE, math.nan, 0.0)),
         m.encode(m.WaypointCommand(1, 0, 0, m.WaypointFlags.NONE, -1.0, 0.0)),
         m.encode(m.FormationCommand(1, 0, 1, 0.8, 2.0)),

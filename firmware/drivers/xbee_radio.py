@@ -40,6 +40,8 @@ class XBeeRadio:
         self.addr64: int | None = None
         self._next_frame_id = 1
         self._inbox: list[Received] = []
+        self.sealer = None
+        """For a sender of commands: message -> authenticated payload (``link.auth.seal``)."""
 
     def _frame_id(self) -> int:
         fid = self._next_frame_id
@@ -73,7 +75,11 @@ class XBeeRadio:
 
     # -- loop ------------------------------------------------------------------------------
     def send(self, dest16: int, message: messages.Message) -> None:
-        payload = messages.encode(message)
+        """``message`` to ``dest16``; commands sealed by ``sealer`` when one is set."""
+        if self.sealer is not None and message.TYPE in messages.COMMAND_TYPES:
+            payload = self.sealer(message)
+        else:
+            payload = messages.encode(message)
         self.port.write(xbee.encode(xbee.TxRequest16(self._frame_id(), dest16, 0, payload)))
 
     def poll(self) -> list[Received]:

@@ -1,0 +1,66 @@
+"""How the ground station signs its commands: the team key from ``--key`` (required unless
+``--no-auth``), the counter from ``--counter-file`` (default: the key file's name plus
+``.counter``), and the sender address its radio reports (``MY``)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from firmware.drivers.xbee_radio import XBeeRadio
+from firmware.security import SecurityError, load_keys
+from groundstation.counter_file import CounterFile
+from link import auth
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--key", metavar="FILE",
+                   help="the team key file (agc-gs keygen): every command is authenticated")
+    p.add_argument("--counter-file", metavar="FILE",
+                   help="where the command counter is kept across restarts "
+                        "(default: the key file + .counter)")
+    p.add_argument("--no-auth", action="store_true",
+                   help="send unauthenticated commands (only robots with [security] "
+                        "authenticate = false obey them)")
+
+
+def require_key(args) -> None:
+    """Fail early (before any port is opened) when a key is needed and none is given."""
+    if not args.no_auth and not args.key:
+        raise SecurityError("no team key: give --key FILE (agc-gs keygen makes one), or "
+                            "--no-auth for robots that accept unauthenticated commands")
+    if args.key:
+        load_keys(args.key)
+
+
+def sealer(args, radio: XBeeRadio):
+    """The radio's sealer, or None with ``--no-auth``. Raises SecurityError or CounterError
+    (one line) for a missing or bad key or counter file."""
+    if args.no_auth:
+        return None
+    if not args.key:
+        raise SecurityError("no team key: give --key FILE (agc-gs keygen makes one), or "
+                            "--no-auth for robots that accept unauthenticated commands")
+    key = load_keys(args.key)[0]
+    counters = CounterFile(args.counter_file or f"{args.key}.counter")
+    sender = radio.addr16 if radio.addr16 is not None else 0
+
+    def seal(message) -> bytes:
+        return auth.seal(key, sender, counters.next(), message)
+
+    return seal
+
+
+def write_new_key(path: str, key_id: int) -> auth.TeamKey:
+    """A fresh random key, in a file only its owner can read; never overwrites."""
+    key = auth.TeamKey(key_id, os.urandom(auth.KEY_BYTES))
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        raise SecurityError(f"{path} exists: a key is never overwritten (rotate with a new "
+                            f"file and key id)") from None
+    except OSError as exc:
+        raise SecurityError(f"{path}: {exc.strerror}") from None
+    with os.fdopen(fd, "w") as f:
+        f.write(auth.format_key(key))
+    return key

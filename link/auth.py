@@ -1,0 +1,158 @@
+"""Authenticated commands: the envelope that lets a robot trust a command. No I/O.
+
+A command (waypoint, formation, stop) is sent as version 2 of its message:
+
+    type (u8) | version = 2 (u8) | key_id (u8) | sender (u16) | counter (u32) | fields | tag (16)
+
+``fields`` are the version-1 fields of that type; ``sender`` is the sender's 16-bit radio
+address; ``counter`` never repeats for a sender under a key (the sender keeps it across
+restarts); ``tag`` is HMAC-SHA256 under the team's key, over ``DOMAIN`` and every byte before
+the tag, cut to 16 bytes. A receiver (``Verifier``) accepts a command only with a known key
+id, a tag that checks, a sender it was told to obey, and a counter above the last it accepted
+from that sender; it counts every rejection by reason. HMAC-SHA256 from the standard library
+(``hmac``, ``hashlib``): the firmware needs nothing more (``docs/security.md`` says why).
+
+Not protected: secrecy (commands travel in clear), telemetry (robot to station, version 1,
+unauthenticated), and a replay after a robot lost its replay state (see ``docs/security.md``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import struct
+from collections import Counter
+from dataclasses import dataclass
+
+from link import messages
+from link.messages import MessageError
+
+AUTH_VERSION = messages.AUTHENTICATED_VERSION
+DOMAIN = b"agc-cmd-v2"
+TAG_BYTES = 16
+HEADER = struct.Struct("<BBBHI")
+KEY_BYTES = 32
+COMMAND_TYPES = (messages.TYPE_WAYPOINT, messages.TYPE_FORMATION, messages.TYPE_STOP)
+REASONS = ("bad_tag", "replay", "unknown_sender", "unknown_key", "unauthenticated", "malformed")
+"""Why a command is rejected; ``malformed`` covers every framing or value error."""
+
+
+class KeyError_(ValueError):  # noqa: N801 - not the builtin KeyError
+    """A key file that cannot be used; the message is one clear line."""
+
+
+@dataclass(frozen=True)
+class TeamKey:
+    key_id: int
+    secret: bytes
+
+    @property
+    def fingerprint(self) -> str:
+        """Safe to print: a hash of the key, never the key."""
+        return hashlib.sha256(b"agc-fingerprint" + self.secret).hexdigest()[:16]
+
+
+KEY_FILE_MAGIC = "agc-team-key-v1"
+
+
+def format_key(key: TeamKey) -> str:
+    return f"{KEY_FILE_MAGIC} {key.key_id} {key.secret.hex()}\n"
+
+
+def parse_keys(text: str, source: str) -> list[TeamKey]:
+    """Key-file lines ``agc-team-key-v1 KEY_ID HEX64`` (the first is the one to send with;
+    more are accepted, for rotation). Raises ``KeyError_`` with one clear line."""
+    keys = []
+    for number, line in enumerate(text.splitlines(), 1):
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        if len(words) != 3 or words[0] != KEY_FILE_MAGIC or not words[1].isdigit():
+            raise KeyError_(f"{source}:{number}: expected '{KEY_FILE_MAGIC} KEY_ID HEX', "
+                            f"not a team key")
+        try:
+            secret = bytes.fromhex(words[2])
+        except ValueError:
+            raise KeyError_(f"{source}:{number}: the key is not hexadecimal") from None
+        if len(secret) != KEY_BYTES or not 0 <= int(words[1]) <= 255:
+            raise KeyError_(f"{source}:{number}: expected a {KEY_BYTES}-byte key and an id "
+                            f"0-255")
+        keys.append(TeamKey(int(words[1]), secret))
+    if not keys:
+        raise KeyError_(f"{source}: no key in the file")
+    if len({k.key_id for k in keys}) != len(keys):
+        raise KeyError_(f"{source}: a key id appears twice")
+    return keys
+
+
+def _tag(secret: bytes, signed: bytes) -> bytes:
+    return hmac.new(secret, DOMAIN + signed, hashlib.sha256).digest()[:TAG_BYTES]
+
+
+def seal(key: TeamKey, sender16: int, counter: int, msg: messages.Message) -> bytes:
+    """The authenticated payload of command ``msg``."""
+    if msg.TYPE not in COMMAND_TYPES:
+        raise ValueError(f"{type(msg).__name__} is not a command")
+    signed = HEADER.pack(msg.TYPE, AUTH_VERSION, key.key_id, sender16, counter) + \
+        messages.encode_fields(msg)
+    return signed + _tag(key.secret, signed)
+
+
+@dataclass(frozen=True)
+class Opened:
+    message: messages.Message
+    sender16: int
+    counter: int
+
+
+class Rejected(Exception):
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+class Verifier:
+    """One receiver's check of commands. ``last_counter`` (sender -> counter) is the replay
+    state; a robot keeps it across restarts (``firmware/replay_state.py``)."""
+
+    def __init__(self, keys: list[TeamKey], senders: set[int],
+                 last_counter: dict[int, int] | None = None) -> None:
+        self.keys = {k.key_id: k for k in keys}
+        self.senders = set(senders)
+        self.last_counter: dict[int, int] = dict(last_counter or {})
+        self.rejected: Counter[str] = Counter()
+
+    def open(self, payload: bytes) -> Opened:
+        """The command in ``payload``, or ``Rejected`` (counted) saying why."""
+        try:
+            opened = self._open(payload)
+        except Rejected as exc:
+            self.rejected[exc.reason] += 1
+            raise
+        self.last_counter[opened.sender16] = opened.counter
+        return opened
+
+    def _open(self, payload: bytes) -> Opened:
+        if len(payload) < HEADER.size + TAG_BYTES:
+            raise Rejected("malformed", f"{len(payload)} bytes is too short")
+        kind, version, key_id, sender, counter = HEADER.unpack_from(payload)
+        if version != AUTH_VERSION:
+            raise Rejected("unauthenticated", f"version {version} command")
+        key = self.keys.get(key_id)
+        if key is None:
+            raise Rejected("unknown_key", f"key id {key_id}")
+        signed, tag = payload[:-TAG_BYTES], payload[-TAG_BYTES:]
+        if not hmac.compare_digest(_tag(key.secret, signed), tag):
+            raise Rejected("bad_tag", f"from 0x{sender:04X}")
+        if sender not in self.senders:
+            raise Rejected("unknown_sender", f"0x{sender:04X}")
+        if counter <= self.last_counter.get(sender, -1):
+            raise Rejected("replay", f"counter {counter} from 0x{sender:04X}")
+        try:
+            cls = messages.message_class(kind)
+            if kind not in COMMAND_TYPES:
+                raise MessageError("unknown_type", f"type 0x{kind:02X} is no command")
+            msg = messages.decode_fields(cls, signed[HEADER.size:])
+        except MessageError as exc:
+            raise Rejected("malformed", str(exc)) from None
+        return Opened(msg, sender, counter)
