@@ -37,12 +37,20 @@ class Participant:
     written: dict[str, int] = field(default_factory=dict)
     buffer: bytes = b""
     closed: bool = False
+    base_consumed: dict[str, int] = field(default_factory=dict)
+    base_delivered: dict[str, int] = field(default_factory=dict)
+    """The ports' totals when this participant said hello: its own count from zero (a
+    firmware started again on ports that have carried bytes before)."""
 
     def consumed_all(self) -> bool:
-        return all(self.ports[n].consumed >= w for n, w in self.written.items())
+        return all(self.ports[n].consumed - self.base_consumed.get(n, 0) >= w
+                   for n, w in self.written.items())
 
     def has_input(self) -> bool:
-        return any(self.ports[n].delivered >= total for n, total in self.wake_on.items())
+        return any(self.delivered(n) >= total for n, total in self.wake_on.items())
+
+    def delivered(self, name: str) -> int:
+        return self.ports[name].delivered - self.base_delivered.get(name, 0)
 
 
 class TimeMaster:
@@ -82,6 +90,8 @@ class TimeMaster:
             if "hello" in msg:
                 p.name, p.ports = name_ports(msg["hello"]["ports"])
                 p.pid = msg["hello"].get("pid", 0)
+                p.base_consumed = {n: wp.consumed for n, wp in p.ports.items()}
+                p.base_delivered = {n: wp.delivered for n, wp in p.ports.items()}
                 self._unnamed.remove(p)
                 self.participants.append(p)
                 self.participants.sort(key=lambda x: x.name)
@@ -94,7 +104,7 @@ class TimeMaster:
     def wake(self, p: Participant, now_s: float) -> None:
         p.waiting = False
         self._send(p, {"wake": {"now_s": now_s,
-                                "delivered": {n: wp.delivered for n, wp in p.ports.items()}}})
+                                "delivered": {n: p.delivered(n) for n in p.ports}}})
 
     def _send(self, p: Participant, msg: dict) -> None:
         try:

@@ -29,6 +29,7 @@ from hil.mjpeg import start_mjpeg
 from hil.operator import ScriptedOperator
 from hil.realtime import serve_realtime
 from hil.recorder import Recorder
+from hil.restarts import Restarter
 from hil.scenario import RobotSpec, Scenario, ScenarioError
 from hil.world import DevicePort, World
 from link.auth import TeamKey, format_key
@@ -235,19 +236,30 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
             log = (run_dir / f"{GS}.log").open("w")
             procs[GS] = subprocess.Popen(ground_station_command(scenario, realtime, ui),
                                          cwd=run_dir, stdout=log, stderr=subprocess.STDOUT)
+        commands = {}
         for spec in scenario.robots:
             for name, port in world.rigs[spec.name].ports.items():
                 _link(world, run_dir, f"{spec.name}-{name}", port)
             (run_dir / f"{spec.name}.toml").write_text(robot_config(spec))
             log = (run_dir / f"{spec.name}.log").open("w")
-            command = firmware_command(spec, realtime, built.get(spec.role))
-            procs[spec.name] = subprocess.Popen(command, cwd=run_dir, stdout=log,
+            commands[spec.name] = firmware_command(spec, realtime, built.get(spec.role))
+            procs[spec.name] = subprocess.Popen(commands[spec.name], cwd=run_dir, stdout=log,
                                                 stderr=subprocess.STDOUT)
+        if scenario.restarts and realtime:
+            raise ScenarioError(f"{scenario.source}: [[restart]] needs lockstep (no --realtime)")
+        restarter = Restarter(world, scenario.restarts, run_dir, procs, commands.__getitem__,
+                              lambda n: next((p.pid for p in world.master.participants
+                                              if p.name == n), None))
 
         def should_stop() -> bool:
-            return interrupted["flag"] or any(p.poll() is not None for p in procs.values())
+            return interrupted["flag"] or any(p.poll() is not None for n, p in procs.items()
+                                              if not restarter.is_down(n))
 
-        progress = (lambda t: on_progress(t, world, operator)) if on_progress else None
+        def progress(now_s: float) -> None:
+            restarter(now_s)
+            if on_progress:
+                on_progress(now_s, world, operator)
+
         clock = WallClock()
         if realtime:
             serve_realtime(world, clock, duration, should_stop, progress)
@@ -283,6 +295,7 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                                              if mavlink_key else None,
                                              "video_url": world.video_url},
         "attacker": None if attacker is None else attacker.summary(),
+        "restarts": restarter.record,
         "rejected": _rejected(scenario, operator)}, reports)
     world.close()
     return summary

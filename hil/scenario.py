@@ -21,6 +21,14 @@ class ScenarioError(ValueError):
 
 
 @dataclass(frozen=True)
+class Restart:
+    robot: str
+    t_s: float
+    down_s: float = 1.0
+    """How long the robot stays without its firmware before the harness starts it again."""
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     name: str
     role: str
@@ -78,6 +86,10 @@ class Scenario:
     gs_altitude_m: float = 8.0
     attacker: AttackerSpec | None = None
     """An attacker's radio on the air (``hil/attacker.py``), or none."""
+    blackouts_s: tuple[tuple[float, float], ...] = ()
+    """Radio blackouts, (start, end) in seconds: every frame on the air is lost."""
+    restarts: tuple[Restart, ...] = ()
+    """Firmware processes killed (SIGKILL) and started again during the run."""
 
     @property
     def leader(self) -> RobotSpec:
@@ -178,7 +190,23 @@ def parse(text: str, source: str) -> Scenario:
         drone_fps=r.get(drone, "fps", float, "drone", 30.0),
         ground_station=r.get(gs, "enabled", bool, "ground_station", False),
         gs_altitude_m=r.get(gs, "altitude_m", float, "ground_station", 8.0),
-        attacker=_attacker(r, data.get("attacker"), names, source))
+        attacker=_attacker(r, data.get("attacker"), names, source),
+        blackouts_s=tuple((r.get(b, "t_s", float, "blackout"),
+                           r.get(b, "t_s", float, "blackout") +
+                           r.get(b, "duration_s", float, "blackout"))
+                          for b in data.get("blackout", [])),
+        restarts=_restarts(r, data.get("restart", []), names, source))
+
+
+def _restarts(r, tables: list, names: list[str], source: str) -> tuple[Restart, ...]:
+    out = tuple(Restart(r.get(t, "robot", str, "restart"), r.get(t, "t_s", float, "restart"),
+                        r.get(t, "down_s", float, "restart", 1.0)) for t in tables)
+    for x in out:
+        if x.robot not in names:
+            raise ScenarioError(f"{source}: restart.robot: no robot {x.robot!r}")
+        if x.down_s <= 0 or x.t_s <= 0:
+            raise ScenarioError(f"{source}: restart: expected t_s > 0 and down_s > 0")
+    return out
 
 
 def _attacker(r, table, names: list[str], source: str) -> AttackerSpec | None:

@@ -77,7 +77,7 @@ class World:
         self.events = EventQueue()
         self.pcap = PcapWriter(pcap_stream, 0.0) if pcap_stream is not None else None
         loss = LossModel(scenario.radio_loss, scenario.radio_range_full_m,
-                         scenario.radio_range_max_m)
+                         scenario.radio_range_max_m, scenario.blackouts_s)
         self.air = Air(self.events, random.Random(f"air:{self.seed}"), loss, self.pcap)
         self.rigs: dict[str, RobotRig] = {}
         self.by_path: dict[str, DevicePort] = {}
@@ -87,6 +87,10 @@ class World:
         self.collision_events: list[tuple[float, str, str]] = []
         self._touching: set[tuple[str, str]] = set()
         self.stop_reason: str | None = None
+        self.expected = 0
+        """How many participants time waits for."""
+        self.expected_deaths: set[str] = set()
+        """Participants the harness killed on purpose (``hil/restarts.py``)."""
         self.video_url: str | None = None
         self.wall_now_s: Callable[[], float] | None = None
         """Set in real-time mode only: the wall clock the world is paced to."""
@@ -140,28 +144,31 @@ class World:
     def serve(self, expected: int, until_s: float, should_stop: Callable[[], bool],
               on_advance: Callable[[float], None] | None = None) -> None:
         """Run until ``until_s`` of world time, ``stop_reason`` is set, or ``should_stop()``.
-        A participant that disconnects stops the run (``stop_reason`` says who)."""
-        self._loop(expected, until_s, should_stop, on_advance, draining=False)
+        A participant that disconnects stops the run (``stop_reason`` says who), unless its
+        name is in ``expected_deaths`` (the harness killed it, to start it again: time goes
+        on without it, and waits for it again once ``expected`` counts it)."""
+        self.expected = expected
+        self._loop(until_s, should_stop, on_advance, draining=False)
 
     def drain(self, should_stop: Callable[[], bool]) -> None:
         """Keep time going for the participants still connected (they are shutting down:
         each needs its next wake to see its stop flag, and its motor stop answered) until
         every one has disconnected or ``should_stop()``."""
         self.stop_reason = None
-        self._loop(0, math.inf, should_stop, None, draining=True)
+        self._loop(math.inf, should_stop, None, draining=True)
 
-    def _loop(self, expected, until_s, should_stop, on_advance, draining: bool) -> None:
+    def _loop(self, until_s, should_stop, on_advance, draining: bool) -> None:
         sel = selectors.DefaultSelector()
         for port in {id(p): p for p in self.by_path.values()}.values():
             sel.register(port.pty.master_fd, selectors.EVENT_READ, port)
         for sock in self.master.fds():
             sel.register(sock, selectors.EVENT_READ, sock)
         try:
-            self._run_selector(sel, expected, until_s, should_stop, on_advance, draining)
+            self._run_selector(sel, until_s, should_stop, on_advance, draining)
         finally:
             sel.close()
 
-    def _run_selector(self, sel, expected, until_s, should_stop, on_advance, draining) -> None:
+    def _run_selector(self, sel, until_s, should_stop, on_advance, draining) -> None:
         ports = list({id(p): p for p in self.by_path.values()}.values())
         while self.stop_reason is None:
             pending = False
@@ -179,18 +186,10 @@ class World:
                     sel.register(self.master.accept(), selectors.EVENT_READ, None)
                 else:
                     self._socket_input(sel, key)
-            gone = [p for p in self.master.participants if p.closed]
-            if draining:
-                for p in gone:
-                    self.master.participants.remove(p)
-                if not self.master.participants:
-                    return
-                expected = len(self.master.participants)
-            elif gone:
-                self.stop_reason = f"process {', '.join(p.name for p in gone)} disconnected"
+            if not self._remove_gone(draining):
                 return
             self._wake_ready_now()
-            if self._all_waiting(expected):
+            if self._all_waiting(self.expected):
                 if self.now_s >= until_s:
                     self.stop_reason = "duration reached"
                     return
@@ -199,6 +198,27 @@ class World:
                 self._advance()
                 if on_advance:
                     on_advance(self.now_s)
+
+    def _remove_gone(self, draining: bool) -> bool:
+        """Drop disconnected participants; False when the run must stop (one died, or all
+        are gone while draining)."""
+        gone = [p for p in self.master.participants if p.closed]
+        if not gone:
+            return True
+        if draining:
+            for p in gone:
+                self.master.participants.remove(p)
+            self.expected = len(self.master.participants)
+            return bool(self.master.participants)
+        died = [p for p in gone if p.name not in self.expected_deaths]
+        if died:
+            self.stop_reason = f"process {', '.join(p.name for p in died)} disconnected"
+            return False
+        for p in gone:
+            self.master.participants.remove(p)
+            self.expected_deaths.discard(p.name)
+            self.expected -= 1
+        return True
 
     def _socket_input(self, sel, key) -> None:
         sock = key.fileobj

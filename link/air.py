@@ -57,6 +57,8 @@ class LossModel:
     packet_error_rate: float = 0.0
     range_full_m: float = 30.0
     range_max_m: float = 100.0
+    blackouts_s: tuple[tuple[float, float], ...] = ()
+    """(start, end) windows in which every frame is lost (jamming, a shadowed site)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.packet_error_rate <= 1.0:
@@ -64,7 +66,9 @@ class LossModel:
         if not 0.0 <= self.range_full_m <= self.range_max_m:
             raise ValueError("need 0 <= range_full_m <= range_max_m")
 
-    def p_delivery(self, distance_m: float | None) -> float:
+    def p_delivery(self, distance_m: float | None, now_s: float = 0.0) -> float:
+        if any(start <= now_s < end for start, end in self.blackouts_s):
+            return 0.0
         p = 1.0 - self.packet_error_rate
         if distance_m is None or distance_m <= self.range_full_m:
             return p
@@ -199,6 +203,7 @@ class Air:
             return "half_duplex"
         if tx.collided:
             return "collision"
-        if self.rng.random() >= self.loss.p_delivery(self.distance_m(tx.sender, receiver)):
+        if self.rng.random() >= self.loss.p_delivery(self.distance_m(tx.sender, receiver),
+                                                     self.events.now_s):
             return "loss"
         return None

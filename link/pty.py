@@ -50,6 +50,12 @@ class PtyPort:
             self.dropped_bytes += overflow
         self.flush()
 
+    def drop_pending(self) -> int:
+        """Forget output the host has not taken (its reader is gone); returns how much."""
+        n = len(self._pending)
+        self._pending.clear()
+        return n
+
     @property
     def has_pending(self) -> bool:
         return bool(self._pending)

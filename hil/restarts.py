@@ -1,0 +1,70 @@
+"""Killing a firmware process mid-run and starting it again, as a crash and a watchdog
+reboot would (lockstep only).
+
+At ``t_s`` of world time (every participant is then waiting, so the process dies at a
+well-defined point) the process gets SIGKILL; the world goes on without it (its motor board
+stops the wheels when the serial timeout passes), for ``down_s``; then the harness drops
+what the world still held for the dead process's ports (bytes a real UART would have lost)
+and starts the same command again, and time waits for its hello before going on. The log
+file gets a line at each step, and is appended to, never truncated. Same scenario, same
+seed: same run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+
+from hil.scenario import Restart
+from hil.world import World
+
+
+class Restarter:
+    def __init__(self, world: World, restarts: tuple[Restart, ...], run_dir: Path,
+                 procs: dict[str, subprocess.Popen], command_of: Callable[[str], list[str]],
+                 pid_of: Callable[[str], int | None]) -> None:
+        self.world, self.run_dir, self.procs = world, run_dir, procs
+        self.command_of, self.pid_of = command_of, pid_of
+        self.pending = sorted(restarts, key=lambda r: r.t_s)
+        self.down: dict[str, float] = {}
+        """Robots without their firmware now -> when it starts again."""
+        self.record: list[dict] = []
+
+    def is_down(self, name: str) -> bool:
+        return name in self.down
+
+    def __call__(self, now_s: float) -> None:
+        while self.pending and self.pending[0].t_s <= now_s:
+            r = self.pending.pop(0)
+            pid = self.pid_of(r.robot)
+            if pid is None or r.robot in self.down:
+                continue
+            self.world.expected_deaths.add(r.robot)
+            os.kill(pid, signal.SIGKILL)
+            self.procs[r.robot].wait()
+            self.down[r.robot] = now_s + r.down_s
+            self._log(r.robot, now_s, f"killed (SIGKILL) by the harness; restart in "
+                                      f"{r.down_s:g} s")
+            self.record.append({"robot": r.robot, "killed_s": now_s})
+        for name, at_s in list(self.down.items()):
+            if at_s <= now_s and name not in self.world.expected_deaths:
+                self._start(name, now_s)
+
+    def _start(self, name: str, now_s: float) -> None:
+        for port in self.world.rigs[name].ports.values():
+            port.pty.drop_pending()
+            port.inbox.clear()
+        self._log(name, now_s, "started again by the harness")
+        log = (self.run_dir / f"{name}.log").open("a")
+        self.procs[name] = subprocess.Popen(self.command_of(name), cwd=self.run_dir,
+                                            stdout=log, stderr=subprocess.STDOUT)
+        self.world.expected += 1
+        del self.down[name]
+        next(r for r in reversed(self.record) if r["robot"] == name)["restarted_s"] = now_s
+
+    def _log(self, name: str, now_s: float, text: str) -> None:
+        with (self.run_dir / f"{name}.log").open("a") as f:
+            f.write(f"[{now_s:10.3f}] harness: {text}\n")
