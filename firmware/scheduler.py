@@ -4,8 +4,10 @@ Tasks are data: name, rate, time budget, function. The scheduler ticks at a base
 sleeping to absolute deadlines (``deadline += period``); each tick it runs the tasks due, in
 table order. It never bursts to catch up: a tick that ends after the next deadline makes the
 next tick run at once (a late tick), and any whole periods already gone by are counted as
-missed and skipped, so the schedule stays on its tick boundaries. A task that runs longer
-than its budget counts an overrun.
+missed and skipped, so the schedule stays on its tick boundaries. A task runs when its
+period has passed since its last run (not on tick numbers it divides, which skipped ticks
+could step over for ever: a hung device once starved the telemetry that way). A task that
+runs longer than its budget counts an overrun.
 Durations are measured on the scheduler's clock, so on a lockstep clock (where time stands
 still while the process runs) nothing overruns.
 """
@@ -34,6 +36,7 @@ class Task:
     overruns: int = 0
     max_duration_s: float = 0.0
     every_ticks: int = 1
+    last_tick: int | None = None
 
 
 @dataclass
@@ -73,7 +76,8 @@ class Scheduler:
             self._start_s = self.clock.now_s()
         scheduled_s = self._start_s + self._tick * self.period_s
         for task in self.tasks:
-            if self._tick % task.every_ticks == 0:
+            if task.last_tick is None or self._tick - task.last_tick >= task.every_ticks:
+                task.last_tick = self._tick
                 t0 = self.clock.now_s()
                 task.fn(scheduled_s)
                 took = self.clock.now_s() - t0

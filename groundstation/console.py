@@ -22,13 +22,11 @@ from pymavlink.mavutil import mode_mapping_acm
 from groundstation import desk as d
 from groundstation.detect import follower_blobs
 from groundstation.drone_control import Phase
+from groundstation.estop import StopSender
 from groundstation.pinhole import ground_to_pixels, pixels_to_ground
 from groundstation.site_map import SiteMap
 from link.messages import FormationCommand, RobotState, StopCommand, Telemetry
 
-BROADCAST16 = 0xFFFF
-STOP_PERIOD_S = 0.1
-RELEASE_REPEATS = 5
 FORMATION_RESEND_S = 0.2
 FORMATION_MAX_SENDS = 50
 FOLLOWER_BLOB_PERIOD_S = 0.2
@@ -51,8 +49,6 @@ class ConsoleState:
     running: bool = True
     estop: bool = False
     estop_since_s: float | None = None
-    release_left: int = 0
-    next_stop_s: float = 0.0
     telemetry: dict[int, tuple[float, Telemetry, int]] = field(default_factory=dict)
     formation: dict[int, FormationRequest] = field(default_factory=dict)
     frame_times_s: list[float] = field(default_factory=list)
@@ -64,10 +60,11 @@ class ConsoleState:
 
 class Console:
     def __init__(self, station, desk: d.Desk, site: SiteMap, followers: dict[int, int],
-                 running: bool = True) -> None:
+                 running: bool = True, leader_addr16: int = 0x0010) -> None:
         """``followers``: robot id -> the follower's 16-bit radio address."""
         self.station, self.desk, self.site, self.followers = station, desk, site, followers
         self.s = ConsoleState(running=running)
+        self.stops = StopSender({0: leader_addr16, **followers})
         self._jpeg_frame: d.Frame | None = None
         self._frame_seq = 0
 
@@ -177,22 +174,19 @@ class Console:
     def _estop(self, now_s: float, engaged: bool) -> dict:
         s = self.s
         if engaged and not s.estop:
-            s.estop, s.estop_since_s, s.running, s.next_stop_s = True, now_s, False, now_s
+            s.estop, s.estop_since_s, s.running = True, now_s, False
         elif not engaged and s.estop:
-            s.estop, s.estop_since_s, s.release_left, s.next_stop_s = False, None, \
-                RELEASE_REPEATS, now_s
+            s.estop, s.estop_since_s = False, None
+        self.stops.set(s.estop, now_s)
         return {"engaged": s.estop}
 
     def _send_stops(self, now_s: float) -> None:
-        s = self.s
-        if not (s.estop or s.release_left) or now_s < s.next_stop_s:
-            return
-        s.next_stop_s = now_s + STOP_PERIOD_S
-        if not s.estop:
-            s.release_left -= 1
-        s.stop_seq = (s.stop_seq + 1) & 0xFFFF
-        self.station.radio.send(BROADCAST16, StopCommand(s.stop_seq, int(now_s * 1000) &
-                                                         0xFFFFFFFF, int(s.estop)))
+        stopped = {rid for rid, (_, t, _) in self.s.telemetry.items()
+                   if t.state & RobotState.EMERGENCY_STOP}
+        for dest in self.stops.due(now_s, stopped):
+            self.s.stop_seq = (self.s.stop_seq + 1) & 0xFFFF
+            self.station.radio.send(dest, StopCommand(self.s.stop_seq, int(now_s * 1000) &
+                                                      0xFFFFFFFF, int(self.s.estop)))
 
     def _send_formations(self, now_s: float) -> None:
         for robot_id, req in self.s.formation.items():

@@ -105,6 +105,7 @@ class DroneClient:
         self.leader_velocity_en = (0.0, 0.0)
         self._next_setpoint_s = 0.0
         self._next_retry_s = 0.0
+        self._next_heartbeat_s = 0.0
         self.land_requested = False
 
     # -- bytes --------------------------------------------------------------------------------
@@ -189,6 +190,14 @@ class DroneClient:
         self.now_s = now_s
         mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, now_s)
         self.check_signatures()
+        if now_s >= self._next_heartbeat_s:  # a GCS is heard at 1 Hz (the drone's failsafe)
+            self._next_heartbeat_s = now_s + 1.0
+            self._send(self.mav.heartbeat_encode(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID,
+                                                 0, 0, mav2.MAV_STATE_ACTIVE))
+        if self.phase in (Phase.HOLDING, Phase.HOVERING) and self.mode == LAND:
+            self.phase = Phase.LANDING  # not ours: a failsafe took over (its STATUSTEXT says)
+            said = self.rejections[-1] if self.rejections else "no reason given"
+            self.problem = f"the drone is landing on its own: {said}"
         if self.land_requested and self.phase not in (Phase.LANDING, Phase.LANDED):
             self._command(mav2.MAV_CMD_NAV_LAND)
             self.phase = Phase.LANDING

@@ -325,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
                             planned, _stdin_lines() if args.waypoints == "-" else None)
     if ui is not None:
         desk, site, followers, url, host = ui
-        station.console = Console(station, desk, site, followers)
+        station.console = Console(station, desk, site, followers,
+                                  leader_addr16=args.leader)
         print(f"agc-gs: operator's page at {url}", file=sys.stderr, flush=True)
         if not is_loopback(host):
             print(f"agc-gs: warning: the page listens on {host}: anyone who can reach this "

@@ -13,8 +13,12 @@ LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED and BODY_OFFSET_NED, obeyed only in GUIDED
 3 s guided timeout (then it slows to a stop); telemetry only on request (REQUEST_DATA_STREAM,
 SET_MESSAGE_INTERVAL): SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT;
 HOME_POSITION on GET_HOME_POSITION or REQUEST_MESSAGE; parameters (PARAM_REQUEST_LIST,
-PARAM_REQUEST_READ, PARAM_SET); auto-disarm 10 s after arming on the ground.
-Not modelled: MAVLink signing (a later issue), missions (AUTO), fences, EKF status, MAVFTP.
+PARAM_REQUEST_READ, PARAM_SET); auto-disarm 10 s after arming on the ground; MAVLink 2
+signing (with a key: unsigned and badly signed packets dropped, RADIO_STATUS let through).
+Failsafes, while flying: the GCS failsafe (FS_GCS_ENABLE, on here: no GCS heartbeat for
+FS_GCS_TIMEOUT seconds after one was heard -> LAND) and the battery failsafe (remaining under
+BATT_LOW_PCT -> LAND), each announced with a STATUSTEXT as ArduPilot does.
+Not modelled: missions (AUTO), fences, EKF status, MAVFTP, RTL as a failsafe action.
 """
 
 from __future__ import annotations
@@ -54,7 +58,8 @@ SENSORS = (mav2.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav2.MAV_SYS_STATUS_SENSOR_3D_AC
            | mav2.MAV_SYS_STATUS_AHRS | mav2.MAV_SYS_STATUS_SENSOR_BATTERY)
 DEFAULT_PARAMS = {"SYSID_THISMAV": 1.0, "GUID_TIMEOUT": GUIDED_TIMEOUT_S, "RTL_ALT": 500.0,
                   "WPNAV_SPEED": 500.0, "LAND_SPEED": 50.0, "DISARM_DELAY": AUTO_DISARM_S,
-                  "BATT_CAPACITY": 5200.0, "FS_GCS_ENABLE": 0.0}
+                  "BATT_CAPACITY": 5200.0, "FS_GCS_ENABLE": 2.0, "FS_GCS_TIMEOUT": 5.0,
+                  "BATT_LOW_PCT": 20.0}
 
 
 class _Buffer:
@@ -104,6 +109,9 @@ class Autopilot:
         self._next_heartbeat_s = 0.0
         self._on_ground_since_s: float | None = 0.0
         self.commands_received = 0
+        self._gcs_heartbeat_s: float | None = None
+        self.failsafes: list[tuple[float, str]] = []
+        """(time, what) of each failsafe that took over."""
 
     # -- bytes in, bytes out ----------------------------------------------------------------
     def receive(self, data: bytes) -> None:
@@ -261,6 +269,7 @@ class Autopilot:
         if dt > 0:
             self.copter.step(dt, *self._target(), motors_on=self.armed)
         self._auto_disarm(now_s)
+        self._failsafes(now_s)
         if now_s >= self._next_heartbeat_s:
             self._heartbeat()
             self._next_heartbeat_s = now_s + 1.0
@@ -268,6 +277,26 @@ class Autopilot:
             if now_s >= self._next_send.get(msg_id, 0.0):
                 self._send_now(msg_id)
                 self._next_send[msg_id] = now_s + interval
+
+    def _failsafes(self, now_s: float) -> None:
+        if not self.armed or self.copter.landed or self.mode == "LAND":
+            return
+        gcs_silent = self._gcs_heartbeat_s is not None and \
+            now_s - self._gcs_heartbeat_s > self.params["FS_GCS_TIMEOUT"]
+        if gcs_silent and self.params["FS_GCS_ENABLE"]:
+            self._failsafe_land("GCS Failsafe")
+        elif 100 * self.copter.battery_fraction < self.params["BATT_LOW_PCT"]:
+            self._failsafe_land("Battery Failsafe")
+
+    def _failsafe_land(self, why: str) -> None:
+        self.failsafes.append((self.now_s, why))
+        self._text(mav2.MAV_SEVERITY_CRITICAL, why)
+        self.mode = "LAND"
+        self._takeoff_alt_m = None
+
+    def _on_heartbeat(self, msg) -> None:
+        if msg.type == mav2.MAV_TYPE_GCS:
+            self._gcs_heartbeat_s = self.now_s
 
     def _auto_disarm(self, now_s: float) -> None:
         """On the ground and armed for DISARM_DELAY (or touched down in LAND): disarm."""

@@ -10,6 +10,7 @@ is dropped, so rendering never holds up the answers the firmware is waiting for.
 
 from __future__ import annotations
 
+import random
 import struct
 import zlib
 from importlib import resources
@@ -52,8 +53,11 @@ class DroneRig:
         self.renderer = DroneCameraRenderer(cal, scenario.obstacles,
                                             zlib.crc32(f"drone:{world.seed}".encode()),
                                             scenario.site_extent_m)
-        self.mavlink = DevicePort(owner, "mavlink", PtyPort(), None,
-                                  consumer=self.autopilot.receive)
+        self.mavlink_loss = scenario.mavlink_loss
+        self.mavlink_lost = 0
+        """Bursts of MAVLink lost (either way), with ``mavlink_loss``."""
+        self._loss_rng = random.Random(f"mavlink:{world.seed}")
+        self.mavlink = DevicePort(owner, "mavlink", PtyPort(), None, consumer=self._receive)
         # a participant reads every frame (lockstep accounts for every byte): never drop
         self.video = DevicePort(owner, "video", PtyPort(max_pending_bytes=1 << 31), None)
         world.add_ports([self.mavlink, self.video])
@@ -86,10 +90,19 @@ class DroneRig:
     def ports(self) -> dict[str, DevicePort]:
         return {"mavlink": self.mavlink, "video": self.video}
 
+    def _lost(self) -> bool:
+        lost = self.mavlink_loss > 0 and self._loss_rng.random() < self.mavlink_loss
+        self.mavlink_lost += lost
+        return lost
+
+    def _receive(self, data: bytes) -> None:
+        if not self._lost():
+            self.autopilot.receive(data)
+
     def _tick(self, now_s: float) -> None:
         self.autopilot.tick(now_s)
         out = self.autopilot.take_output()
-        if out:
+        if out and not self._lost():
             self.mavlink.write(out)
 
     def _frame(self, now_s: float) -> None:

@@ -5,6 +5,10 @@ waypoint computed from the leader's true pose (what perfect drone vision would g
 as the ground station will send them; it advances to the next waypoint when the leader's
 telemetry reports the current one reached. It sends each scheduled formation change to its
 follower a few times (the follower's telemetry echoes it: the acknowledgement).
+
+The record (``telemetry``, ``telemetry_log``) is every telemetry frame put on the air, as a
+perfect monitor hears it, so a blackout or loss shows in it as what the robots said; the
+mission itself moves only on what the operator's own radio hears.
 """
 
 from __future__ import annotations
@@ -61,8 +65,7 @@ class ScriptedOperator:
             (c.t_s, c.robot, c.z0_m, c.theta0_rad, FORMATION_REPEATS)
             for c in scenario.formation_changes]
         self._last_seq: dict[tuple[int, int], int] = {}
-        if clicks is not None:
-            world.air.sniffers.append(self._sniff)
+        world.air.sniffers.append(self._sniff)  # the record: every telemetry frame sent
         world.every(1.0 / RATE_HZ, self.tick)
 
     @property
@@ -105,7 +108,11 @@ class ScriptedOperator:
         self._last_seq[src] = frame.seq
         msg = self.receiver.accept(frame.payload)
         if isinstance(msg, messages.Telemetry):
-            self._on_telemetry(self.world.events.now_s, msg)
+            now_s = self.world.events.now_s
+            self.telemetry[msg.robot_id] = msg
+            self.telemetry_log.append((now_s, msg))
+            if self.clicks is not None:  # beside a ground station, this is how it hears
+                self._progress(now_s, msg)
 
     def _send_waypoint(self, now_s: float) -> None:
         last = len(self.scenario.waypoints) - 1
@@ -147,11 +154,10 @@ class ScriptedOperator:
             elif isinstance(frame, xbee.Rx16):
                 msg = self.receiver.accept(frame.data)
                 if isinstance(msg, messages.Telemetry):
-                    self._on_telemetry(now_s, msg)
+                    self._progress(now_s, msg)
 
-    def _on_telemetry(self, now_s: float, msg: messages.Telemetry) -> None:
-        self.telemetry[msg.robot_id] = msg
-        self.telemetry_log.append((now_s, msg))
+    def _progress(self, now_s: float, msg: messages.Telemetry) -> None:
+        """The mission moves on what the operator hears (over its radio, with the loss)."""
         if (self.scripted and msg.robot_id == 0 and msg.state & RobotState.WAYPOINT_REACHED
                 and msg.waypoint_id == self.current + 1
                 and self.current < len(self.scenario.waypoints)):

@@ -45,7 +45,8 @@ class Recorder:
         for robot_id, t in self.operator.telemetry.items():
             prev = self._last_state.get(robot_id, RobotState.NONE)
             for flag, kind in ((RobotState.TARGET_LOST, "target_lost"),
-                               (RobotState.WATCHDOG_STOP, "watchdog_stop")):
+                               (RobotState.WATCHDOG_STOP, "watchdog_stop"),
+                               (RobotState.EMERGENCY_STOP, "emergency_stop")):
                 if t.state & flag and not prev & flag:
                     self.events.append({"t_s": now_s, "event": kind, "robot_id": robot_id})
             self._last_state[robot_id] = t.state
@@ -88,6 +89,27 @@ class Recorder:
                 "telemetry_samples": len(tel)}
         return out
 
+    FAILSAFES = {"watchdog_stop_s": RobotState.WATCHDOG_STOP,
+                 "target_lost_s": RobotState.TARGET_LOST,
+                 "emergency_stop_s": RobotState.EMERGENCY_STOP}
+
+    def failsafes(self) -> dict:
+        """Per robot: how long each failsafe held it stopped, from its telemetry (each sample
+        stands for the time until the next one; a process killed and started again reports
+        nothing while it is down: that time is in ``restarts``), and the motor board's
+        serial timeouts."""
+        out = {}
+        for spec in self.world.scenario.robots:
+            tel = [(t, m) for t, m in self.operator.telemetry_log if m.robot_id == spec.robot_id]
+            held = dict.fromkeys(self.FAILSAFES, 0.0)
+            for (t0, m), (t1, _) in zip(tel, tel[1:], strict=False):
+                for key, flag in self.FAILSAFES.items():
+                    if m.state & flag and t1 - t0 < 1.0:  # a gap of a second: it was down
+                        held[key] += t1 - t0
+            out[spec.name] = {k: round(v, 3) for k, v in held.items()}
+            out[spec.name]["motor_timeouts"] = self.world.rigs[spec.name].motors.timeouts
+        return out
+
     def deadlines(self, final: dict[str, dict]) -> dict:
         """Per process: its own final report (ticks, overruns, missed) when it stopped
         cleanly, else its last telemetry's counters (ticks unknown)."""
@@ -104,7 +126,8 @@ class Recorder:
     def telemetry_csv(self) -> str:
         keys = ("robot_id", "state", "waypoint_id", "x_m", "y_m", "heading_rad", "u_mps",
                 "r_radps", "z_m", "theta_rad", "gain_k_per_s", "z0_m", "theta0_rad",
-                "overruns", "missed_periods")
+                "overruns", "missed_periods", "rejected_bad_tag", "rejected_replay",
+                "rejected_unknown_sender", "rejected_malformed")
         lines = [",".join(("t_s",) + keys)]
         for t, msg in self.operator.telemetry_log:
             lines.append(",".join([repr(round(t, 6))] + [repr(int(getattr(msg, k)))
@@ -134,6 +157,7 @@ class Recorder:
             "deadlines": self.deadlines(final_reports),
             "collisions": len(self.world.collision_events),
             "motor_timeouts": {n: r.motors.timeouts for n, r in self.world.rigs.items()},
+            "failsafes": self.failsafes(),
             "events": len(events),
             "trajectory_sha256": hashlib.sha256(csv.encode()).hexdigest(),
         }

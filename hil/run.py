@@ -23,6 +23,7 @@ from firmware.build import build
 from firmware.security import load_keys
 from groundstation import mavlink_signing
 from groundstation.signing import write_new_key
+from hil import device_faults
 from hil.attacker import Attacker
 from hil.drone_rig import DroneRig, default_calibration
 from hil.mjpeg import start_mjpeg
@@ -208,6 +209,7 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                      mavlink_key, epoch) if scenario.drone else None
     clicks = _ground_station_ports(world) if scenario.ground_station else None
     key = _team_key(run_dir, key_file)
+    faults = device_faults.install(world, scenario.device_faults, world.seed)
     operator = ScriptedOperator(world, scenario, clicks, drone, scripted=ui is None, key=key)
     attacker = None
     if scenario.attacker is not None:
@@ -290,12 +292,14 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                                                  drone.centred_frames / drone.flying_frames
                                                  if drone.flying_frames else None),
                                              "mode": drone.autopilot.mode,
+                                             "mavlink_lost_bursts": drone.mavlink_lost,
                                              "mavlink_signing": mavlink_signing.counters(
                                                  drone.autopilot.mav)
                                              if mavlink_key else None,
                                              "video_url": world.video_url},
         "attacker": None if attacker is None else attacker.summary(),
         "restarts": restarter.record,
+        "device_faults": faults,
         "rejected": _rejected(scenario, operator)}, reports)
     world.close()
     return summary

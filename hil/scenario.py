@@ -13,6 +13,7 @@ from importlib import resources
 from pathlib import Path
 
 from hil.attacker import AttackerSpec
+from hil.device_faults import DEVICES, KINDS, DeviceFault
 from hil.plant import Obstacle
 
 
@@ -90,6 +91,10 @@ class Scenario:
     """Radio blackouts, (start, end) in seconds: every frame on the air is lost."""
     restarts: tuple[Restart, ...] = ()
     """Firmware processes killed (SIGKILL) and started again during the run."""
+    device_faults: tuple[DeviceFault, ...] = ()
+    """Devices that send garbage or freeze (``hil/device_faults.py``)."""
+    mavlink_loss: float = 0.0
+    """Probability that each 10 ms burst of MAVLink, either way, is lost."""
 
     @property
     def leader(self) -> RobotSpec:
@@ -195,7 +200,32 @@ def parse(text: str, source: str) -> Scenario:
                            r.get(b, "t_s", float, "blackout") +
                            r.get(b, "duration_s", float, "blackout"))
                           for b in data.get("blackout", [])),
-        restarts=_restarts(r, data.get("restart", []), names, source))
+        restarts=_restarts(r, data.get("restart", []), names, source),
+        device_faults=_device_faults(r, data.get("device_fault", []), robots, source),
+        mavlink_loss=r.get(drone, "mavlink_loss", float, "drone", 0.0))
+
+
+def _device_faults(r, tables: list, robots, source: str) -> tuple[DeviceFault, ...]:
+    roles = {x.name: x.role for x in robots}
+    out = []
+    for t in tables:
+        f = DeviceFault(r.get(t, "robot", str, "device_fault"),
+                        r.get(t, "device", str, "device_fault"),
+                        r.get(t, "kind", str, "device_fault"),
+                        r.get(t, "t_s", float, "device_fault"),
+                        r.get(t, "bytes", int, "device_fault", 64),
+                        r.get(t, "duration_s", float, "device_fault", 2.0))
+        if f.robot not in roles:
+            raise ScenarioError(f"{source}: device_fault.robot: no robot {f.robot!r}")
+        if f.device not in DEVICES or f.kind not in KINDS:
+            raise ScenarioError(f"{source}: device_fault: device one of {DEVICES}, kind one "
+                                f"of {KINDS}")
+        if f.device == "camera" and roles[f.robot] != "follower":
+            raise ScenarioError(f"{source}: device_fault: {f.robot} has no camera")
+        if f.kind == "freeze" and f.device == "radio":
+            raise ScenarioError(f"{source}: device_fault: a radio cannot freeze here")
+        out.append(f)
+    return tuple(out)
 
 
 def _restarts(r, tables: list, names: list[str], source: str) -> tuple[Restart, ...]:

@@ -97,3 +97,26 @@ def test_signed_link_flies_and_the_drone_drops_unsigned_or_wrongly_signed_comman
     _fly(other_key, ap, 15.0, still)
     assert not ap.armed and other_key.phase == Phase.CONNECTING  # its heartbeats fail
     assert "failed the signature check" in other_key.problem
+
+
+def test_the_drone_lands_when_the_ground_station_falls_silent_or_the_battery_runs_low():
+    from hil.copter import Quadcopter
+
+    still = lambda t: (0.0, 0.0)  # noqa: E731
+    client, ap = DroneClient(altitude_m=4.0), Autopilot()
+    t, _ = _fly(client, ap, 15.0, still)
+    assert client.phase == Phase.HOLDING
+    for _ in range(round(6.0 / DT)):  # the ground station stops: no heartbeat, no set-point
+        t += DT
+        ap.tick(t)
+    assert ap.mode == "LAND" and [why for _, why in ap.failsafes] == ["GCS Failsafe"]
+    assert ap.failsafes[0][0] == pytest.approx(15.0 + 5.0, abs=1.1)  # FS_GCS_TIMEOUT 5 s
+    client.receive(ap.take_output())
+    client.step(t, (0.0, 0.0))
+    assert client.phase == Phase.LANDING and "GCS Failsafe" in client.problem
+
+    client = DroneClient(altitude_m=4.0)
+    ap = Autopilot(copter=Quadcopter(battery_capacity_s=40.0))  # 20 % left after 32 s aloft
+    _fly(client, ap, 45.0, still)
+    assert [why for _, why in ap.failsafes] == ["Battery Failsafe"]
+    assert client.phase in (Phase.LANDING, Phase.LANDED) and "Battery Failsafe" in client.problem

@@ -74,3 +74,101 @@ def test_runs_with_a_restart_repeat_bit_for_bit(agc_team, team_key):
     b = agc_team("r.toml", text=text, ground_station=False, duration_s=15, key_file=team_key)
     assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
     assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
+
+
+BLACKOUTS = """
+[[blackout]]
+t_s = 40.0
+duration_s = 2.0
+
+[[blackout]]
+t_s = 120.0
+duration_s = 2.0
+"""
+
+
+def _lossy_paper(loss: float) -> str:
+    # the followers' cameras are projected, not rendered: the radio is what is under test
+    text = _paper(BLACKOUTS).replace("loss = 0.0", f"loss = {loss}")
+    return text.replace('camera_render = "opencv"', 'camera_render = "geometric"')
+
+
+@pytest.mark.parametrize("loss", [0.1, 0.2, 0.3])
+def test_lossy_radio_with_blackouts_the_mission_completes_and_failsafes_are_timed(agc_team,
+                                                                                   loss):
+    result = agc_team(f"loss{loss}.toml", text=_lossy_paper(loss), ground_station=False)
+    s = result.summary
+    assert s["stop_reason"] == "mission complete", s["stop_reason"]
+    assert s["waypoints"]["reached"] == 5 and s["collisions"] == 0
+    assert s["link"]["lost"] > 0 and s["link"]["retries"] > 0
+    leader = s["failsafes"]["leader"]
+    # each 2 s blackout: the watchdog stops the leader 0.2 s in, until commands come back
+    assert 2 * 1.7 <= leader["watchdog_stop_s"] <= 2 * 2.0 + 3.0
+    assert leader["emergency_stop_s"] == 0 and leader["motor_timeouts"] == 0
+    for f in ("follower1", "follower2"):
+        assert 0.95 <= s["distances_m"][f"leader-{f}"]["mean"] <= 1.05
+        assert s["failsafes"][f]["watchdog_stop_s"] == 0  # followers need no radio
+    stops = [e["t_s"] for e in result.events("watchdog_stop") if e["robot_id"] == 0]
+    assert any(40.0 < t < 42.0 for t in stops) and any(120.0 < t < 122.0 for t in stops)
+
+
+DEVICE_FAULTS = """
+[[device_fault]]
+robot = "leader"
+device = "motors"
+kind = "garbage"
+t_s = 10.0
+bytes = 200
+
+[[device_fault]]
+robot = "leader"
+device = "radio"
+kind = "garbage"
+t_s = 15.0
+bytes = 200
+
+[[device_fault]]
+robot = "follower1"
+device = "camera"
+kind = "garbage"
+t_s = 20.0
+bytes = 200
+
+[[device_fault]]
+robot = "follower2"
+device = "camera"
+kind = "freeze"
+t_s = 25.0
+duration_s = 2.0
+"""
+
+
+def test_devices_sending_garbage_or_freezing_are_survived(agc_team):
+    text = _paper(DEVICE_FAULTS).replace('camera_render = "opencv"',
+                                         'camera_render = "geometric"')
+    result = agc_team("devices.toml", text=text, ground_station=False, duration_s=60)
+    s = result.summary
+    assert s["stop_reason"] == "duration reached" and s["died"] == {}
+    assert s["collisions"] == 0 and s["waypoints"]["reached"] >= 1
+    assert [f["kind"] for f in s["device_faults"]] == ["garbage"] * 3 + ["freeze"]
+    # the frozen camera: the follower stopped on its target-lost failsafe, then went on
+    lost = s["failsafes"]["follower2"]["target_lost_s"]
+    assert 1.0 <= lost <= 3.0
+    rows = [r.split(",") for r in (result.run_dir / "telemetry.csv").read_text().splitlines()]
+    head = rows[0]
+    rid, state, t = head.index("robot_id"), head.index("state"), head.index("t_s")
+    after = [int(r[state]) for r in rows[1:] if r[rid] == "2" and float(r[t]) > 30.0]
+    assert after and after[-1] & 0x01  # moving again
+    for name in ("leader", "follower1", "follower2"):
+        assert "Traceback" not in (result.run_dir / f"{name}.log").read_text()
+
+
+def test_the_drone_holds_the_leader_through_mavlink_loss(agc_team):
+    text = _paper("").replace("[drone]\n", "[drone]\nmavlink_loss = 0.2\n")
+    result = agc_team("mavloss.toml", text=text, duration_s=45)
+    s = result.summary
+    assert s["drone"]["mavlink_lost_bursts"] > 100
+    assert s["drone"]["leader_central_fraction"] >= 0.9 and s["drone"]["mode"] == "GUIDED"
+    assert s["exit_status"]["groundstation"] == 0 and s["waypoints"]["reached"] == 0
+    log = (result.run_dir / "groundstation.log").read_text()
+    assert "drone holding the leader" in log

@@ -76,3 +76,19 @@ def test_no_burst_after_a_stall():
 def test_rate_must_divide_base_rate():
     with pytest.raises(SchedulerError):
         Scheduler(FakeClock(), [Task("odd", 30, 0.001, lambda t: None)], 100)
+
+
+def test_a_slow_task_never_starves_a_slower_one():
+    """Every tick takes 3.5 periods (a device that does not answer): ticks skip, and the
+    10-tick task still runs about every 10 periods, not never (tick numbers that are
+    multiples of 10 could all be skipped)."""
+    clock = FakeClock()
+    runs = []
+    slow = Task("control", 100.0, 0.005, lambda t: setattr(clock, "t", clock.t + 0.035))
+    telemetry = Task("telemetry", 10.0, 0.002, lambda t: runs.append(t))
+    sched = Scheduler(clock, [slow, telemetry], 100.0)
+    for _ in range(100):
+        sched.run_tick()
+    assert sched.stats.missed_periods > 0
+    gaps = [b - a for a, b in zip(runs, runs[1:], strict=False)]
+    assert len(runs) >= 30 and max(gaps) <= 0.15

@@ -204,7 +204,8 @@ def test_emergency_stop_broadcasts_pauses_and_holds_the_drone(ui):
     status, reply = call(url, "POST", "/api/mission", {"running": True})
     assert status == 409 and "release the emergency stop" in reply["error"]
     stops = [(d, m) for d, m in station.radio.sent if isinstance(m, StopCommand)]
-    assert stops and all(d == 0xFFFF and m.engaged == 1 for d, m in stops)
+    assert stops and all(m.engaged == 1 for _, m in stops)
+    assert {0x0010, 0x0011, 0xFFFF} <= {d for d, _ in stops}  # each robot, and everyone
     assert call(url, "POST", "/api/estop", {"engaged": False})[0] == 200
     assert call(url, "POST", "/api/mission", {"running": True}) == (200, {"running": True})
 

@@ -1,0 +1,74 @@
+"""Devices that misbehave on a schedule, from the scenario's ``[[device_fault]]`` tables:
+
+    [[device_fault]]
+    robot = "follower1"
+    device = "camera"        # "motors", "camera" or "radio"
+    kind = "garbage"         # random bytes to the firmware, at t_s (``bytes`` of them)
+    t_s = 20.0
+    bytes = 64
+
+    [[device_fault]]
+    robot = "follower2"
+    device = "camera"
+    kind = "freeze"          # the device answers nothing for duration_s (a hung camera)
+    t_s = 25.0
+    duration_s = 2.0
+
+The bytes are counted like any device's, so lockstep stays exact and runs repeat.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+
+DEVICES = ("motors", "camera", "radio")
+KINDS = ("garbage", "freeze")
+
+
+@dataclass(frozen=True)
+class DeviceFault:
+    robot: str
+    device: str
+    kind: str
+    t_s: float
+    n_bytes: int = 64
+    duration_s: float = 2.0
+
+
+def install(world, faults: tuple[DeviceFault, ...], seed: int) -> list[dict]:
+    """Schedule each fault in ``world``; returns the record the summary keeps (filled in as
+    the faults happen)."""
+    rng = random.Random(f"device-faults:{seed}")
+    record: list[dict] = []
+    for fault in faults:
+        port = world.rigs[fault.robot].ports.get(fault.device)
+        if port is None:
+            raise ValueError(f"{fault.robot} has no {fault.device}")
+        if fault.kind == "garbage":
+            world.events.at(fault.t_s, _garbage, world, port, fault, rng, record)
+        else:
+            world.events.at(fault.t_s, _freeze, world, port, fault, record)
+    return record
+
+
+def _garbage(world, port, fault: DeviceFault, rng: random.Random, record: list) -> None:
+    port.write(bytes(rng.randrange(256) for _ in range(fault.n_bytes)))
+    record.append({"t_s": world.events.now_s, "robot": fault.robot, "device": fault.device,
+                   "kind": "garbage", "bytes": fault.n_bytes})
+
+
+def _freeze(world, port, fault: DeviceFault, record: list) -> None:
+    answer, until_s = port.handle, world.events.now_s + fault.duration_s
+
+    def frozen(data: bytes, now_s: float) -> bytes:
+        if now_s < until_s:
+            return b""  # heard, not answered
+        port.handle = answer
+        return answer(data, now_s)
+
+    if answer is None:
+        raise ValueError(f"{fault.device} cannot freeze: it is not a request/response device")
+    port.handle = frozen
+    record.append({"t_s": world.events.now_s, "robot": fault.robot, "device": fault.device,
+                   "kind": "freeze", "duration_s": fault.duration_s})
