@@ -156,6 +156,15 @@ def _report(summary: dict, out: Path) -> None:
         if stats["mean"] is not None:
             print(f"  {pair:24s} mean {stats['mean']:.3f} m  min {stats['min']:.3f}  "
                   f"max {stats['max']:.3f}  p95 {stats['p95']:.3f}")
+    held = [f"{robot} {kind.removesuffix('_s').replace('_', ' ')} {t:.1f} s"
+            for robot, f in summary.get("failsafes", {}).items()
+            for kind, t in f.items() if kind.endswith("_s") and t >= 0.5]
+    if held:
+        print(f"  failsafes held: {', '.join(held)}")
+    rejected = {r: n for r, c in summary.get("rejected", {}).items()
+                if (n := sum(c.values()))}
+    if rejected:
+        print("  commands rejected: " + ", ".join(f"{r} {n}" for r, n in rejected.items()))
     print(f"summary: {out / 'summary.json'}")
 
 

@@ -10,7 +10,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from hil.autopilot import Autopilot
+from hil.autopilot import DEFAULT_PARAMS, Autopilot
 
 
 class Gcs:
@@ -235,7 +235,7 @@ def test_mavproxy_sees_a_copter_and_flies_it(copter, tmp_path):
 
     try:
         expect("Mode STABILIZE")
-        expect("Received 8 parameters")
+        expect(f"Received {len(DEFAULT_PARAMS)} parameters")
         say("mode GUIDED")
         expect("Mode GUIDED")
         say("arm throttle")
