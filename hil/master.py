@@ -72,17 +72,20 @@ class TimeMaster:
         self._unnamed.append(Participant("?", sock))
         return sock
 
-    def receive(self, sock: socket.socket, name_ports, now_s: float) -> None:
+    def receive(self, sock: socket.socket, name_ports, now_s: float) -> bool:
         """Read what ``sock`` sent; answer a hello with a welcome at ``now_s``.
-        ``name_ports(paths) -> (name, {port: WorldPort})`` maps a hello to a participant."""
-        p = next(x for x in self._unnamed + self.participants if x.sock is sock)
+        ``name_ports(paths) -> (name, {port: WorldPort})`` maps a hello to a participant.
+        False for a socket whose participant was dropped already."""
+        p = next((x for x in self._unnamed + self.participants if x.sock is sock), None)
+        if p is None:
+            return False
         try:
             data = sock.recv(65536)
         except ConnectionResetError:
             data = b""
         if not data:
             p.closed = True
-            return
+            return True
         p.buffer += data
         while b"\n" in p.buffer:
             line, p.buffer = p.buffer.split(b"\n", 1)
@@ -100,6 +103,7 @@ class TimeMaster:
                 w = msg["wait"]
                 p.waiting, p.until_s = True, float(w["until_s"])
                 p.wake_on, p.written = dict(w["wake_on"]), w["written"]
+        return True
 
     def wake(self, p: Participant, now_s: float) -> None:
         p.waiting = False

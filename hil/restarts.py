@@ -1,8 +1,9 @@
 """Killing a firmware process mid-run and starting it again, as a crash and a watchdog
 reboot would (lockstep only).
 
-At ``t_s`` of world time (every participant is then waiting, so the process dies at a
-well-defined point) the process gets SIGKILL; the world goes on without it (its motor board
+At the first moment at or after ``t_s`` of world time when every participant waits (the
+world's ``before_advance``: the process dies at a well-defined point) it gets SIGKILL and is
+dropped from the lockstep at once; the world goes on without it (its motor board
 stops the wheels when the serial timeout passes), for ``down_s``; then the harness drops
 what the world still held for the dead process's ports (bytes a real UART would have lost)
 and starts the same command again, and time waits for its hello before going on. The log
@@ -45,6 +46,9 @@ class Restarter:
             self.world.expected_deaths.add(r.robot)
             os.kill(pid, signal.SIGKILL)
             self.procs[r.robot].wait()
+            for p in self.world.master.participants:
+                if p.name == r.robot:
+                    p.closed = True  # gone now, not whenever its socket's end is noticed
             self.down[r.robot] = now_s + r.down_s
             self._log(r.robot, now_s, f"killed (SIGKILL) by the harness; restart in "
                                       f"{r.down_s:g} s")

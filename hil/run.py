@@ -257,8 +257,9 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
             return interrupted["flag"] or any(p.poll() is not None for n, p in procs.items()
                                               if not restarter.is_down(n))
 
+        world.before_advance = restarter
+
         def progress(now_s: float) -> None:
-            restarter(now_s)
             if on_progress:
                 on_progress(now_s, world, operator)
 

@@ -91,6 +91,8 @@ class World:
         """How many participants time waits for."""
         self.expected_deaths: set[str] = set()
         """Participants the harness killed on purpose (``hil/restarts.py``)."""
+        self.before_advance: Callable[[float], None] | None = None
+        """Called when every participant waits, before time moves on (lockstep)."""
         self.video_url: str | None = None
         self.wall_now_s: Callable[[], float] | None = None
         """Set in real-time mode only: the wall clock the world is paced to."""
@@ -195,6 +197,12 @@ class World:
                     return
                 if should_stop():
                     return
+                if self.before_advance is not None:
+                    self.before_advance(self.now_s)  # everyone waits: a well-defined moment
+                    if not self._remove_gone(draining):
+                        return
+                    if not self._all_waiting(self.expected):
+                        continue
                 self._advance()
                 if on_advance:
                     on_advance(self.now_s)
@@ -222,8 +230,11 @@ class World:
 
     def _socket_input(self, sel, key) -> None:
         sock = key.fileobj
-        self.master.receive(sock, self._name_ports, self.now_s)
-        if any(p.sock is sock and p.closed for p in self.master.participants):
+        known = self.master.receive(sock, self._name_ports, self.now_s)
+        if not known:  # a participant already dropped (the harness killed it)
+            sel.unregister(sock)
+            sock.close()
+        elif any(p.sock is sock and p.closed for p in self.master.participants):
             sel.unregister(sock)
 
     def pty_input(self, port: DevicePort) -> None:

@@ -28,6 +28,10 @@ def test_paper_mission_reproduces_figures_6_to_9(agc_team):
         assert d["overruns"] == 0 and d["missed"] == 0  # time stands still in lockstep
         assert d["ticks"] == pytest.approx(100 * s["sim_time_s"], abs=300)
     assert set(s["exit_status"].values()) == {0}
+    # the loss sweep's 0 % point (10-30 % and blackouts: test_hil_faults.py): no failsafe held
+    for name, held in s["failsafes"].items():
+        assert held["watchdog_stop_s"] == 0 and held["emergency_stop_s"] == 0, name
+        assert held["motor_timeouts"] == 0, name
     for name in ("fig6_trajectories.png", "fig7_leader_follower1.png"):
         assert not (result.run_dir / name).exists()  # plots are the CLI's job
     for name in ("trajectories.csv", "telemetry.csv", "events.json", "air.pcap",
