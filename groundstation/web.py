@@ -163,7 +163,7 @@ class WebUi:
             while not ws.closed:
                 changed = self._changed  # taken before reading: no publication is missed
                 state_seq, state = self.desk.state()
-                if state_seq != sent_state:
+                if state_seq != sent_state and state_seq > 0:  # 0: nothing published yet
                     await ws.send_str(json.dumps(state))
                     sent_state = state_seq
                 frame = self.desk.frame()

@@ -47,7 +47,8 @@ def _speeds(run_dir, name):
 
 
 def test_each_firmware_killed_once_stops_restarts_and_the_mission_completes(agc_team):
-    result = agc_team("restarts.toml", text=_paper(RESTARTS), ground_station=False)
+    text = _paper(RESTARTS).replace('camera_render = "opencv"', 'camera_render = "geometric"')
+    result = agc_team("restarts.toml", text=text, ground_station=False)
     s = result.summary
     assert s["stop_reason"] == "mission complete" and s["collisions"] == 0
     assert s["waypoints"]["reached"] == 5
