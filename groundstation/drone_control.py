@@ -60,14 +60,6 @@ class HoldLaw:
         return ve, vn
 
 
-class _Sink:
-    def __init__(self) -> None:
-        self.data = bytearray()
-
-    def write(self, b: bytes) -> None:
-        self.data += b
-
-
 @dataclass
 class DroneClient:
     altitude_m: float = 4.0
@@ -81,12 +73,9 @@ class DroneClient:
     epoch_at_zero_s: float = mavlink_signing.SIM_EPOCH_S
 
     def __post_init__(self) -> None:
-        self._sink = _Sink()
-        self.mav = mav2.MAVLink(self._sink, srcSystem=self.sysid, srcComponent=self.compid)
-        self.mav.robust_parsing = True
-        if self.signing_key is not None:
-            mavlink_signing.enable(self.mav, self.signing_key)
-            mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, 0.0)
+        self.mav, self._sink = mavlink_signing.make_codec(self.sysid, self.compid,
+                                                          self.signing_key,
+                                                          self.epoch_at_zero_s)
         self.unanswered_commands = 0
         """Commands sent since the drone last acknowledged one."""
         self.problem: str | None = None
@@ -117,8 +106,7 @@ class DroneClient:
             self._on(msg)
 
     def take_output(self) -> bytes:
-        out, self._sink.data = bytes(self._sink.data), bytearray()
-        return out
+        return self._sink.take()
 
     def _log(self, packet: bytes) -> None:
         if self.tlog is not None:

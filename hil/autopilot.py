@@ -62,14 +62,6 @@ DEFAULT_PARAMS = {"SYSID_THISMAV": 1.0, "GUID_TIMEOUT": GUIDED_TIMEOUT_S, "RTL_A
                   "BATT_LOW_PCT": 20.0}
 
 
-class _Buffer:
-    def __init__(self) -> None:
-        self.data = bytearray()
-
-    def write(self, b: bytes) -> None:
-        self.data += b
-
-
 @dataclass
 class Home:
     lat_deg: float = 49.2166
@@ -89,13 +81,9 @@ class Autopilot:
     epoch_at_zero_s: float = mavlink_signing.SIM_EPOCH_S
 
     def __post_init__(self) -> None:
-        self._out = _Buffer()
-        self.mav = mav2.MAVLink(self._out, srcSystem=self.sysid, srcComponent=self.compid)
-        self.mav.robust_parsing = True
-        if self.signing_key is not None:
-            mavlink_signing.enable(self.mav, self.signing_key, allow_unsigned=lambda _m, msg_id:
-                                   msg_id == mavlink_signing.RADIO_STATUS)
-            mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, 0.0)
+        self.mav, self._out = mavlink_signing.make_codec(
+            self.sysid, self.compid, self.signing_key, self.epoch_at_zero_s,
+            allow_unsigned=lambda _m, msg_id: msg_id == mavlink_signing.RADIO_STATUS)
         self.mode = "STABILIZE"
         self.armed = False
         self.params = dict(DEFAULT_PARAMS)
@@ -119,8 +107,7 @@ class Autopilot:
             self._handle(msg)
 
     def take_output(self) -> bytes:
-        out, self._out.data = bytes(self._out.data), bytearray()
-        return out
+        return self._out.take()
 
     def _for_us(self, msg) -> bool:
         ts = getattr(msg, "target_system", 0)
