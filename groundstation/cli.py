@@ -61,10 +61,10 @@ def _send(args) -> int:
     if args.d < 0 or abs(args.alpha) > math.pi or args.rate <= 0:
         print("agc-gs: error: need d >= 0, |alpha| <= pi and rate > 0", file=sys.stderr)
         return 2
-    signing.require_key(args)
+    key = signing.team_key(args)
     radio = XBeeRadio(open_port("radio", args.radio, args.baud))
     radio.configure({"RN": 3})
-    radio.sealer = signing.sealer(args, radio)
+    radio.sealer = signing.sealer(key, args, radio)
     clock, stop = WallClock(), {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))

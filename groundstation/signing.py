@@ -24,24 +24,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "authenticate = false obey them)")
 
 
-def require_key(args) -> None:
-    """Fail early (before any port is opened) when a key is needed and none is given."""
-    if not args.no_auth and not args.key:
-        raise SecurityError("no team key: give --key FILE (agc-gs keygen makes one), or "
-                            "--no-auth for robots that accept unauthenticated commands")
-    if args.key:
-        load_keys(args.key)
-
-
-def sealer(args, radio: XBeeRadio):
-    """The radio's sealer, or None with ``--no-auth``. Raises SecurityError or CounterError
-    (one line) for a missing or bad key or counter file."""
+def team_key(args) -> auth.TeamKey | None:
+    """The key to sign with (None with ``--no-auth``), read before any port is opened.
+    Raises SecurityError (one line) when it is missing or bad."""
     if args.no_auth:
         return None
     if not args.key:
         raise SecurityError("no team key: give --key FILE (agc-gs keygen makes one), or "
                             "--no-auth for robots that accept unauthenticated commands")
-    key = load_keys(args.key)[0]
+    return load_keys(args.key)[0]
+
+
+def sealer(key: auth.TeamKey | None, args, radio: XBeeRadio):
+    """The radio's sealer (None without a key), with the counter file of ``args``. Raises
+    CounterError (one line) for a bad counter file."""
+    if key is None:
+        return None
     counters = CounterFile(args.counter_file or f"{args.key}.counter")
     sender = radio.addr16 if radio.addr16 is not None else 0
 

@@ -23,6 +23,7 @@ import signal
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
 from firmware.clock import CLOCKS, ClockError, make_clock
 from firmware.drivers.xbee_radio import RadioError, XBeeRadio
@@ -60,18 +61,14 @@ Entry = PixelWaypoint | StartFrameWaypoint
 
 class GroundStation:
     def __init__(self, args, cal, radio: XBeeRadio, mavlink, video, clicks: Port | None,
-                 tlog, planned: list[Entry] | None = None,
+                 client: DroneClient, planned: list[Entry] | None = None,
                  typed: queue.Queue | None = None) -> None:
-        self.console: Console | None = None
-        """The operator's interface, when there is one (``--ui``)."""
         """``planned``: waypoints from a file; ``typed``: lines from standard input. Both wait
         until the drone holds over the leader and has seen it (``ready``)."""
+        self.console: Console | None = None
+        """The operator's interface, when there is one (``--ui``)."""
         self.args, self.cal, self.radio, self.mavlink = args, cal, radio, mavlink
-        self.video, self.clicks = video, clicks
-        self.client = DroneClient(altitude_m=args.altitude, tlog=tlog,
-                                  signing_key=getattr(args, "mavlink_secret", None),
-                                  epoch_at_zero_s=getattr(args, "epoch_at_zero_s",
-                                                          mavlink_signing.SIM_EPOCH_S))
+        self.video, self.clicks, self.client = video, clicks, client
         self._problem_shown: str | None = None
         self.detector = LeaderDetector()
         self.queue = WaypointQueue()
@@ -274,20 +271,34 @@ def _stdin_lines() -> queue.Queue:
     return lines
 
 
-def _open(args):
+@dataclass
+class Opened:
+    cal: object
+    planned: list
+    clock: object
+    ports: dict
+    mavlink: object
+    video: object
+    radio: XBeeRadio
+    mavlink_secret: bytes | None
+    epoch_at_zero_s: float
+    """Unix time at the clock's zero: the wall's, or the lockstep harness's fixed date."""
+    ui: tuple | None
+
+
+def _open(args) -> Opened:
     """Everything the station needs, or an error the user can act on (one line)."""
     if args.altitude <= 0:
         raise ValueError(f"--altitude must be > 0 m, got {args.altitude}")
-    signing.require_key(args)
+    key = signing.team_key(args)
     followers = parse_followers(args.follower)
     listen = None if args.no_ui else parse_listen(args.ui)
     site = load_site(args.site) if args.site else SiteMap()
-    args.mavlink_secret = load_keys(args.mavlink_key)[0].secret if args.mavlink_key else None
+    mavlink_secret = load_keys(args.mavlink_key)[0].secret if args.mavlink_key else None
     cal = load_calibration(args.calib)
     planned = read_waypoint_file(args.waypoints) if args.waypoints not in (None, "-") else []
     clock = make_clock(args.clock)
-    args.epoch_at_zero_s = mavlink_signing.SIM_EPOCH_S if args.clock != "wall" else \
-        time.time() - clock.now_s()
+    epoch = mavlink_signing.SIM_EPOCH_S if args.clock != "wall" else time.time() - clock.now_s()
     ports = {"radio": open_port("radio", args.radio, 115200)}
     mavlink = open_mavlink(args.mavlink)
     if not is_udp(args.mavlink):
@@ -303,28 +314,32 @@ def _open(args):
     clock.bind_ports(ports)
     radio = XBeeRadio(ports["radio"])
     radio.configure({"RN": 3})
-    radio.sealer = signing.sealer(args, radio)
+    radio.sealer = signing.sealer(key, args, radio)
     ui = None
     if listen is not None:
         desk = Desk()
         ui = (desk, site, followers, WebUi(desk, cal.width_px, cal.height_px).start(*listen),
               listen[0])
-    return cal, planned, clock, ports, mavlink, video, radio, ui
+    return Opened(cal, planned, clock, ports, mavlink, video, radio, mavlink_secret, epoch, ui)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        cal, planned, clock, ports, mavlink, video, radio, ui = _open(args)
+        o = _open(args)
     except (CalibrationError, PortError, ClockError, RadioError, VideoError, InputError,
             SiteError, UiError, SecurityError, CounterError, ValueError) as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 2
     tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life
-    station = GroundStation(args, cal, radio, mavlink, video, ports.get("clicks"), tlog.write,
-                            planned, _stdin_lines() if args.waypoints == "-" else None)
-    if ui is not None:
-        desk, site, followers, url, host = ui
+    client = DroneClient(altitude_m=args.altitude, tlog=tlog.write,
+                         signing_key=o.mavlink_secret, epoch_at_zero_s=o.epoch_at_zero_s)
+    station = GroundStation(args, o.cal, o.radio, o.mavlink, o.video, o.ports.get("clicks"),
+                            client, o.planned,
+                            _stdin_lines() if args.waypoints == "-" else None)
+    video, clock = o.video, o.clock
+    if o.ui is not None:
+        desk, site, followers, url, host = o.ui
         station.console = Console(station, desk, site, followers,
                                   leader_addr16=args.leader)
         print(f"agc-gs: operator's page at {url}", file=sys.stderr, flush=True)
