@@ -75,6 +75,9 @@ def _progress(duration_s: float):
     shown = {"t": 0.0}
 
     def update(now_s: float, world, operator) -> None:
+        if world.ui_url and not shown.get("page"):
+            shown["page"] = world.ui_url
+            bar.write(f"agc-hil: the operator's page is up: {world.ui_url}", file=sys.stderr)
         if world.video_url and not shown.get("url"):
             shown["url"] = world.video_url
             bar.write(f"drone camera: {world.video_url} (MJPEG; a browser or "

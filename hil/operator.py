@@ -102,6 +102,8 @@ class ScriptedOperator:
 
     def _sniff(self, frame) -> None:
         """Telemetry off the air; a retransmission repeats its sender's last sequence number."""
+        if frame.payload[:1] != bytes((messages.TYPE_TELEMETRY,)):
+            return  # commands and the rest: not the record's
         src = (int(frame.src_mode), frame.src_addr or 0)
         if self._last_seq.get(src) == frame.seq:
             return

@@ -147,6 +147,24 @@ def _link(world: World, run_dir: Path, name: str, port) -> None:
     world.alias(f"dev/{name}", port)
 
 
+class _PageWatch:
+    """Sets ``world.ui_url`` when the ground station's log says its page is up (looked at
+    twice a second of world time, until then)."""
+
+    LINE = re.compile(r"operator's page at (\S+)")
+
+    def __init__(self, log: Path, world: World) -> None:
+        self.log, self.world, self.next_s = log, world, 0.0
+
+    def __call__(self, now_s: float) -> None:
+        if self.world.ui_url is not None or now_s < self.next_s:
+            return
+        self.next_s = now_s + 0.5
+        found = self.LINE.search(self.log.read_text()) if self.log.exists() else None
+        if found:
+            self.world.ui_url = found.group(1)
+
+
 def _rejected(scenario: Scenario, operator: ScriptedOperator) -> dict:
     """What each robot's radio rejected, by reason, as its last telemetry reported it."""
     out = {}
@@ -258,8 +276,11 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                                               if not restarter.is_down(n))
 
         world.before_advance = restarter
+        page = _PageWatch(run_dir / f"{GS}.log", world) if ui else None
 
         def progress(now_s: float) -> None:
+            if page is not None:
+                page(now_s)
             if on_progress:
                 on_progress(now_s, world, operator)
 

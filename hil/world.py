@@ -94,6 +94,8 @@ class World:
         self.before_advance: Callable[[float], None] | None = None
         """Called when every participant waits, before time moves on (lockstep)."""
         self.video_url: str | None = None
+        self.ui_url: str | None = None
+        """The ground station's operator page, once it is up."""
         self.wall_now_s: Callable[[], float] | None = None
         """Set in real-time mode only: the wall clock the world is paced to."""
 

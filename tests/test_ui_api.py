@@ -91,15 +91,17 @@ def call(url: str, method: str, path: str, body=None, raw: bytes | None = None):
         return exc.code, json.loads(exc.read())
 
 
-def state_when(url: str, predicate, timeout_s: float = 10.0) -> dict:
-    """The first published state that satisfies ``predicate`` (waits on the publications)."""
+def state_when(url: str, desk: Desk, predicate, timeout_s: float = 10.0) -> dict:
+    """The first published state that satisfies ``predicate`` (waits on the desk's
+    publications, with a deadline)."""
     deadline = time.monotonic() + timeout_s
     while True:
+        seq = desk.state()[0]
         state = call(url, "GET", "/api/state")[1]
         if state and predicate(state):
             return state
         assert time.monotonic() < deadline, f"no such state; last {state}"
-        time.sleep(0.01)
+        desk.wait_newer(seq, 1 << 62, max(0.0, deadline - time.monotonic()))
 
 
 def _ground(station, u: float, v: float) -> tuple[float, float]:
@@ -184,7 +186,7 @@ def test_formation_is_sent_until_the_follower_echoes_it(ui):
     console.on_telemetry(1.0, Telemetry(1, 2, 0, RobotState.MOVING, 0, *[0.0] * 5, 0.8, 0.3,
                                         1.0, sent[0][1].z0_m, sent[0][1].theta0_rad, 0, 0), -40)
     assert console.s.formation[1].acked
-    assert state_when(url, lambda s: s["formation"]["1"]["acknowledged"])
+    assert state_when(url, console.desk, lambda s: s["formation"]["1"]["acknowledged"])
     for body, code, reason in (
             ({"robot_id": 5, "z0_m": 0.7, "theta0_rad": 0}, 404, "no follower 5"),
             ({"robot_id": 1, "z0_m": 0, "theta0_rad": 0}, 400, "z0_m"),

@@ -8,11 +8,13 @@ import csv
 import json
 import math
 import os
+import queue
 import shutil
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -40,18 +42,25 @@ def _chromium() -> str:
     return path
 
 
-def _wait_for_page(url: str, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+def _wait_for_page(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Until agc-hil says the operator's page is up (its stderr, read on a thread)."""
+    lines: queue.Queue = queue.Queue()
+
+    def pump() -> None:
+        for line in proc.stderr:
+            lines.put(line)
+        lines.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
     deadline = time.monotonic() + timeout_s
     while True:
-        assert proc.poll() is None, "agc-hil run exited before serving the page"
         try:
-            with urllib.request.urlopen(url + "api/state", timeout=2) as r:
-                if json.loads(r.read()).get("drone"):
-                    return
-        except OSError:
-            pass
-        assert time.monotonic() < deadline, "the operator's page did not come up"
-        time.sleep(0.2)
+            line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            raise AssertionError("the operator's page did not come up") from None
+        assert line is not None, "agc-hil run exited before serving the page"
+        if "operator's page is up" in line:
+            return
 
 
 @pytest.fixture
@@ -60,16 +69,16 @@ def team_with_a_person(tmp_path):
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--realtime", "--ui",
                              f"127.0.0.1:{port}", "--duration", "300", "--no-plots",
-                             "--out", str(run_dir)], stdout=subprocess.PIPE,
+                             "--out", str(run_dir)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     url = f"http://127.0.0.1:{port}/"
     try:
-        _wait_for_page(url, proc)
+        _wait_for_page(proc)
         yield url, run_dir, proc
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)  # Ctrl-C: the run stops and keeps its record
-        proc.communicate(timeout=60)
+        proc.wait(timeout=60)
 
 
 def test_a_person_drives_the_team_from_the_page(team_with_a_person, tmp_path):
@@ -174,8 +183,8 @@ def test_a_person_drives_the_team_from_the_page(team_with_a_person, tmp_path):
         browser.close()
 
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err  # the shell's code for a run stopped by Ctrl-C
+    proc.wait(timeout=60)
+    assert proc.returncode == 130  # the shell's code for a run stopped by Ctrl-C
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["stop_reason"] == "interrupted" and summary["collisions"] == 0
     # every robot stood still through the last 2 s (the stop held until Ctrl-C)
