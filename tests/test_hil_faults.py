@@ -10,7 +10,7 @@ import pytest
 pytest_plugins = ["hil.testing"]
 pytestmark = pytest.mark.slow
 MOTOR_TIMEOUT_S = 0.5  # the firmware's default RoboClaw serial timeout
-STOPPING_S = 0.8  # the wheels run down on their first-order response (tau about 0.13 s)
+STOPPING_S = 1.5  # the wheels run down on the plant's first-order response (tau 0.24 s)
 
 
 def _paper(extra: str) -> str:
@@ -21,17 +21,17 @@ RESTARTS = """
 [[restart]]
 robot = "leader"
 t_s = 30.0
-down_s = 2.0
+down_s = 2.5
 
 [[restart]]
 robot = "follower1"
 t_s = 70.0
-down_s = 2.0
+down_s = 2.5
 
 [[restart]]
 robot = "follower2"
 t_s = 110.0
-down_s = 2.0
+down_s = 2.5
 """
 
 
