@@ -25,12 +25,12 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from firmware.control.des import DoubleExponentialSmoother
-from firmware.drivers.pixy2_codec import Block
-from firmware.follower.logic import FollowerController, FollowerInputs
-from firmware.leader.logic import LeaderInputs, leader_step, new_state
-from firmware.params import parse
-from link.messages import WaypointCommand, WaypointFlags
+from agc.firmware.control.des import DoubleExponentialSmoother
+from agc.firmware.drivers.pixy2_codec import Block
+from agc.firmware.follower.logic import FollowerController, FollowerInputs
+from agc.firmware.leader.logic import LeaderInputs, leader_step, new_state
+from agc.firmware.params import parse
+from agc.link.messages import WaypointCommand, WaypointFlags
 
 TE_S = 0.01
 M_STEPS = 20

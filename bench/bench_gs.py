@@ -15,11 +15,11 @@ import json
 import time
 from pathlib import Path
 
-from groundstation.detect import LeaderDetector
-from groundstation.locate import leader_pose
-from groundstation.pinhole import Calibration, bearing_in_robot_frame, load_calibration
-from hil.drone_camera import DroneCameraRenderer, RobotTop
-from link import messages, xbee
+from agc.groundstation.detect import LeaderDetector
+from agc.groundstation.locate import leader_pose
+from agc.groundstation.pinhole import Calibration, bearing_in_robot_frame, load_calibration
+from agc.hil.drone.camera import DroneCameraRenderer, RobotTop
+from agc.link import messages, xbee
 
 CAL = Path(__file__).parent.parent / "hil" / "data" / "drone_camera.yaml"
 FRAME_PERIOD_MS = 1000 / 30

@@ -22,8 +22,8 @@ import pstats
 import tempfile
 from pathlib import Path
 
-from hil.run import run
-from hil.scenario import load, with_ground_station
+from agc.hil.run import run
+from agc.hil.scenario import load, with_ground_station
 
 
 def main() -> None:

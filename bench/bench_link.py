@@ -26,8 +26,8 @@ import timeit
 
 import serial
 
-from link import air as phy
-from link import mac, messages, xbee
+from agc.hil.radio import air as phy
+from agc.link import mac, messages, xbee
 
 WAYPOINT = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 2.0, 0.5)
 BAUD = 115200
@@ -65,7 +65,7 @@ def physical_floor_s() -> float:
 
 
 def emulator_latency(packets: int, rate_hz: float = 50.0) -> list[float]:
-    proc = subprocess.Popen([sys.executable, "-m", "link.cli", "--radio", "gs=0x0001",
+    proc = subprocess.Popen([sys.executable, "-m", "agc.hil.radio.cli", "--radio", "gs=0x0001",
                              "--radio", "leader=0x0010", "--baud", str(BAUD)],
                             stdout=subprocess.PIPE, text=True)
     try:

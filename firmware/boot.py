@@ -13,17 +13,17 @@ import signal
 import sys
 from importlib import resources
 
-from firmware import __version__
-from firmware.clock import CLOCKS, ClockError, make_clock
-from firmware.drivers.pixy2 import PixyCamera
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.drivers.xbee_radio import RadioError, XBeeRadio
-from firmware.params import ConfigError, Params, load
-from firmware.ports import Port, PortError, open_port
-from firmware.robot import BootError, Log, RobotIO
-from firmware.scheduler import Scheduler
-from firmware.security import ReplayState, SecurityError, load_keys, make_verifier
-from link.cliutil import OneLineParser
+from agc.firmware import __version__
+from agc.firmware.cliutil import OneLineParser
+from agc.firmware.clock import CLOCKS, ClockError, make_clock
+from agc.firmware.drivers.pixy2 import PixyCamera
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from agc.firmware.params import ConfigError, Params, load
+from agc.firmware.ports import Port, PortError, open_port
+from agc.firmware.robot import BootError, Log, RobotIO
+from agc.firmware.scheduler import Scheduler
+from agc.firmware.security import ReplayState, SecurityError, load_keys, make_verifier
 
 CAMERA_BAUD = 115200
 
@@ -31,7 +31,7 @@ CAMERA_BAUD = 115200
 def image_digest() -> str:
     """sha256 over the firmware's and link's source files, as installed or inside a .pyz."""
     h = hashlib.sha256()
-    for package in ("firmware", "link"):
+    for package in ("agc.firmware", "agc.link"):
         stack = [resources.files(package)]
         files = []
         while stack:
@@ -159,9 +159,9 @@ def _security_line(params: Params, io: RobotIO) -> str:
 
 def _make_app(kind, params, io, ports, log):
     if kind == "leader":
-        from firmware.leader.app import LeaderApp
+        from agc.firmware.leader.app import LeaderApp
         return LeaderApp(params, io, log)
-    from firmware.follower.app import FollowerApp
+    from agc.firmware.follower.app import FollowerApp
     return FollowerApp(params, io, PixyCamera(ports["camera"]), log)
 
 

@@ -1,8 +1,9 @@
 """``agc-firmware build leader|follower -o FILE.pyz``: a self-contained firmware image.
 
-The image is a zipapp holding the ``firmware`` and ``link`` packages and pyserial, with a
-``__main__`` that starts the chosen app, so ``python3 leader.pyz --radio ...`` runs on a robot
-computer with nothing installed but Python 3.11. Only ``.py`` files go in, in sorted order
+The image is a zipapp holding the ``agc.firmware`` and ``agc.link`` packages (what runs on a
+robot; nothing of the harness) and pyserial, with a ``__main__`` that starts the chosen app,
+so ``python3 leader.pyz --radio ...`` runs on a robot computer with nothing installed but
+Python 3.11. Only ``.py`` files go in, in sorted order
 with fixed timestamps, so the same sources give the same image bytes.
 """
 
@@ -16,11 +17,11 @@ from pathlib import Path
 
 import serial
 
-import firmware
-import link
+from agc import firmware, link
 
-APPS = {"leader": "firmware.leader.main", "follower": "firmware.follower.main"}
+APPS = {"leader": "agc.firmware.leader.main", "follower": "agc.firmware.follower.main"}
 FIXED_TIME = (2020, 1, 1, 0, 0, 0)
+NAMESPACE_INIT = b'"""agc on a robot: the firmware and the link codecs."""\n'
 
 
 def _sources(package_dir: Path, arc_root: str) -> list[tuple[Path, str]]:
@@ -31,17 +32,19 @@ def _sources(package_dir: Path, arc_root: str) -> list[tuple[Path, str]]:
 def build(app: str, output: Path) -> str:
     """Write the image; returns its sha256."""
     entries = []
-    for module in (firmware, link, serial):
-        root = Path(module.__file__).parent
-        entries += _sources(root, root.name)
+    for module, arc_root in ((firmware, "agc/firmware"), (link, "agc/link"), (serial, "serial")):
+        entries += _sources(Path(module.__file__).parent, arc_root)
     main = f"import sys\nfrom {APPS[app]} import main\nsys.exit(main())\n"
     with output.open("wb") as raw:
         raw.write(b"#!/usr/bin/env python3\n")
         with zipfile.ZipFile(raw, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for path, arcname in [*entries]:
+            # agc is a namespace package when installed; zipimport needs it a package
+            files = [("agc/__init__.py", NAMESPACE_INIT)]
+            files += [(arcname, path.read_bytes()) for path, arcname in entries]
+            for arcname, data in files:
                 info = zipfile.ZipInfo(arcname, FIXED_TIME)
                 info.compress_type = zipfile.ZIP_DEFLATED
-                zf.writestr(info, path.read_bytes())
+                zf.writestr(info, data)
             info = zipfile.ZipInfo("__main__.py", FIXED_TIME)
             zf.writestr(info, main)
     output.chmod(0o755)

@@ -45,7 +45,7 @@ class WallClock:
 
 
 def _lockstep(arg: str) -> Clock:
-    from firmware.lockstep_clock import LockstepClock
+    from agc.firmware.lockstep_clock import LockstepClock
 
     return LockstepClock(arg)
 

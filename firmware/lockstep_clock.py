@@ -24,7 +24,7 @@ import socket
 import time
 from collections.abc import Mapping
 
-from firmware.clock import ClockError
+from agc.firmware.clock import ClockError
 
 DELIVERY_TIMEOUT_S = 10.0
 FAST_PATH_S = 0.05

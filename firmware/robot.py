@@ -7,13 +7,13 @@ import math
 import sys
 from typing import TextIO
 
-from firmware.control.odometry import Odometry, wheel_speeds
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.drivers.xbee_radio import XBeeRadio
-from firmware.params import Params
-from firmware.scheduler import Scheduler
-from firmware.security import ReplayState
-from link import messages
+from agc.firmware.control.odometry import Odometry, wheel_speeds
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.params import Params
+from agc.firmware.scheduler import Scheduler
+from agc.firmware.security import ReplayState
+from agc.link import messages
 
 
 class BootError(RuntimeError):

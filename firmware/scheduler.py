@@ -18,7 +18,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from firmware.clock import Clock
+from agc.firmware.clock import Clock
 
 
 class SchedulerError(ValueError):

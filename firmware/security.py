@@ -14,7 +14,7 @@ import os
 import stat
 from pathlib import Path
 
-from link.auth import KeyError_, TeamKey, Verifier, parse_keys
+from agc.link.auth import KeyError_, TeamKey, Verifier, parse_keys
 
 SAVE_PERIOD_S = 1.0
 

@@ -23,10 +23,9 @@ def run_one(name: str) -> None:
     """In the child: hand ``name``'s target to atheris."""
     import atheris
 
-    with atheris.instrument_imports(include=["firmware", "link", "groundstation", "hil",
-                                             "fuzz"]):
+    with atheris.instrument_imports(include=["agc", "fuzz"]):
+        from agc.link import auth, mac, messages, xbee
         from fuzz import targets
-        from link import auth, mac, messages, xbee
         from tests.fakes import port_for
         from tests.test_fuzz import GarbageDevice
 

@@ -8,15 +8,15 @@ import threading
 
 import numpy as np
 
-from firmware.drivers import pixy2_codec as px
-from firmware.drivers import roboclaw_codec as rc
-from firmware.drivers.pixy2 import PixyCamera
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.params import ConfigError, parse
-from firmware.ports import Port
-from groundstation.operator_input import InputError, parse_line
-from groundstation.site_map import SiteError, parse_site
-from groundstation.video import HarnessVideo
+from agc.firmware.drivers import pixy2_codec as px
+from agc.firmware.drivers import roboclaw_codec as rc
+from agc.firmware.drivers.pixy2 import PixyCamera
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.params import ConfigError, parse
+from agc.firmware.ports import Port
+from agc.groundstation.operator_input import InputError, parse_line
+from agc.groundstation.site_map import SiteError, parse_site
+from agc.groundstation.video import HarnessVideo
 
 
 def motor_board(port: Port) -> None:
@@ -69,8 +69,8 @@ def video_feed(data: bytes, chunk: int) -> None:
 
 
 def mavlink_ends(data: bytes) -> None:
-    from groundstation.drone_control import DroneClient
-    from hil.autopilot import Autopilot
+    from agc.groundstation.drone_control import DroneClient
+    from agc.hil.drone.autopilot import Autopilot
 
     client, ap = DroneClient(), Autopilot()
     client.receive(data)
@@ -101,10 +101,10 @@ class ApiUnderTest:
               ("PUT", "/api/waypoints/x")]
 
     def __init__(self) -> None:
-        from groundstation.console import Console
-        from groundstation.desk import Desk
-        from groundstation.site_map import SiteMap
-        from groundstation.web import WebUi
+        from agc.groundstation.console import Console
+        from agc.groundstation.desk import Desk
+        from agc.groundstation.site_map import SiteMap
+        from agc.groundstation.web import WebUi
         from tests.test_ui_api import FakeStation
 
         self.station = FakeStation()

@@ -21,13 +21,13 @@ import signal
 import sys
 from pathlib import Path
 
-from firmware.clock import WallClock
-from firmware.drivers.xbee_radio import RadioError, XBeeRadio
-from firmware.ports import PortError, open_port
-from groundstation import signing
-from link import xbee
-from link.cliutil import OneLineParser
-from link.messages import WaypointCommand, WaypointFlags
+from agc.firmware.cliutil import OneLineParser
+from agc.firmware.clock import WallClock
+from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from agc.firmware.ports import PortError, open_port
+from agc.groundstation import signing
+from agc.link import xbee
+from agc.link.messages import WaypointCommand, WaypointFlags
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,9 +102,9 @@ def _keygen(args) -> int:
 def _detect(args) -> int:
     import cv2
 
-    from groundstation.detect import LeaderDetector, follower_blobs
-    from groundstation.locate import leader_pose
-    from groundstation.pinhole import load_calibration
+    from agc.groundstation.detect import LeaderDetector, follower_blobs
+    from agc.groundstation.locate import leader_pose
+    from agc.groundstation.pinhole import load_calibration
 
     cal = load_calibration(args.calib)
     frame = cv2.imread(args.image) if Path(args.image).is_file() else None
@@ -136,7 +136,7 @@ def _detect(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["run"]:
-        from groundstation.station import main as run_main
+        from agc.groundstation.station import main as run_main
 
         return run_main(argv[1:])
     args = build_parser().parse_args(argv)

@@ -19,13 +19,13 @@ import cv2
 import numpy as np
 from pymavlink.mavutil import mode_mapping_acm
 
-from groundstation import desk as d
-from groundstation.detect import follower_blobs
-from groundstation.drone_control import Phase
-from groundstation.estop import StopSender
-from groundstation.pinhole import ground_to_pixels, pixels_to_ground
-from groundstation.site_map import SiteMap
-from link.messages import FormationCommand, RobotState, StopCommand, Telemetry
+from agc.groundstation import desk as d
+from agc.groundstation.detect import follower_blobs
+from agc.groundstation.drone_control import Phase
+from agc.groundstation.estop import StopSender
+from agc.groundstation.pinhole import ground_to_pixels, pixels_to_ground
+from agc.groundstation.site_map import SiteMap
+from agc.link.messages import FormationCommand, RobotState, StopCommand, Telemetry
 
 FORMATION_RESEND_S = 0.2
 FORMATION_MAX_SENDS = 50

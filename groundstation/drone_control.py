@@ -20,7 +20,7 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from groundstation import mavlink_signing
+from agc.groundstation import mavlink_signing
 
 SETPOINT_RATE_HZ = 10.0
 IGNORED_AFTER_COMMANDS = 4

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from groundstation.detect import LeaderSighting
-from groundstation.pinhole import Calibration, pixels_to_ground
+from agc.groundstation.detect import LeaderSighting
+from agc.groundstation.pinhole import Calibration, pixels_to_ground
 
 ROBOT_TOP_M = 0.35
 """Height of the markers above the ground: the plane the pinhole model cuts."""

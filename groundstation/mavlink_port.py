@@ -4,7 +4,7 @@ UDP, named as MAVProxy and pymavlink name them.
 ``udpin:HOST:PORT`` (or ``udp:HOST:PORT``): listen there; replies go to whoever sent last
 (SITL, ``agc-hil copter --mavlink udpout:...`` or a telemetry bridge sends first).
 ``udpout:HOST:PORT``: send there from an ephemeral port; replies come back to it.
-Both give ``read_available()`` and ``write()`` like ``firmware.ports.Port``.
+Both give ``read_available()`` and ``write()`` like ``agc.firmware.ports.Port``.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import socket
 
-from firmware.ports import Port, PortError, open_port
+from agc.firmware.ports import Port, PortError, open_port
 
 UDP_SCHEMES = ("udpin", "udp", "udpout")
 

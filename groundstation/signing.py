@@ -7,10 +7,10 @@ from __future__ import annotations
 import argparse
 import os
 
-from firmware.drivers.xbee_radio import XBeeRadio
-from firmware.security import SecurityError, load_keys
-from groundstation.counter_file import CounterFile
-from link import auth
+from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.security import SecurityError, load_keys
+from agc.groundstation.counter_file import CounterFile
+from agc.link import auth
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

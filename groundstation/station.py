@@ -25,33 +25,33 @@ import threading
 import time
 from dataclasses import dataclass
 
-from firmware.clock import CLOCKS, ClockError, make_clock
-from firmware.drivers.xbee_radio import RadioError, XBeeRadio
-from firmware.ports import Port, PortError, open_port
-from firmware.scheduler import Scheduler, Task
-from firmware.security import SecurityError, load_keys
-from groundstation import mavlink_signing, signing
-from groundstation.console import Console
-from groundstation.counter_file import CounterError
-from groundstation.desk import Desk
-from groundstation.detect import LeaderDetector
-from groundstation.drone_control import DroneClient, Phase
-from groundstation.locate import leader_pose
-from groundstation.mavlink_port import is_udp, open_mavlink
-from groundstation.operator_input import (
+from agc.firmware.cliutil import OneLineParser
+from agc.firmware.clock import CLOCKS, ClockError, make_clock
+from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from agc.firmware.ports import Port, PortError, open_port
+from agc.firmware.scheduler import Scheduler, Task
+from agc.firmware.security import SecurityError, load_keys
+from agc.groundstation import mavlink_signing, signing
+from agc.groundstation.console import Console
+from agc.groundstation.counter_file import CounterError
+from agc.groundstation.desk import Desk
+from agc.groundstation.detect import LeaderDetector
+from agc.groundstation.drone_control import DroneClient, Phase
+from agc.groundstation.locate import leader_pose
+from agc.groundstation.mavlink_port import is_udp, open_mavlink
+from agc.groundstation.operator_input import (
     InputError,
     PixelWaypoint,
     StartFrameWaypoint,
     parse_line,
     start_frame_to_ground,
 )
-from groundstation.pinhole import CalibrationError, bearing_in_robot_frame, load_calibration
-from groundstation.site_map import SiteError, SiteMap, load_site
-from groundstation.video import VideoError, open_video
-from groundstation.waypoints import WaypointQueue
-from groundstation.web import UiError, WebUi, is_loopback, parse_listen
-from link.cliutil import OneLineParser
-from link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
+from agc.groundstation.pinhole import CalibrationError, bearing_in_robot_frame, load_calibration
+from agc.groundstation.site_map import SiteError, SiteMap, load_site
+from agc.groundstation.video import VideoError, open_video
+from agc.groundstation.waypoints import WaypointQueue
+from agc.groundstation.web import UiError, WebUi, is_loopback, parse_listen
+from agc.link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 
 RATE_HZ = 50.0
 BUDGET_S = 0.015

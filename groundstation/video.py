@@ -21,7 +21,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # our one-line errors, no
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from firmware.ports import Port  # noqa: E402
+from agc.firmware.ports import Port  # noqa: E402
 
 HARNESS_PREFIX = "harness:"
 DEFAULT_FILE_FPS = 30.0

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from groundstation.pinhole import Calibration, bearing_in_robot_frame, pixels_to_ground
+from agc.groundstation.pinhole import Calibration, bearing_in_robot_frame, pixels_to_ground
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from importlib import resources
 
 from aiohttp import WSMsgType, web
 
-from groundstation import desk as d
+from agc.groundstation import desk as d
 
 COMMAND_TIMEOUT_S = 5.0
 PUMP_WAIT_S = 0.5
@@ -129,7 +129,7 @@ class WebUi:
     async def _file(self, name: str) -> web.Response:
         types = {"html": "text/html", "js": "text/javascript", "css": "text/css"}
         kind = types.get(name.rpartition(".")[2])
-        item = resources.files("groundstation").joinpath("ui", name)
+        item = resources.files("agc.groundstation").joinpath("ui", name)
         if kind is None or "/" in name or not item.is_file():
             raise web.HTTPNotFound(reason=f"no {name}")
         return web.Response(body=item.read_bytes(), content_type=kind, charset="utf-8")

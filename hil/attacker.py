@@ -14,8 +14,8 @@ import random
 from collections import Counter
 from dataclasses import dataclass
 
-from link import auth, messages, xbee
-from link.auth import TeamKey
+from agc.link import auth, messages, xbee
+from agc.link.auth import TeamKey
 
 ADDR16 = 0x0666
 KINDS = ("replay", "unauthenticated", "wrong_key", "altered_tag")

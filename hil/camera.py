@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from firmware.drivers.pixy2_codec import Block
+from agc.firmware.drivers.pixy2_codec import Block
 
 NOISE_BANK_FRAMES = 8
 MIN_BLOB_AREA_PX = 4

@@ -19,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-from hil.scenario import ScenarioError, load, with_ground_station
-from link.cliutil import OneLineParser
+from agc.firmware.cliutil import OneLineParser
+from agc.hil.scenario import ScenarioError, load, with_ground_station
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,7 +104,7 @@ def _free_port(host: str) -> int:
 
 
 def _run(args) -> int:
-    from hil.run import run
+    from agc.hil.run import run
 
     scenario = load(args.scenario)
     if args.ground_station is not None:
@@ -115,7 +115,7 @@ def _run(args) -> int:
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     ui = None
     if args.ui is not None:
-        from groundstation.web import parse_listen
+        from agc.groundstation.web import parse_listen
 
         try:
             host, port = parse_listen(args.ui)
@@ -138,7 +138,7 @@ def _run(args) -> int:
         bar.close()
     _report(summary, out)
     if not args.no_plots:
-        from hil.plots import plot_run
+        from agc.hil.plots import plot_run
 
         plots = plot_run(out)
         print(f"plots: {', '.join(str(p) for p in plots)}")
@@ -177,15 +177,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             return _run(args)
         if args.command == "copter":
-            from hil.copter_main import serve_copter
+            from agc.hil.drone.copter_main import serve_copter
 
             key = None
             if args.signing_key:
-                from firmware.security import load_keys
+                from agc.firmware.security import load_keys
 
                 key = load_keys(args.signing_key)[0].secret
             return serve_copter(args.mavlink, args.rate, key)
-        from hil.plots import plot_run
+        from agc.hil.plots import plot_run
 
         if not (args.run_dir / "trajectories.csv").exists():
             print(f"agc-hil: error: {args.run_dir} is not a run directory (no trajectories.csv)",

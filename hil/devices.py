@@ -12,11 +12,11 @@ import random
 import struct
 from dataclasses import dataclass
 
-from firmware.control.vision import servo_angle_rad
-from firmware.drivers import pixy2_codec as px
-from firmware.drivers import roboclaw_codec as rc
-from hil.camera import RED, DiscInView, PixyRenderer
-from hil.plant import Robot
+from agc.firmware.control.vision import servo_angle_rad
+from agc.firmware.drivers import pixy2_codec as px
+from agc.firmware.drivers import roboclaw_codec as rc
+from agc.hil.camera import RED, DiscInView, PixyRenderer
+from agc.hil.plant import Robot
 
 ROBOCLAW_VERSION = "USB Roboclaw 2x7a v4.1.34 (agc emulated)"
 
@@ -93,7 +93,7 @@ class EmulatedPixy:
 
     Frames come at ``fps`` on the world clock; a getBlocks request in a frame period already
     served gets "busy" (as getBlocks(wait=false) does). Each frame is rendered and segmented
-    with OpenCV by ``renderer`` (``hil.camera``); without one, blocks are the markers'
+    with OpenCV by ``renderer`` (``agc.hil.camera``); without one, blocks are the markers'
     geometric projection rounded to whole pixels (faster, for tests of the protocol). The pan
     servo slews at ``servo_rate_radps`` towards its target. Not modelled: the tilt servo.
     """

@@ -18,12 +18,12 @@ from collections import Counter
 
 import numpy as np
 
-from groundstation.pinhole import ground_to_pixels
-from hil.scenario import Scenario
-from hil.world import World
-from link import auth, messages, xbee
-from link.auth import TeamKey
-from link.messages import RobotState, WaypointCommand, WaypointFlags
+from agc.groundstation.pinhole import ground_to_pixels
+from agc.hil.scenario import Scenario
+from agc.hil.world import World
+from agc.link import auth, messages, xbee
+from agc.link.auth import TeamKey
+from agc.link.messages import RobotState, WaypointCommand, WaypointFlags
 
 ADDR16 = 0x0001
 OWN_ADDR16_WITH_GS = 0x0002

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from hil.scenario import parse  # noqa: E402
+from agc.hil.scenario import parse  # noqa: E402
 
 
 def _columns(path: Path) -> dict[str, list[float]]:

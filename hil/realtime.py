@@ -15,8 +15,8 @@ from __future__ import annotations
 import selectors
 from collections.abc import Callable
 
-from hil.world import DevicePort, World
-from link.clock import WallClock
+from agc.hil.clock import WallClock
+from agc.hil.world import DevicePort, World
 
 MAX_WAIT_S = 0.05
 

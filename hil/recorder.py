@@ -11,9 +11,9 @@ import json
 import math
 from pathlib import Path
 
-from hil.operator import ScriptedOperator
-from hil.world import World
-from link.messages import RobotState
+from agc.hil.operator import ScriptedOperator
+from agc.hil.world import World
+from agc.link.messages import RobotState
 
 RATE_HZ = 50.0
 

@@ -19,8 +19,8 @@ import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
-from hil.scenario import Restart
-from hil.world import World
+from agc.hil.scenario import Restart
+from agc.hil.world import World
 
 
 class Restarter:

@@ -19,23 +19,23 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from firmware.build import build
-from firmware.security import load_keys
-from groundstation import mavlink_signing
-from groundstation.signing import write_new_key
-from hil import device_faults
-from hil.attacker import Attacker
-from hil.drone_rig import DroneRig, default_calibration
-from hil.mjpeg import start_mjpeg
-from hil.operator import ScriptedOperator
-from hil.realtime import serve_realtime
-from hil.recorder import Recorder
-from hil.restarts import Restarter
-from hil.scenario import RobotSpec, Scenario, ScenarioError
-from hil.world import DevicePort, World
-from link.auth import TeamKey, format_key
-from link.clock import WallClock
-from link.pty import PtyPort
+from agc.firmware.build import build
+from agc.firmware.security import load_keys
+from agc.groundstation import mavlink_signing
+from agc.groundstation.signing import write_new_key
+from agc.hil import device_faults
+from agc.hil.attacker import Attacker
+from agc.hil.clock import WallClock
+from agc.hil.drone.mjpeg import start_mjpeg
+from agc.hil.drone.rig import DroneRig, default_calibration
+from agc.hil.operator import ScriptedOperator
+from agc.hil.pty import PtyPort
+from agc.hil.realtime import serve_realtime
+from agc.hil.recorder import Recorder
+from agc.hil.restarts import Restarter
+from agc.hil.scenario import RobotSpec, Scenario, ScenarioError
+from agc.hil.world import DevicePort, World
+from agc.link.auth import TeamKey, format_key
 
 SHUTDOWN_TIMEOUT_S = 15.0
 LOG_TAIL_LINES = 8
@@ -126,7 +126,7 @@ def ground_station_command(scenario: Scenario, realtime: bool,
                            ui: str | None = None) -> list[str]:
     """``agc-gs run`` as the harness starts it in the run directory; ``ui``: HOST:PORT of the
     operator's page (else none)."""
-    args = [sys.executable, "-m", "groundstation.station", "--radio", f"dev/{GS}-radio",
+    args = [sys.executable, "-m", "agc.groundstation.station", "--radio", f"dev/{GS}-radio",
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
             "--calib", scenario.drone_calibration or default_calibration(),

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from hil.attacker import AttackerSpec
-from hil.device_faults import DEVICES, KINDS, DeviceFault
-from hil.plant import Obstacle
+from agc.hil.attacker import AttackerSpec
+from agc.hil.device_faults import DEVICES, KINDS, DeviceFault
+from agc.hil.plant import Obstacle
 
 
 class ScenarioError(ValueError):
@@ -260,7 +260,7 @@ def with_ground_station(scenario: Scenario, on: bool) -> Scenario:
 
 
 def load(name_or_path: str) -> Scenario:
-    builtin = resources.files("hil.scenarios").joinpath(f"{name_or_path}.toml")
+    builtin = resources.files("agc.hil.scenarios").joinpath(f"{name_or_path}.toml")
     if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
         return parse(builtin.read_text(), f"{name_or_path} (built-in)")
     try:

@@ -1,7 +1,7 @@
 """pytest fixtures for HIL tests: ``agc_team`` runs a scenario with the real firmware
 processes in lockstep and hands back its summary and run directory.
 
-    pytest_plugins = ["hil.testing"]
+    pytest_plugins = ["agc.hil.testing"]
 
     def test_mission(agc_team):
         result = agc_team("paper", duration_s=30)
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.run import run
-from hil.scenario import Scenario, load, parse, with_ground_station
+from agc.hil.run import run
+from agc.hil.scenario import Scenario, load, parse, with_ground_station
 
 
 @dataclass

@@ -19,16 +19,16 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from firmware.params import MotorsSection
-from hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
-from hil.master import TimeMaster
-from hil.plant import Robot, collisions
-from hil.scenario import Scenario
-from link.air import Air, LossModel
-from link.events import EventQueue
-from link.pcap import PcapWriter
-from link.pty import PtyPort
-from link.radio import EmulatedXBee
+from agc.firmware.params import MotorsSection
+from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
+from agc.hil.events import EventQueue
+from agc.hil.master import TimeMaster
+from agc.hil.plant import Robot, collisions
+from agc.hil.pty import PtyPort
+from agc.hil.radio.air import Air, LossModel
+from agc.hil.radio.emulated_xbee import EmulatedXBee
+from agc.hil.radio.pcap import PcapWriter
+from agc.hil.scenario import Scenario
 
 PHYSICS_DT_S = 0.001
 MARKER_DIAMETER_M = 0.10
@@ -117,7 +117,7 @@ class World:
             s = self.scenario
             renderer = None
             if s.camera_render == "opencv":
-                from hil.camera import PixyRenderer
+                from agc.hil.camera import PixyRenderer
 
                 renderer = PixyRenderer(316, 208, zlib.crc32(f"render:{self.seed}:{spec.name}"
                                                              .encode()),

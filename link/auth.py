@@ -24,8 +24,8 @@ import struct
 from collections import Counter
 from dataclasses import dataclass
 
-from link import messages
-from link.messages import MessageError
+from agc.link import messages
+from agc.link.messages import MessageError
 
 AUTH_VERSION = messages.AUTHENTICATED_VERSION
 DOMAIN = b"agc-cmd-v2"

@@ -210,7 +210,7 @@ class MessageReceiver:
     """Decodes payloads for a receiving process, never raising: a bad payload gives ``None``
     and one count under its reason in ``rejected``; ``accepted`` counts by message type.
 
-    With a ``verifier`` (``link.auth.Verifier``), commands must come authenticated; without
+    With a ``verifier`` (``agc.link.auth.Verifier``), commands must come authenticated; without
     one, authenticated commands cannot be checked and are rejected as ``unknown_key``."""
 
     def __init__(self, verifier=None) -> None:
@@ -237,7 +237,7 @@ class MessageReceiver:
             raise MessageError("unknown_key", "an authenticated command, and no key here")
         try:
             return self.verifier.open(payload).message
-        except Exception as exc:  # link.auth.Rejected: counted there too
+        except Exception as exc:  # agc.link.auth.Rejected: counted there too
             reason = getattr(exc, "reason", None)
             if reason is None:
                 raise

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import random
 
-from link import xbee
-from link.air import Air, LossModel
-from link.events import EventQueue
-from link.radio import EmulatedXBee
+from agc.hil.events import EventQueue
+from agc.hil.radio.air import Air, LossModel
+from agc.hil.radio.emulated_xbee import EmulatedXBee
+from agc.link import xbee
 
 
 class Host:

@@ -25,7 +25,7 @@ class AirProcess:
     def __init__(self, args: list[str], tmp_path) -> None:
         self.stderr_path = tmp_path / "agc-air.stderr"
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "link.cli", *args], stdout=subprocess.PIPE,
+            [sys.executable, "-m", "agc.hil.radio.cli", *args], stdout=subprocess.PIPE,
             stderr=self.stderr_path.open("wb"), text=True)
         n = args.count("--radio")
         self.radios: dict[str, dict] = {}
@@ -68,7 +68,7 @@ def agc_air(tmp_path):
 
 @pytest.fixture
 def copter(unused_udp_port):
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "copter", "--mavlink",
+    proc = subprocess.Popen([sys.executable, "-m", "agc.hil.cli", "copter", "--mavlink",
                              f"udpout:127.0.0.1:{unused_udp_port}"], stdout=subprocess.PIPE,
                             text=True)
     proc.stdout.readline()
@@ -89,7 +89,7 @@ def unused_udp_port():
 @pytest.fixture
 def team_key(tmp_path):
     """One team key file for several runs (same key, same bytes on the air)."""
-    from groundstation.signing import write_new_key
+    from agc.groundstation.signing import write_new_key
 
     path = tmp_path / "shared-team.key"
     write_new_key(str(path), 1)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import struct
 
-from firmware.drivers import pixy2_codec as px
-from firmware.drivers import roboclaw_codec as rc
-from firmware.ports import Port
+from agc.firmware.drivers import pixy2_codec as px
+from agc.firmware.drivers import roboclaw_codec as rc
+from agc.firmware.ports import Port
 
 
 class FakeSerial:

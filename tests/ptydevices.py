@@ -5,7 +5,7 @@ from __future__ import annotations
 import select
 import threading
 
-from link.pty import PtyPort
+from agc.hil.pty import PtyPort
 
 
 class PtyDeviceServer:

@@ -6,8 +6,8 @@ import sys
 import pytest
 import serial
 
-from link import messages, xbee
-from link.pcap import read_records
+from agc.hil.radio.pcap import read_records
+from agc.link import messages, xbee
 
 pytestmark = pytest.mark.slow
 
@@ -83,7 +83,7 @@ def test_loss_shows_in_statistics(agc_air):
     (["--radio", "gs=0x1", "--pcap", "/nonexistent/dir/a.pcap"], "cannot write pcap"),
 ])
 def test_bad_arguments_give_one_line_and_exit_2(args, expected):
-    proc = subprocess.run([sys.executable, "-m", "link.cli", *args], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "agc.hil.radio.cli", *args], capture_output=True,
                           text=True, timeout=30)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -92,7 +92,8 @@ def test_bad_arguments_give_one_line_and_exit_2(args, expected):
 
 
 def test_help_names_every_option():
-    proc = subprocess.run([sys.executable, "-m", "link.cli", "--help"], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "agc.hil.radio.cli", "--help"],
+                          capture_output=True,
                           text=True, timeout=30)
     assert proc.returncode == 0
     for option in ("--radio", "--pcap", "--loss", "--seed", "--api-mode", "--baud"):

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from link import air as phy
-from link import mac, xbee
-from link.radio import MAX_PAYLOAD_BYTES
+from agc.hil.radio import air as phy
+from agc.hil.radio.emulated_xbee import MAX_PAYLOAD_BYTES
+from agc.link import mac, xbee
 from tests.airkit import Team
 
 

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from link import auth
-from link import messages as m
+from agc.link import auth
+from agc.link import messages as m
 
 KEY = auth.TeamKey(1, bytes(range(32)))
 OTHER = auth.TeamKey(1, bytes(32))

@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from firmware.control.des import DoubleExponentialSmoother
-from firmware.control.laws import (
+from agc.firmware.control.des import DoubleExponentialSmoother
+from agc.firmware.control.laws import (
     GainTuning,
     Limits,
     follower_errors,
@@ -14,8 +14,8 @@ from firmware.control.laws import (
     leader_error_m,
     leader_law,
 )
-from firmware.control.odometry import Odometry, counts_delta, wheel_speeds, wrap_angle
-from firmware.control.vision import CameraModel, PanTracker, servo_angle_rad, servo_position
+from agc.firmware.control.odometry import Odometry, counts_delta, wheel_speeds, wrap_angle
+from agc.firmware.control.vision import CameraModel, PanTracker, servo_angle_rad, servo_position
 
 WIDE = Limits(100.0, 100.0)
 
@@ -204,9 +204,9 @@ def test_follower_settles_at_lateral_offset_with_lag_v_over_k(k):
 
 
 def test_follower_gain_integrates_over_the_time_between_frames():
-    from firmware.drivers.pixy2_codec import Block
-    from firmware.follower.logic import FollowerController, FollowerInputs
-    from firmware.params import parse
+    from agc.firmware.drivers.pixy2_codec import Block
+    from agc.firmware.follower.logic import FollowerController, FollowerInputs
+    from agc.firmware.params import parse
 
     p = parse('[robot]\nrole = "follower"\n').follower
     ctl = FollowerController(p, 316, 208, 1)

@@ -10,7 +10,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from hil.autopilot import DEFAULT_PARAMS, Autopilot
+from agc.hil.drone.autopilot import DEFAULT_PARAMS, Autopilot
 
 
 class Gcs:
@@ -256,9 +256,9 @@ def test_pymavlink_with_the_key_flies_a_signed_copter_and_without_it_is_ignored(
         unused_udp_port, team_key):
     from pymavlink import mavutil
 
-    from firmware.security import load_keys
+    from agc.firmware.security import load_keys
 
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "copter", "--mavlink",
+    proc = subprocess.Popen([sys.executable, "-m", "agc.hil.cli", "copter", "--mavlink",
                              f"udpout:127.0.0.1:{unused_udp_port}", "--signing-key",
                              str(team_key)], stdout=subprocess.PIPE, text=True)
     proc.stdout.readline()

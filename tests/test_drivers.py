@@ -5,13 +5,13 @@ import math
 
 import pytest
 
-from firmware.drivers import pixy2_codec as px
-from firmware.drivers import roboclaw_codec as rc
-from firmware.drivers.pixy2 import PixyCamera
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.drivers.xbee_radio import RadioError, XBeeRadio
-from firmware.ports import Port, PortError, open_port
-from link import messages, xbee
+from agc.firmware.drivers import pixy2_codec as px
+from agc.firmware.drivers import roboclaw_codec as rc
+from agc.firmware.drivers.pixy2 import PixyCamera
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from agc.firmware.ports import Port, PortError, open_port
+from agc.link import messages, xbee
 from tests.airkit import Team
 from tests.fakes import FakePixy, FakeRoboClaw, FakeSerial, port_for
 

@@ -7,8 +7,8 @@ import math
 import pytest
 from pymavlink import mavutil
 
-from groundstation.drone_control import DroneClient, HoldLaw, Phase
-from hil.autopilot import Autopilot
+from agc.groundstation.drone_control import DroneClient, HoldLaw, Phase
+from agc.hil.drone.autopilot import Autopilot
 
 DT = 0.02
 
@@ -100,7 +100,7 @@ def test_signed_link_flies_and_the_drone_drops_unsigned_or_wrongly_signed_comman
 
 
 def test_the_drone_lands_when_the_ground_station_falls_silent_or_the_battery_runs_low():
-    from hil.copter import Quadcopter
+    from agc.hil.drone.copter import Quadcopter
 
     still = lambda t: (0.0, 0.0)  # noqa: E731
     client, ap = DroneClient(altitude_m=4.0), Autopilot()

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from groundstation.detect import LeaderDetector
+from agc.groundstation.detect import LeaderDetector
 
-pytest_plugins = ["hil.testing"]
+pytest_plugins = ["agc.hil.testing"]
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
 
 
 def _scenario_with_drone() -> str:
-    paper = resources.files("hil.scenarios").joinpath("paper.toml").read_text()
+    paper = resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text()
     without_gs = paper.replace("[ground_station]\nenabled = true", "[ground_station]\n"
                                "enabled = false")
     assert without_gs != paper

@@ -9,17 +9,17 @@ import cv2
 import numpy as np
 import pytest
 
-from groundstation.detect import LeaderDetector, follower_blobs
-from groundstation.locate import leader_pose
-from groundstation.pinhole import (
+from agc.groundstation.detect import LeaderDetector, follower_blobs
+from agc.groundstation.locate import leader_pose
+from agc.groundstation.pinhole import (
     CalibrationError,
     bearing_in_robot_frame,
     ground_to_pixels,
     load_calibration,
     pixels_to_ground,
 )
-from hil.drone_camera import DroneCameraRenderer, RobotTop
-from hil.plant import Obstacle
+from agc.hil.drone.camera import DroneCameraRenderer, RobotTop
+from agc.hil.plant import Obstacle
 
 CAL_PATH = Path(__file__).parent.parent / "hil" / "data" / "drone_camera.yaml"
 DATA = Path(__file__).parent / "data"

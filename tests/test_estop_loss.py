@@ -2,9 +2,9 @@
 station's sending policy (``groundstation/estop.py``) on the emulated radios and air, on the
 air's clock, over many seeds."""
 
-from groundstation.estop import StopSender
-from link import messages, xbee
-from link.messages import RobotState
+from agc.groundstation.estop import StopSender
+from agc.link import messages, xbee
+from agc.link.messages import RobotState
 from tests.airkit import Team
 
 ROBOTS = {0: 0x0010, 1: 0x0011, 2: 0x0012}

@@ -12,9 +12,9 @@ import time
 import pytest
 import serial
 
-from groundstation.signing import write_new_key
-from link import auth, messages, xbee
-from link.pty import PtyPort
+from agc.groundstation.signing import write_new_key
+from agc.hil.pty import PtyPort
+from agc.link import auth, messages, xbee
 from tests.fakes import FakePixy, FakeRoboClaw
 from tests.ptydevices import PtyDeviceServer
 

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from firmware.build import build
+from agc.firmware.build import build
 from tests.fakes import FakePixy
 from tests.ptydevices import PtyDeviceServer
 from tests.test_firmware_cli import FOLLOWER_TOML, WatchedRoboClaw, _attach_reader, _read_until

@@ -6,16 +6,16 @@ import math
 
 import pytest
 
-from firmware.control.vision import CameraModel, servo_angle_rad
-from firmware.drivers.pixy2 import PixyCamera
-from firmware.drivers.pixy2_codec import Block
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.follower.app import FollowerApp
-from firmware.follower.logic import FollowerInputs
-from firmware.params import parse
-from firmware.robot import Log, RobotIO
-from firmware.scheduler import Scheduler
-from link.messages import FormationCommand, RobotState, StopCommand
+from agc.firmware.control.vision import CameraModel, servo_angle_rad
+from agc.firmware.drivers.pixy2 import PixyCamera
+from agc.firmware.drivers.pixy2_codec import Block
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.follower.app import FollowerApp
+from agc.firmware.follower.logic import FollowerInputs
+from agc.firmware.params import parse
+from agc.firmware.robot import Log, RobotIO
+from agc.firmware.scheduler import Scheduler
+from agc.link.messages import FormationCommand, RobotState, StopCommand
 from tests.fakes import FakePixy, FakeRoboClaw, port_for
 
 CONFIG = """

@@ -81,7 +81,7 @@ def _toml_value(v) -> str:
 def _config_tables():
     import dataclasses
 
-    from firmware.params import Params
+    from agc.firmware.params import Params
 
     return {f.name: [k.name for k in dataclasses.fields(f.default_factory)]
             for f in dataclasses.fields(Params) if f.name not in ("robot", "digest")}

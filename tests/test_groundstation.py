@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import serial
 
-from firmware.security import load_keys
-from groundstation.pinhole import ground_to_pixels, load_calibration
-from groundstation.waypoints import WaypointQueue
-from link import auth, mac, xbee
-from link.pcap import read_records
+from agc.firmware.security import load_keys
+from agc.groundstation.pinhole import ground_to_pixels, load_calibration
+from agc.groundstation.waypoints import WaypointQueue
+from agc.hil.radio.pcap import read_records
+from agc.link import auth, mac, xbee
 
 CAL = Path(__file__).parent.parent / "hil" / "data" / "drone_camera.yaml"
 DATA = Path(__file__).parent / "data"
@@ -36,7 +36,7 @@ def test_waypoints_stay_anchored_to_the_ground_and_advance():
 
 
 def _gs(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "groundstation.cli", *args],
+    return subprocess.run([sys.executable, "-m", "agc.groundstation.cli", *args],
                           capture_output=True, text=True, timeout=120, cwd=cwd)
 
 

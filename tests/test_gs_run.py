@@ -15,16 +15,16 @@ import cv2
 import pytest
 from pymavlink import mavutil
 
-from firmware.drivers.xbee_radio import XBeeRadio
-from firmware.ports import open_port
-from firmware.security import load_keys
-from groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
-from groundstation.pinhole import ground_to_pixels, load_calibration
-from groundstation.station import read_waypoint_file
-from hil.drone_camera import DroneCameraRenderer, RobotTop
-from hil.drone_rig import default_calibration
-from link import auth
-from link.messages import RobotState, Telemetry, WaypointCommand
+from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.ports import open_port
+from agc.firmware.security import load_keys
+from agc.groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
+from agc.groundstation.pinhole import ground_to_pixels, load_calibration
+from agc.groundstation.station import read_waypoint_file
+from agc.hil.drone.camera import DroneCameraRenderer, RobotTop
+from agc.hil.drone.rig import default_calibration
+from agc.link import auth
+from agc.link.messages import RobotState, Telemetry, WaypointCommand
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
 ALTITUDE_M = 4.0
@@ -64,7 +64,7 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
     leader = XBeeRadio(open_port("radio", air.port("leader"), 115200))
     leader.receiver.verifier = auth.Verifier(load_keys(team_key), {0x0001})  # as the leader
     gs = subprocess.Popen(
-        [sys.executable, "-m", "groundstation.cli", "run", "--radio", air.port("gs"),
+        [sys.executable, "-m", "agc.groundstation.cli", "run", "--radio", air.port("gs"),
          "--mavlink", f"udpin:127.0.0.1:{copter}", "--video", str(tmp_path / "nadir.avi"),
          "--calib", default_calibration(), "--altitude", str(ALTITUDE_M),
          "--waypoints", str(tmp_path / "waypoints.txt"), "--tlog", str(tmp_path / "gs.tlog"),
@@ -115,7 +115,7 @@ def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
     given = dict(zip(args[::2], args[1::2], strict=True))
     argv = [x for k, v in {**base, **given}.items() for x in (k, v)] + ["--ui", "127.0.0.1:0",
                                                                         "--no-auth"]
-    proc = subprocess.run([sys.executable, "-m", "groundstation.cli", "run", *argv],
+    proc = subprocess.run([sys.executable, "-m", "agc.groundstation.cli", "run", *argv],
                           capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -124,7 +124,7 @@ def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
 
 def test_waypoint_lines():
     assert read_waypoint_file.__name__  # the parser behind the file, stdin and clicks
-    from groundstation.operator_input import parse_line, start_frame_to_ground
+    from agc.groundstation.operator_input import parse_line, start_frame_to_ground
 
     assert parse_line("click 10 20") == PixelWaypoint(10, 20)
     assert parse_line(" 10.5 20  # a comment") == PixelWaypoint(10.5, 20)

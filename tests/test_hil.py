@@ -8,7 +8,7 @@ import signal
 
 import pytest
 
-pytest_plugins = ["hil.testing"]
+pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
 
 
@@ -82,7 +82,7 @@ def test_a_killed_process_is_reported_and_the_record_kept(agc_team):
 
 
 def test_bad_scenario_names_file_key_and_expectation(agc_team):
-    from hil.scenario import ScenarioError
+    from agc.hil.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match=r"bad.toml: robot\[0\]\.x_m: expected float"):
         agc_team("bad.toml", text='[operator]\nwaypoints = [[1.0, 0.0]]\n[[robot]]\n'
@@ -102,7 +102,7 @@ def test_realtime_mode_runs_the_same_processes_on_wall_clocks(agc_team):
 def test_formation_change_during_the_mission_reaches_the_follower(agc_team):
     from importlib import resources
 
-    paper = resources.files("hil.scenarios").joinpath("paper.toml").read_text()
+    paper = resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text()
     text = paper + ('\n[[formation_change]]\nt_s = 2.0\nrobot = "follower1"\nz0_m = 0.7\n'
                     "theta0_deg = 20.0\n")
     result = agc_team("formation.toml", text=text, duration_s=12, ground_station=False)

@@ -10,7 +10,7 @@ pytestmark = pytest.mark.slow
 
 
 def _agc_hil(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "agc.hil.cli", *args], cwd=cwd,
                           capture_output=True, text=True, timeout=600)
 
 

@@ -6,12 +6,12 @@ import random
 import numpy as np
 import pytest
 
-from firmware.drivers.pixy2 import PixyCamera
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.params import MotorsSection
-from hil.camera import RED, DiscInView, PixyRenderer, Signature
-from hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
-from hil.plant import Obstacle, Robot, collisions
+from agc.firmware.drivers.pixy2 import PixyCamera
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.params import MotorsSection
+from agc.hil.camera import RED, DiscInView, PixyRenderer, Signature
+from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
+from agc.hil.plant import Obstacle, Robot, collisions
 from tests.fakes import port_for
 
 

@@ -7,14 +7,14 @@ from importlib import resources
 
 import pytest
 
-pytest_plugins = ["hil.testing"]
+pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
 MOTOR_TIMEOUT_S = 0.5  # the firmware's default RoboClaw serial timeout
 STOPPING_S = 1.5  # the wheels run down on the plant's first-order response (tau 0.24 s)
 
 
 def _paper(extra: str) -> str:
-    return resources.files("hil.scenarios").joinpath("paper.toml").read_text() + extra
+    return resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text() + extra
 
 
 RESTARTS = """

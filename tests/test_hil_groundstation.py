@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-pytest_plugins = ["hil.testing"]
+pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
 
 

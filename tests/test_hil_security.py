@@ -5,12 +5,12 @@ from importlib import resources
 
 import pytest
 
-pytest_plugins = ["hil.testing"]
+pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
 
 
 def _attacked_paper() -> str:
-    paper = resources.files("hil.scenarios").joinpath("paper.toml").read_text()
+    paper = resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text()
     # the followers' cameras projected, not rendered: the radio is what is under test
     paper = paper.replace('camera_render = "opencv"', 'camera_render = "geometric"')
     return paper + ('\n[attacker]\nstart_s = 3.0\nrate_hz = 10.0\nreplay_delay_s = 2.0\n'

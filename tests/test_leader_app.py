@@ -5,15 +5,15 @@ import math
 
 import pytest
 
-from firmware.drivers.roboclaw import MotorBoard
-from firmware.drivers.xbee_radio import XBeeRadio
-from firmware.leader.app import LeaderApp
-from firmware.params import parse
-from firmware.ports import Port
-from firmware.robot import Log, RobotIO
-from firmware.scheduler import Scheduler
-from link import auth, messages, xbee
-from link.messages import RobotState, WaypointFlags
+from agc.firmware.drivers.roboclaw import MotorBoard
+from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.leader.app import LeaderApp
+from agc.firmware.params import parse
+from agc.firmware.ports import Port
+from agc.firmware.robot import Log, RobotIO
+from agc.firmware.scheduler import Scheduler
+from agc.link import auth, messages, xbee
+from agc.link.messages import RobotState, WaypointFlags
 from tests.airkit import Team
 from tests.fakes import FakeRoboClaw, port_for
 from tests.test_drivers import EmulatorSerial

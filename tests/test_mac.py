@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from link import mac
+from agc.link import mac
 
 GOLDEN = bytes.fromhex("61 88 01 32 33 02 00 01 00 68 65 6C 6C 6F 23 3B")
 

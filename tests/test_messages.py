@@ -6,7 +6,7 @@ import struct
 from hypothesis import given
 from hypothesis import strategies as st
 
-from link import messages as m
+from agc.link import messages as m
 
 WAYPOINT = m.WaypointCommand(seq=513, t_ms=123456, waypoint_id=3, flags=m.WaypointFlags.LAST,
                              d_m=1.5, alpha_rad=-0.25)

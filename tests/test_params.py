@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from firmware.params import ConfigError, load, parse
+from agc.firmware.params import ConfigError, load, parse
 
 
 def test_defaults_are_the_paper_scenario():

@@ -6,7 +6,7 @@ import subprocess
 import pytest
 import serial
 
-from link import xbee
+from agc.link import xbee
 from tests.test_agc_air_cli import _read_frames
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]

@@ -2,7 +2,7 @@
 
 import pytest
 
-from firmware.scheduler import Scheduler, SchedulerError, Task
+from agc.firmware.scheduler import Scheduler, SchedulerError, Task
 
 
 class FakeClock:

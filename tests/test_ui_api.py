@@ -17,15 +17,15 @@ import aiohttp
 import numpy as np
 import pytest
 
-from groundstation.console import Console
-from groundstation.desk import Desk
-from groundstation.drone_control import DroneClient, Phase
-from groundstation.pinhole import load_calibration, pixels_to_ground
-from groundstation.site_map import SiteMap
-from groundstation.waypoints import WaypointQueue
-from groundstation.web import WebUi, parse_listen
-from hil.drone_rig import default_calibration
-from link.messages import FormationCommand, RobotState, StopCommand, Telemetry
+from agc.groundstation.console import Console
+from agc.groundstation.desk import Desk
+from agc.groundstation.drone_control import DroneClient, Phase
+from agc.groundstation.pinhole import load_calibration, pixels_to_ground
+from agc.groundstation.site_map import SiteMap
+from agc.groundstation.waypoints import WaypointQueue
+from agc.groundstation.web import WebUi, parse_listen
+from agc.hil.drone.rig import default_calibration
+from agc.link.messages import FormationCommand, RobotState, StopCommand, Telemetry
 
 ALTITUDE_M = 8.0
 

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.pinhole import ground_to_pixels, load_calibration, pixels_to_ground
-from hil.drone_rig import default_calibration
+from agc.groundstation.pinhole import ground_to_pixels, load_calibration, pixels_to_ground
+from agc.hil.drone.rig import default_calibration
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
 EVENT_TIMEOUT_MS = 60_000
@@ -67,7 +67,7 @@ def _wait_for_page(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
 def team_with_a_person(tmp_path):
     port = _free_port()
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--realtime", "--ui",
+    proc = subprocess.Popen([sys.executable, "-m", "agc.hil.cli", "run", "--realtime", "--ui",
                              f"127.0.0.1:{port}", "--duration", "300", "--no-plots",
                              "--out", str(run_dir)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)

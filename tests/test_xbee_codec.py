@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from link import xbee
+from agc.link import xbee
 
 ALL_FRAMES = [
     xbee.TxRequest64(0x01, 0x0013A20040A1B2C3, 0x00, b"hi"),

@@ -11,8 +11,8 @@ from __future__ import annotations
 import struct
 from collections import Counter
 
-from firmware.drivers import pixy2_codec as px
-from firmware.ports import Port
+from agc.firmware.drivers import pixy2_codec as px
+from agc.firmware.ports import Port
 
 HEADER_LEN = 6
 

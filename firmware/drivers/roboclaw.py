@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from collections import Counter
 
-from firmware.drivers import roboclaw_codec as rc
-from firmware.ports import Port
+from agc.firmware.drivers import roboclaw_codec as rc
+from agc.firmware.ports import Port
 
 
 class MotorBoard:

@@ -12,8 +12,8 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 
-from firmware.ports import Port
-from link import messages, xbee
+from agc.firmware.ports import Port
+from agc.link import messages, xbee
 
 
 class RadioError(RuntimeError):
@@ -41,7 +41,7 @@ class XBeeRadio:
         self._next_frame_id = 1
         self._inbox: list[Received] = []
         self.sealer = None
-        """For a sender of commands: message -> authenticated payload (``link.auth.seal``)."""
+        """For a sender of commands: message -> authenticated payload (``agc.link.auth.seal``)."""
 
     def _frame_id(self) -> int:
         fid = self._next_frame_id

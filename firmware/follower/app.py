@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from firmware.control.odometry import Odometry
-from firmware.control.vision import servo_position
-from firmware.drivers.pixy2 import PixyCamera
-from firmware.follower.logic import FollowerController, FollowerInputs
-from firmware.params import Params
-from firmware.robot import BootError, Log, RobotIO
-from firmware.scheduler import Scheduler, Task
-from link.messages import FormationCommand, RobotState, StopCommand
+from agc.firmware.control.odometry import Odometry
+from agc.firmware.control.vision import servo_position
+from agc.firmware.drivers.pixy2 import PixyCamera
+from agc.firmware.follower.logic import FollowerController, FollowerInputs
+from agc.firmware.params import Params
+from agc.firmware.robot import BootError, Log, RobotIO
+from agc.firmware.scheduler import Scheduler, Task
+from agc.link.messages import FormationCommand, RobotState, StopCommand
 
 CONTROL_BUDGET_S = 0.005
 TELEMETRY_BUDGET_S = 0.002

@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware.control.des import DoubleExponentialSmoother
-from firmware.control.laws import GainTuning, Limits, follower_law
-from firmware.control.vision import CameraModel, PanTracker
-from firmware.drivers.pixy2_codec import Block
-from firmware.params import FollowerSection
-from link.messages import FormationCommand, RobotState, StopCommand
+from agc.firmware.control.des import DoubleExponentialSmoother
+from agc.firmware.control.laws import GainTuning, Limits, follower_law
+from agc.firmware.control.vision import CameraModel, PanTracker
+from agc.firmware.drivers.pixy2_codec import Block
+from agc.firmware.params import FollowerSection
+from agc.link.messages import FormationCommand, RobotState, StopCommand
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 import sys
 
-from firmware.boot import run
+from agc.firmware.boot import run
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from firmware.leader.logic import LeaderInputs, leader_step, new_state
-from firmware.params import Params
-from firmware.robot import Log, RobotIO
-from firmware.scheduler import Scheduler, Task
-from link.messages import RobotState, StopCommand, WaypointCommand
+from agc.firmware.leader.logic import LeaderInputs, leader_step, new_state
+from agc.firmware.params import Params
+from agc.firmware.robot import Log, RobotIO
+from agc.firmware.scheduler import Scheduler, Task
+from agc.link.messages import RobotState, StopCommand, WaypointCommand
 
 CONTROL_BUDGET_S = 0.005
 TELEMETRY_BUDGET_S = 0.002

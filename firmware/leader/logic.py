@@ -13,10 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware.control.laws import Limits, leader_error_m, leader_law
-from firmware.control.odometry import Odometry
-from firmware.params import Params
-from link.messages import RobotState, StopCommand, WaypointCommand, WaypointFlags
+from agc.firmware.control.laws import Limits, leader_error_m, leader_law
+from agc.firmware.control.odometry import Odometry
+from agc.firmware.params import Params
+from agc.link.messages import RobotState, StopCommand, WaypointCommand, WaypointFlags
 
 
 @dataclass

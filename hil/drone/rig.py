@@ -18,14 +18,14 @@ from importlib import resources
 import cv2
 import numpy as np
 
-from groundstation import mavlink_signing
-from groundstation.pinhole import ground_to_pixels, load_calibration
-from hil.autopilot import Autopilot
-from hil.copter import Quadcopter
-from hil.drone_camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
-from hil.scenario import Scenario
-from hil.world import DevicePort, World
-from link.pty import PtyPort
+from agc.groundstation import mavlink_signing
+from agc.groundstation.pinhole import ground_to_pixels, load_calibration
+from agc.hil.drone.autopilot import Autopilot
+from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
+from agc.hil.drone.copter import Quadcopter
+from agc.hil.pty import PtyPort
+from agc.hil.scenario import Scenario
+from agc.hil.world import DevicePort, World
 
 OWNER = "drone"
 AUTOPILOT_PERIOD_S = 0.01
@@ -36,7 +36,7 @@ joins mid-stream (opening a serial port flushes what was waiting) resyncs on it.
 
 
 def default_calibration() -> str:
-    return str(resources.files("hil").joinpath("data/drone_camera.yaml"))
+    return str(resources.files("agc.hil").joinpath("data/drone_camera.yaml"))
 
 
 class DroneRig:

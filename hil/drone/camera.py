@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from groundstation.pinhole import Calibration, ground_to_pixels
-from hil.plant import Obstacle
+from agc.groundstation.pinhole import Calibration, ground_to_pixels
+from agc.hil.plant import Obstacle
 
 MAP_PX_PER_M = 40.0
 NOISE_FRAMES = 6

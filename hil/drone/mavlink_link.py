@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import socket
 
-from link.pty import PtyPort
+from agc.hil.pty import PtyPort
 
 
 class LinkError(ValueError):

@@ -12,11 +12,11 @@ import json
 import signal
 import sys
 
-from link.air import LossModel
-from link.atparams import BAUD_BY_BD
-from link.cliutil import OneLineParser
-from link.clock import WallClock
-from link.site import RadioSite, RadioSpec, run_wall_clock
+from agc.firmware.cliutil import OneLineParser
+from agc.hil.clock import WallClock
+from agc.hil.radio.air import LossModel
+from agc.hil.radio.atparams import BAUD_BY_BD
+from agc.hil.radio.site import RadioSite, RadioSpec, run_wall_clock
 
 BD_BY_BAUD = {baud: bd for bd, baud in BAUD_BY_BD.items()}
 

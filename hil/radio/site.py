@@ -14,11 +14,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import BinaryIO
 
-from link.air import Air, LossModel
-from link.events import EventQueue
-from link.pcap import PcapWriter
-from link.pty import PtyPort
-from link.radio import EmulatedXBee
+from agc.hil.events import EventQueue
+from agc.hil.pty import PtyPort
+from agc.hil.radio.air import Air, LossModel
+from agc.hil.radio.emulated_xbee import EmulatedXBee
+from agc.hil.radio.pcap import PcapWriter
 
 MAX_SELECT_WAIT_S = 0.02
 

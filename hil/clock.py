@@ -1,5 +1,5 @@
-"""The wall clock for the standalone air (``agc-air``). The only module in ``link/`` that
-reads the OS time; the harness drives the air's event queue from its own clock instead."""
+"""The wall clock for the standalone air (``agc-air``), ``agc-hil copter`` and real-time runs;
+the lockstep harness drives the world's event queue from its own clock instead."""
 
 from __future__ import annotations
 

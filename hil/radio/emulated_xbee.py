@@ -19,11 +19,11 @@ import zlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
-from link import air as phy
-from link import mac, xbee
-from link.atparams import ACTIONS, AtParameters, baud_of
-from link.csma import MacTransmitter, TxJob
-from link.events import EventQueue
+from agc.hil.events import EventQueue
+from agc.hil.radio import air as phy
+from agc.hil.radio.atparams import ACTIONS, AtParameters, baud_of
+from agc.hil.radio.csma import MacTransmitter, TxJob
+from agc.link import mac, xbee
 
 MAX_PAYLOAD_BYTES = 100  # Series 1
 RESET_TIME_S = 0.1

@@ -10,9 +10,9 @@ import selectors
 import signal
 import time
 
-from hil.autopilot import Autopilot
-from hil.mavlink_link import open_link
-from link.clock import WallClock
+from agc.hil.clock import WallClock
+from agc.hil.drone.autopilot import Autopilot
+from agc.hil.drone.mavlink_link import open_link
 
 
 def serve_copter(url: str, rate_hz: float, signing_key: bytes | None = None) -> int:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from link.xbee import AT_INVALID_COMMAND, AT_INVALID_PARAMETER, AT_OK
+from agc.link.xbee import AT_INVALID_COMMAND, AT_INVALID_PARAMETER, AT_OK
 
 BAUD_BY_BD = {0: 1200, 1: 2400, 2: 4800, 3: 9600, 4: 19200, 5: 38400, 6: 57600, 7: 115200}
 HARDWARE_VERSION = 0x1746  # XB24-Axx: digi-xbee identifies it with VR 10EF as RAW_802_15_4

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from groundstation import mavlink_signing
-from hil.copter import Quadcopter
+from agc.groundstation import mavlink_signing
+from agc.hil.drone.copter import Quadcopter
 
 MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
          "LAND": 9, "POSHOLD": 16, "BRAKE": 17}

@@ -19,11 +19,11 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
-from link import mac
-from link.events import EventQueue
+from agc.hil.events import EventQueue
+from agc.link import mac
 
 if TYPE_CHECKING:
-    from link.pcap import PcapWriter
+    from agc.hil.radio.pcap import PcapWriter
 
 BYTE_TIME_S = 32e-6
 PHY_HEADER_BYTES = 6  # preamble (4) + SFD (1) + length (1)

@@ -17,10 +17,10 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from link import air as phy
-from link import mac
-from link.events import Event, EventQueue
-from link.xbee import TX_CCA_FAILURE, TX_NO_ACK, TX_SUCCESS
+from agc.hil.events import Event, EventQueue
+from agc.hil.radio import air as phy
+from agc.link import mac
+from agc.link.xbee import TX_CCA_FAILURE, TX_NO_ACK, TX_SUCCESS
 
 
 @dataclass
