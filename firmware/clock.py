@@ -13,6 +13,7 @@ adds itself to ``CLOCKS`` under its scheme.
 
 from __future__ import annotations
 
+import select
 import time
 from collections.abc import Callable, Mapping
 from typing import Protocol
@@ -42,6 +43,27 @@ class WallClock:
 
     def bind_ports(self, ports: Mapping[str, object]) -> None:
         pass
+
+
+def wait_for_input_on_os(port, n_bytes: int, timeout_s: float) -> None:
+    """Until ``n_bytes`` not yet read have arrived on ``port`` (``firmware.ports.Port``) or
+    ``timeout_s`` of wall time has passed: a device's reply timeout on a real UART."""
+    need = port.bytes_read + n_bytes
+    port.prefetch()
+    if port.arrived() >= need:
+        return
+    fd = port.fileno()
+    if fd is None:
+        port.read_with_timeout(need - port.bytes_read, timeout_s)
+        return
+    poller = select.poll()
+    poller.register(fd, select.POLLIN)
+    deadline = time.monotonic() + timeout_s
+    while port.arrived() < need:
+        left_ms = (deadline - time.monotonic()) * 1000.0
+        if left_ms <= 0 or not poller.poll(left_ms):
+            return
+        port.prefetch()
 
 
 def _lockstep(arg: str) -> Clock:

@@ -1,11 +1,12 @@
 """The lockstep clock: time comes from a time master (the harness's world), as in PX4 and
 ArduPilot SITL lockstep. Spec: ``lockstep:unix:/path/to/clock.sock``.
 
-Protocol (one JSON object a line over a Unix stream socket):
+Protocol, over a Unix stream socket (``docs/hil.md``): one JSON line each way to start,
   -> {"hello": {"pid": N, "ports": {"radio": "/dev/pts/3", ...}}}
   <- {"welcome": {"now_s": T}}
-  -> {"wait": {"until_s": T, "written": {port: total}, "wake_on": {port: total}}}
-  <- {"wake": {"now_s": T, "delivered": {port: total}}}
+then fixed-size binary records, little-endian, the ports in the hello's order:
+  -> wait: b"W", until_s (f64), then per port: written (u64), wake_on (u64, 0 = none)
+  <- wake: b"K", now_s (f64), then per port: delivered (u64)
 A participant that would sleep (or wait for input) says until when and how many bytes it has
 written on each port; the master advances time only when every participant waits and it has
 consumed those bytes, and wakes a participant at its deadline, or as soon as it has delivered
@@ -21,6 +22,7 @@ import json
 import os
 import select
 import socket
+import struct
 import time
 from collections.abc import Mapping
 
@@ -31,6 +33,15 @@ FAST_PATH_S = 0.05
 """How long (wall time) ``wait_for_input`` first waits on the port itself: the master answers a
 request/response device at once without advancing time, so the reply usually comes without
 a round trip to the master. If it does not come, the wait goes through the master."""
+WAIT, WAKE = b"W", b"K"
+
+
+def wait_format(n_ports: int) -> struct.Struct:
+    return struct.Struct("<cd" + "QQ" * n_ports)
+
+
+def wake_format(n_ports: int) -> struct.Struct:
+    return struct.Struct("<cd" + "Q" * n_ports)
 
 
 class LockstepClock:
@@ -40,9 +51,11 @@ class LockstepClock:
             raise ClockError(f"lockstep clock needs lockstep:unix:PATH, got lockstep:{arg}")
         self.path = path
         self._sock: socket.socket | None = None
-        self._rfile = None
         self._now = 0.0
-        self._ports: Mapping[str, object] = {}
+        self._ports: list = []
+        self._wait = wait_format(0)
+        self._wake = wake_format(0)
+        self._wake_buf = bytearray()
 
     def bind_ports(self, ports: Mapping[str, object]) -> None:
         try:
@@ -51,69 +64,97 @@ class LockstepClock:
         except OSError as exc:
             raise ClockError(f"cannot reach the time master at {self.path}: "
                              f"{exc.strerror}") from None
-        self._rfile = self._sock.makefile("r", encoding="utf-8")
-        self._ports = ports
-        for port in ports.values():
+        self._ports = list(ports.values())
+        for port in self._ports:
+            if port.fileno() is None:
+                raise ClockError(f"lockstep: the {port.name} port {port.url} has no file "
+                                 f"descriptor to wait on")
             port.waiter = self
-        self._send({"hello": {"pid": os.getpid(),
-                              "ports": {n: p.url for n, p in ports.items()}}})
-        self._now = self._receive("welcome")["now_s"]
+        self._wait, self._wake = wait_format(len(self._ports)), wake_format(len(self._ports))
+        self._wake_buf = bytearray(self._wake.size)
+        self._send((json.dumps({"hello": {"pid": os.getpid(),
+                                          "ports": {n: p.url for n, p in ports.items()}}})
+                    + "\n").encode())
+        self._now = self._welcome()
 
     def now_s(self) -> float:
         return self._now
 
     def sleep_until(self, deadline_s: float) -> None:
-        self._wait(deadline_s, {})
+        self._exchange(deadline_s, None, 0)
 
     def wait_for_input(self, port, n_bytes: int, timeout_s: float) -> None:
         deadline_s = self._now + timeout_s
         need_total = port.bytes_read + n_bytes
-        self._fast_path(port, n_bytes)
+        self._fast_path(port, need_total)
         while port.arrived() < need_total and self._now < deadline_s:
-            self._wait(deadline_s, {port.name: need_total})
+            self._exchange(deadline_s, port, need_total)
 
     @staticmethod
-    def _fast_path(port, n_bytes: int) -> None:
-        fd = port.serial.fileno()
+    def _fast_path(port, need_total: int) -> None:
+        """Wait on the port itself (wall time, briefly) for a reply the master sends at once."""
+        fd = port.fileno()
         end = time.monotonic() + FAST_PATH_S
-        while port.in_waiting() < n_bytes:
+        port.prefetch()
+        while port.arrived() < need_total:
             left = end - time.monotonic()
             if left <= 0 or not select.select([fd], [], [], left)[0]:
                 return
-            if port.in_waiting() < n_bytes:
-                time.sleep(0.0001)  # part of a reply is in: let the rest land
+            port.prefetch()
 
-    def _wait(self, until_s: float, wake_on: dict[str, int]) -> None:
-        self._send({"wait": {
-            "until_s": until_s, "wake_on": wake_on,
-            "written": {n: p.bytes_written for n, p in self._ports.items()}}})
-        wake = self._receive("wake")
-        self._now = wake["now_s"]
-        for name, delivered in wake["delivered"].items():
-            self._await_bytes(self._ports[name], delivered)
+    def _exchange(self, until_s: float, wake_port, wake_total: int) -> None:
+        fields: list = []
+        for port in self._ports:
+            fields += (port.bytes_written, wake_total if port is wake_port else 0)
+        self._send(self._wait.pack(WAIT, until_s, *fields))
+        tag, now_s, *delivered = self._wake.unpack(self._receive())
+        if tag != WAKE:
+            raise ClockError(f"lockstep: expected a wake from the time master, got {tag!r}")
+        self._now = now_s
+        for port, total in zip(self._ports, delivered, strict=True):
+            self._await_bytes(port, total)
 
-    def _await_bytes(self, port, delivered: int) -> None:
+    @staticmethod
+    def _await_bytes(port, delivered: int) -> None:
         """Until all ``delivered`` bytes have arrived; taking them from the OS as they come,
         so a stream longer than the OS's buffer (camera frames) can arrive whole."""
-        fd = port.serial.fileno()
+        if port.arrived() >= delivered:
+            return
+        fd = port.fileno()
+        port.prefetch()
         while port.arrived() < delivered:
             ready, _, _ = select.select([fd], [], [], DELIVERY_TIMEOUT_S)
-            port.prefetch()
             if not ready:
                 raise ClockError(f"lockstep: bytes the master delivered on {port.name} "
                                  f"never arrived")
+            port.prefetch()
 
-    def _send(self, obj: dict) -> None:
+    def _send(self, data: bytes) -> None:
         try:
-            self._sock.sendall((json.dumps(obj) + "\n").encode())
+            self._sock.sendall(data)
         except OSError as exc:
             raise ClockError(f"lost the time master: {exc.strerror}") from None
 
-    def _receive(self, key: str) -> dict:
-        line = self._rfile.readline()
-        if not line:
-            raise ClockError("the time master closed the connection")
+    def _receive(self) -> bytearray:
+        view, got = memoryview(self._wake_buf), 0
+        while got < len(view):
+            try:
+                n = self._sock.recv_into(view[got:])
+            except OSError as exc:
+                raise ClockError(f"lost the time master: {exc.strerror}") from None
+            if n == 0:
+                raise ClockError("the time master closed the connection")
+            got += n
+        return self._wake_buf
+
+    def _welcome(self) -> float:
+        line = b""
+        while not line.endswith(b"\n"):
+            chunk = self._sock.recv(1)
+            if not chunk:
+                raise ClockError("the time master closed the connection")
+            line += chunk
         msg = json.loads(line)
-        if key not in msg:
-            raise ClockError(f"lockstep: expected {key!r} from the time master, got {line!r}")
-        return msg[key]
+        if "welcome" not in msg:
+            raise ClockError(f"lockstep: expected a welcome from the time master, got {line!r}")
+        return float(msg["welcome"]["now_s"])

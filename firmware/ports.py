@@ -1,22 +1,46 @@
 """Serial ports by pyserial URL or device path, with byte counters.
 
-``open_port("/dev/ttyUSB0", 115200)`` works as well for ``/dev/pts/7``, ``loop://`` or
-``socket://host:port``. ``Port`` counts the bytes written and read, which the lockstep clock
-reports to the time master; drivers use ``read_exactly`` for request/response devices and
-``read_available`` for streaming ones.
+``open_port("/dev/ttyUSB0", 115200)`` works as well for ``/dev/pts/7``, ``loop://``,
+``socket://host:port`` or ``rfc2217://host:port``. ``Port`` counts the bytes written and
+read, which the lockstep clock reports to the time master; drivers use ``read_exactly`` for
+request/response devices and ``read_available`` for streaming ones.
+
+Reading takes everything that has arrived, whatever the URL scheme: the pyserial object is
+kept at ``timeout=0`` (never reconfigured: on a UART a change costs a ``tcsetattr``) and read
+in large chunks, which returns at once with what is there. (Asking ``in_waiting`` first would
+not do: on ``socket://`` it says only 0 or 1.) Waiting for more is a ``select`` on the port's
+file descriptor, or, for a URL without one (``loop://``), pyserial's own timed read. On a
+device file (a UART or a pty: pyserial's POSIX ``Serial``), reads and writes go straight to
+the descriptor pyserial opened (non-blocking): one system call each, where pyserial's own
+calls add a ``select`` to every read and every write. A write the OS cannot take at once
+falls back to pyserial's, with its write timeout.
 
 A clock that owns time (the harness's lockstep clock) sets ``waiter`` on each port in
 ``bind_ports``: ``read_exactly`` then asks it to wait for input instead of blocking on the
-OS, so a reply that takes simulated time arrives in simulated time.
+OS, so a reply that takes simulated time arrives in simulated time. Without one, the wait is
+on the OS (``clock.wait_for_input_on_os``: a reply timeout is wall time).
 """
 
 from __future__ import annotations
 
+import errno
+import io
+import os
+from typing import Protocol
+
 import serial
+
+from agc.firmware.clock import wait_for_input_on_os
+
+READ_CHUNK = 65536
 
 
 class PortError(OSError):
     """A port that cannot be opened or has failed; the message is one clear line."""
+
+
+class InputWaiter(Protocol):
+    def wait_for_input(self, port: Port, n_bytes: int, timeout_s: float) -> None: ...
 
 
 class Port:
@@ -25,66 +49,105 @@ class Port:
         self.serial = ser
         self.bytes_written = 0
         self.bytes_read = 0
-        self.waiter = None
-        """An object with ``wait_for_input(port, n_bytes, timeout_s)``, or None."""
-        self._rx = bytearray()  # bytes taken from the OS ahead of the reader (``prefetch``)
+        self.waiter: InputWaiter | None = None
+        """Set by a clock that owns time (``bind_ports``); None on the wall clock."""
+        self._rx = bytearray()  # bytes taken from the OS ahead of the reader
+        self._fd = _fileno(ser)
+        self._device_fd = _device_fd(ser)
 
     @property
     def url(self) -> str:
         return self.serial.port or ""
 
+    def fileno(self) -> int | None:
+        """The OS file descriptor to wait on, or None (``loop://``)."""
+        return self._fd
+
     def write(self, data: bytes) -> None:
         try:
-            self.serial.write(data)
-        except serial.SerialException as exc:
+            done = self._write_device(data) if self._device_fd is not None else 0
+            if done < len(data):
+                self.serial.write(data[done:])
+        except (serial.SerialException, OSError) as exc:
             raise PortError(f"{self.name} port {self.url}: write failed: {exc}") from None
         self.bytes_written += len(data)
 
-    def prefetch(self) -> int:
-        """Take what the OS holds into this port's own buffer (so a long stream never fills
-        the OS's); returns how many bytes came."""
+    def _write_device(self, data: bytes) -> int:
+        """What the OS takes at once, straight to the device file."""
         try:
-            n = self.serial.in_waiting
-            data = self.serial.read(n) if n else b""
-        except serial.SerialException as exc:
-            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
-        self._rx += data
-        return len(data)
+            return os.write(self._device_fd, data)
+        except BlockingIOError:
+            return 0
+
+    def prefetch(self) -> int:
+        """Take everything the OS holds into this port's own buffer, without waiting (so a
+        long stream never fills the OS's); returns how many bytes came."""
+        got = 0
+        while True:
+            try:
+                data = self._read_device() if self._device_fd is not None else \
+                    self.serial.read(READ_CHUNK)
+            except (serial.SerialException, OSError) as exc:
+                raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+            if not data:
+                return got
+            self._rx += data
+            got += len(data)
+            if len(data) < READ_CHUNK:
+                return got
+
+    def _read_device(self) -> bytes:
+        try:
+            data = os.read(self._device_fd, READ_CHUNK)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            if exc.errno == errno.EINTR:
+                return b""
+            raise
+        return data  # empty: nothing there (a tty with VMIN 0 returns 0, not EAGAIN)
 
     def arrived(self) -> int:
-        """Bytes received since the port opened: read by the caller or waiting."""
-        return self.bytes_read + self.in_waiting()
+        """Bytes received since the port opened and taken from the OS (``prefetch``): read
+        by the caller or waiting in this port's buffer."""
+        return self.bytes_read + len(self._rx)
 
     def read_available(self) -> bytes:
         """Whatever has arrived, without waiting."""
         self.prefetch()
-        data = bytes(self._rx)
-        self._rx.clear()
-        self.bytes_read += len(data)
-        return data
+        return self._take(len(self._rx))
 
     def read_exactly(self, n: int, timeout_s: float) -> bytes:
-        """Up to ``n`` bytes, waiting at most ``timeout_s`` in all (fewer on timeout)."""
-        if self.waiter is not None:
-            self.waiter.wait_for_input(self, n, timeout_s)
-            timeout_s = 0
+        """Up to ``n`` bytes, waiting at most ``timeout_s`` in all (fewer on timeout). What
+        has arrived beyond ``n`` stays in the buffer for the next read."""
+        if len(self._rx) < n:
+            if self.waiter is not None:
+                self.waiter.wait_for_input(self, n, timeout_s)
+            else:
+                wait_for_input_on_os(self, n, timeout_s)
+        return self._take(n)
+
+    def read_with_timeout(self, n: int, timeout_s: float) -> None:
+        """Into this port's buffer, with pyserial's own timed read: for a URL with no file
+        descriptor to wait on (``loop://``)."""
+        self.serial.timeout = timeout_s
+        try:
+            self._rx += self.serial.read(max(0, n - len(self._rx)))
+        except (serial.SerialException, OSError) as exc:
+            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+        finally:
+            self.serial.timeout = 0
+
+    def _take(self, n: int) -> bytes:
         data = bytes(self._rx[:n])
         del self._rx[:n]
-        if len(data) < n:
-            if self.serial.timeout != timeout_s:  # a change costs a tcsetattr
-                self.serial.timeout = timeout_s
-            try:
-                data += self.serial.read(n - len(data))
-            except serial.SerialException as exc:
-                raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
         self.bytes_read += len(data)
         return data
 
     def in_waiting(self) -> int:
-        try:
-            return len(self._rx) + self.serial.in_waiting
-        except serial.SerialException as exc:
-            raise PortError(f"{self.name} port {self.url}: read failed: {exc}") from None
+        """Bytes that have arrived and not been read (taking what the OS holds)."""
+        self.prefetch()
+        return len(self._rx)
 
     def discard_input(self) -> None:
         """Drop what has arrived unasked (read and counted, so the byte tallies stay true)."""
@@ -92,6 +155,24 @@ class Port:
 
     def close(self) -> None:
         self.serial.close()
+
+
+def _fileno(ser: serial.SerialBase) -> int | None:
+    try:
+        fd = ser.fileno()
+    except (AttributeError, io.UnsupportedOperation, serial.SerialException, OSError):
+        return None
+    return fd if isinstance(fd, int) and fd >= 0 else None
+
+
+def _device_fd(ser: serial.SerialBase) -> int | None:
+    """The non-blocking descriptor of a device file pyserial opened (its POSIX ``Serial``),
+    else None (a URL scheme: ``socket://``, ``loop://``, ``rfc2217://``)."""
+    if type(ser).__module__ != "serial.serialposix" or not isinstance(getattr(ser, "fd", None),
+                                                                        int):
+        return None
+    os.set_blocking(ser.fd, False)
+    return ser.fd
 
 
 def open_port(name: str, url: str, baudrate: int) -> Port:

@@ -58,19 +58,17 @@ class RobotIO:
         if self.radio is not None:
             self.radio.configure({"RN": self.params.radio.min_backoff_exponent})
 
-    def drive(self, u_mps: float, r_radps: float) -> bool:
-        """Wheel speeds for (u, r), scaled together so neither wheel exceeds its limit."""
-        self.begin_drive(u_mps, r_radps)
-        return self.motors.finish_set_speeds()
-
-    def begin_drive(self, u_mps: float, r_radps: float) -> None:
+    def drive(self, u_mps: float, r_radps: float) -> None:
+        """Wheel speeds for (u, r), scaled together so neither wheel exceeds its limit. The
+        command is posted: the board's acknowledgement is read before the next request to
+        it (``MotorBoard.post_set_speeds``), so the loop does not wait for it."""
         m = self.params.motors
         left, right = wheel_speeds(u_mps, r_radps, m.track_m)
         peak = max(abs(left), abs(right))
         if peak > m.max_wheel_speed_mps:
             left, right = (v * m.max_wheel_speed_mps / peak for v in (left, right))
-        self.motors.begin_set_speeds(round(left / m.metres_per_count),
-                                     round(right / m.metres_per_count))
+        self.motors.post_set_speeds(round(left / m.metres_per_count),
+                                    round(right / m.metres_per_count))
 
     def send_telemetry(self, now_s: float, scheduler: Scheduler | None, odometry: Odometry,
                        fields: dict) -> None:

@@ -71,11 +71,18 @@ class EmulatedRoboClaw:
             self.robot.set_wheel_speeds(self._pending[0] * m, self._pending[1] * m)
             self._pending = None
             self.timed_out = False
-        if (self.serial_timeout_s > 0 and not self.timed_out
-                and now_s - self.last_packet_s > self.serial_timeout_s):
+        due = self.timeout_due_s()
+        if due is not None and now_s >= due:
             self.robot.set_wheel_speeds(0.0, 0.0)
             self.timed_out = True
             self.timeouts += 1
+
+    def timeout_due_s(self) -> float | None:
+        """When the serial timeout will stop the motors if no packet comes (None: it will
+        not: no timeout set, or stopped already)."""
+        if self.serial_timeout_s > 0 and not self.timed_out:
+            return self.last_packet_s + self.serial_timeout_s
+        return None
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,8 @@ class EventQueue:
         self.now_s = start_s
         self._heap: list[Event] = []
         self._order = itertools.count()
+        self.runner: Callable[[Event], None] | None = None
+        """Runs each event instead of calling it directly (a profiler's hook), or None."""
 
     def at(self, time_s: float, fn: Callable[..., Any], *args: Any) -> Event:
         """Run ``fn(*args)`` at ``time_s`` (not before ``now_s``)."""
@@ -59,7 +61,10 @@ class EventQueue:
                 break
             event = heapq.heappop(self._heap)
             self.now_s = event.time_s
-            event.fn(*event.args)
+            if self.runner is None:
+                event.fn(*event.args)
+            else:
+                self.runner(event)
             ran += 1
         self.now_s = max(self.now_s, time_s)
         return ran

@@ -1,8 +1,14 @@
 """The time master's side of the lockstep protocol (see ``firmware/lockstep_clock.py``).
 
 ``TimeMaster`` accepts participants on a Unix socket, reads their ``hello`` (the pty paths of
-their ports, which the world maps to its devices) and ``wait`` messages, and sends ``wake``.
+their ports, which the world maps to its devices) and ``wait`` records, and sends ``wake``
+records (the formats are the lockstep clock's: ``agc.firmware.lockstep_clock``).
 It knows nothing of physics: the world asks it who is ready and whom to wake.
+
+A participant is *ready* when it waits and the world has consumed every byte it said it
+wrote. The counts in its records are its own, from zero when it said hello; the master turns
+them into the ports' absolute totals once, when a record comes, so checking readiness (the
+world does after every input) is a comparison per port.
 """
 
 from __future__ import annotations
@@ -10,8 +16,11 @@ from __future__ import annotations
 import json
 import os
 import socket
+import struct
 from dataclasses import dataclass, field
 from typing import Protocol
+
+from agc.firmware.lockstep_clock import WAIT, WAKE, wait_format, wake_format
 
 
 class MasterError(RuntimeError):
@@ -23,34 +32,44 @@ class WorldPort(Protocol):
 
     consumed: int
     delivered: int
+    participant: Participant | None
 
 
-@dataclass
+@dataclass(eq=False)
 class Participant:
     name: str
     sock: socket.socket
     pid: int = 0
     ports: dict[str, WorldPort] = field(default_factory=dict)
     waiting: bool = False
+    ready: bool = False
+    """Waiting, and every byte it wrote consumed."""
     until_s: float = 0.0
-    wake_on: dict[str, int] = field(default_factory=dict)
-    written: dict[str, int] = field(default_factory=dict)
-    buffer: bytes = b""
+    buffer: bytearray = field(default_factory=bytearray)
     closed: bool = False
-    base_consumed: dict[str, int] = field(default_factory=dict)
-    base_delivered: dict[str, int] = field(default_factory=dict)
+    wait_record: struct.Struct = field(default_factory=lambda: wait_format(0))
+    wake_record: struct.Struct = field(default_factory=lambda: wake_format(0))
+    need_consumed: list[tuple[WorldPort, int]] = field(default_factory=list)
+    """(port, the port's consumed total that accounts for all this participant wrote)."""
+    wake_at: list[tuple[WorldPort, int]] = field(default_factory=list)
+    """(port, the port's delivered total that wakes it early): its ``wake_on``."""
+    base_consumed: list[int] = field(default_factory=list)
+    base_delivered: list[int] = field(default_factory=list)
     """The ports' totals when this participant said hello: its own count from zero (a
     firmware started again on ports that have carried bytes before)."""
 
-    def consumed_all(self) -> bool:
-        return all(self.ports[n].consumed - self.base_consumed.get(n, 0) >= w
-                   for n, w in self.written.items())
+    def refresh(self) -> bool:
+        """Recompute ``ready`` after its ports consumed more; returns it."""
+        self.ready = self.waiting and all(port.consumed >= need
+                                          for port, need in self.need_consumed)
+        return self.ready
 
     def has_input(self) -> bool:
-        return any(self.delivered(n) >= total for n, total in self.wake_on.items())
+        return any(port.delivered >= total for port, total in self.wake_at)
 
     def delivered(self, name: str) -> int:
-        return self.ports[name].delivered - self.base_delivered.get(name, 0)
+        i = list(self.ports).index(name)
+        return self.ports[name].delivered - self.base_delivered[i]
 
 
 class TimeMaster:
@@ -62,21 +81,21 @@ class TimeMaster:
         self.server.bind(path)
         self.server.listen(16)
         self.participants: list[Participant] = []
-        self._unnamed: list[Participant] = []
+        self._by_sock: dict[socket.socket, Participant] = {}
 
     def fds(self) -> list:
-        return [self.server] + [p.sock for p in self._unnamed + self.participants if not p.closed]
+        return [self.server] + [p.sock for p in self._by_sock.values() if not p.closed]
 
     def accept(self) -> socket.socket:
         sock, _ = self.server.accept()
-        self._unnamed.append(Participant("?", sock))
+        self._by_sock[sock] = Participant("?", sock)
         return sock
 
     def receive(self, sock: socket.socket, name_ports, now_s: float) -> bool:
         """Read what ``sock`` sent; answer a hello with a welcome at ``now_s``.
         ``name_ports(paths) -> (name, {port: WorldPort})`` maps a hello to a participant.
         False for a socket whose participant was dropped already."""
-        p = next((x for x in self._unnamed + self.participants if x.sock is sock), None)
+        p = self._by_sock.get(sock)
         if p is None:
             return False
         try:
@@ -87,37 +106,61 @@ class TimeMaster:
             p.closed = True
             return True
         p.buffer += data
-        while b"\n" in p.buffer:
-            line, p.buffer = p.buffer.split(b"\n", 1)
-            msg = json.loads(line)
-            if "hello" in msg:
-                p.name, p.ports = name_ports(msg["hello"]["ports"])
-                p.pid = msg["hello"].get("pid", 0)
-                p.base_consumed = {n: wp.consumed for n, wp in p.ports.items()}
-                p.base_delivered = {n: wp.delivered for n, wp in p.ports.items()}
-                self._unnamed.remove(p)
-                self.participants.append(p)
-                self.participants.sort(key=lambda x: x.name)
-                self._send(p, {"welcome": {"now_s": now_s}})
-            elif "wait" in msg:
-                w = msg["wait"]
-                p.waiting, p.until_s = True, float(w["until_s"])
-                p.wake_on, p.written = dict(w["wake_on"]), w["written"]
+        if p.name == "?":
+            if b"\n" not in p.buffer:
+                return True
+            line, _, rest = bytes(p.buffer).partition(b"\n")
+            p.buffer = bytearray(rest)
+            self._hello(p, json.loads(line)["hello"], name_ports, now_s)
+        record = p.wait_record
+        while len(p.buffer) >= record.size:
+            tag, until_s, *counts = record.unpack_from(p.buffer)
+            del p.buffer[:record.size]
+            if tag != WAIT:
+                raise MasterError(f"participant {p.name}: expected a wait record, got {tag!r}")
+            ports = list(p.ports.values())
+            p.waiting, p.until_s = True, until_s
+            p.need_consumed = [(port, base + w) for port, base, w in
+                               zip(ports, p.base_consumed, counts[0::2], strict=True)]
+            p.wake_at = [(port, base + w) for port, base, w in
+                         zip(ports, p.base_delivered, counts[1::2], strict=True) if w]
+            p.refresh()
         return True
 
-    def wake(self, p: Participant, now_s: float) -> None:
-        p.waiting = False
-        self._send(p, {"wake": {"now_s": now_s,
-                                "delivered": {n: p.delivered(n) for n in p.ports}}})
+    def _hello(self, p: Participant, hello: dict, name_ports, now_s: float) -> None:
+        p.name, p.ports = name_ports(hello["ports"])
+        p.pid = hello.get("pid", 0)
+        p.wait_record, p.wake_record = wait_format(len(p.ports)), wake_format(len(p.ports))
+        p.base_consumed = [wp.consumed for wp in p.ports.values()]
+        p.base_delivered = [wp.delivered for wp in p.ports.values()]
+        for wp in p.ports.values():
+            wp.participant = p
+        self.participants.append(p)
+        self.participants.sort(key=lambda x: x.name)
+        self._send(p, (json.dumps({"welcome": {"now_s": now_s}}) + "\n").encode())
 
-    def _send(self, p: Participant, msg: dict) -> None:
+    def drop(self, p: Participant) -> None:
+        """Forget a participant that is gone."""
+        self.participants.remove(p)
+        self._by_sock.pop(p.sock, None)
+        for wp in p.ports.values():
+            if wp.participant is p:
+                wp.participant = None
+
+    def wake(self, p: Participant, now_s: float) -> None:
+        p.waiting = p.ready = False
+        self._send(p, p.wake_record.pack(WAKE, now_s, *(
+            wp.delivered - base for wp, base in zip(p.ports.values(), p.base_delivered,
+                                                    strict=True))))
+
+    def _send(self, p: Participant, data: bytes) -> None:
         try:
-            p.sock.sendall((json.dumps(msg) + "\n").encode())
+            p.sock.sendall(data)
         except OSError:
             p.closed = True
 
     def close(self) -> None:
-        for p in self._unnamed + self.participants:
+        for p in self._by_sock.values():
             p.sock.close()
         self.server.close()
         if os.path.exists(self.path):

@@ -66,7 +66,7 @@ class ScriptedOperator:
             for c in scenario.formation_changes]
         self._last_seq: dict[tuple[int, int], int] = {}
         world.air.sniffers.append(self._sniff)  # the record: every telemetry frame sent
-        world.every(1.0 / RATE_HZ, self.tick)
+        world.every(1.0 / RATE_HZ, self.tick, reads_bodies=True)
 
     @property
     def waypoint_id(self) -> int:

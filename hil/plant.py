@@ -6,9 +6,13 @@ rate, rad/s), inputs the reference speeds the motor board's wheel loops realise:
     dw/dt = -(t5/t2) u w - (t6/t2) w + w_ref / t2
 with the Pioneer 3-DX identification t = (0.24089, 0.2424, -0.00093603, 0.99629,
 -0.0037256, 1.0915). Kinematics of the axle centre: dx = u cos h, dy = u sin h, dh = w.
-Integrated with explicit Euler at the world's physics step (1 ms). The wheel references are
-limited to the board's top wheel speed. Encoders count each wheel's travel at their
-resolution (floor), as a quadrature counter would.
+The inputs are constant between two motor commands, so the world integrates each interval
+in one call (``advance``): classical Runge-Kutta (RK4) in substeps of at most
+``MAX_SUBSTEP_S``. The model is smooth, with time constants of about 0.24 s, so 10 ms
+substeps stay within a micrometre of a 0.1 ms reference over 10 s of driving (explicit Euler
+at 1 ms, the world's method before, drifts by 0.1-0.3 mm; ``tests/test_plant.py``).
+The wheel references are limited to the board's top wheel speed. Encoders count each
+wheel's travel at their resolution (floor), as a quadrature counter would.
 
 Not modelled: wheel slip, motor current limits, uneven ground, the caster.
 """
@@ -19,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 PIONEER_3DX = (0.24089, 0.2424, -0.00093603, 0.99629, -0.0037256, 1.0915)
+MAX_SUBSTEP_S = 0.01
 
 
 @dataclass
@@ -45,18 +50,55 @@ class Robot:
         self.right_ref_mps = max(-lim, min(lim, right_mps))
 
     def step(self, dt_s: float) -> None:
-        t1, t2, t3, t4, t5, t6 = self.theta
-        u_ref = (self.left_ref_mps + self.right_ref_mps) / 2
-        w_ref = (self.right_ref_mps - self.left_ref_mps) / self.track_m
-        u, w = self.u_mps, self.w_radps
-        du = (t3 / t1) * w * w - (t4 / t1) * u + u_ref / t1
-        dw = -(t5 / t2) * u * w - (t6 / t2) * w + w_ref / t2
-        self.x_m += u * math.cos(self.heading_rad) * dt_s
-        self.y_m += u * math.sin(self.heading_rad) * dt_s
+        """One explicit Euler step (the world's method before ``advance``; kept as the
+        baseline the tests compare with)."""
+        u, w, h = self.u_mps, self.w_radps, self.heading_rad
+        du, dw = self._accelerations(u, w)
+        self.x_m += u * math.cos(h) * dt_s
+        self.y_m += u * math.sin(h) * dt_s
         self.heading_rad += w * dt_s
         self.left_travel_m += (u - w * self.track_m / 2) * dt_s
         self.right_travel_m += (u + w * self.track_m / 2) * dt_s
         self.u_mps, self.w_radps = u + du * dt_s, w + dw * dt_s
+
+    def advance(self, dt_s: float, max_substep_s: float = MAX_SUBSTEP_S) -> None:
+        """Integrate ``dt_s`` with the wheel references held (RK4, equal substeps)."""
+        if dt_s <= 0:
+            return
+        n = max(1, math.ceil(dt_s / max_substep_s - 1e-9))
+        h = dt_s / n
+        for _ in range(n):
+            self._rk4(h)
+
+    def _accelerations(self, u: float, w: float) -> tuple[float, float]:
+        t1, t2, t3, t4, t5, t6 = self.theta
+        u_ref = (self.left_ref_mps + self.right_ref_mps) / 2
+        w_ref = (self.right_ref_mps - self.left_ref_mps) / self.track_m
+        return ((t3 * w * w - t4 * u + u_ref) / t1, (-t5 * u * w - t6 * w + w_ref) / t2)
+
+    def _rk4(self, h: float) -> None:
+        """One RK4 step of the state (u, w, heading, x, y); the wheels' travel follows from
+        the integrals of u and w, which the same stages give."""
+        u0, w0, th0 = self.u_mps, self.w_radps, self.heading_rad
+        a1, b1 = self._accelerations(u0, w0)
+        u1, w1, th1 = u0 + a1 * h / 2, w0 + b1 * h / 2, th0 + w0 * h / 2
+        a2, b2 = self._accelerations(u1, w1)
+        u2, w2, th2 = u0 + a2 * h / 2, w0 + b2 * h / 2, th0 + w1 * h / 2
+        a3, b3 = self._accelerations(u2, w2)
+        u3, w3, th3 = u0 + a3 * h, w0 + b3 * h, th0 + w2 * h
+        a4, b4 = self._accelerations(u3, w3)
+        dist = h / 6 * (u0 + 2 * u1 + 2 * u2 + u3)
+        turn = h / 6 * (w0 + 2 * w1 + 2 * w2 + w3)
+        cos, sin = math.cos, math.sin
+        self.x_m += h / 6 * (u0 * cos(th0) + 2 * u1 * cos(th1) + 2 * u2 * cos(th2)
+                             + u3 * cos(th3))
+        self.y_m += h / 6 * (u0 * sin(th0) + 2 * u1 * sin(th1) + 2 * u2 * sin(th2)
+                             + u3 * sin(th3))
+        self.heading_rad = th0 + turn
+        self.left_travel_m += dist - turn * self.track_m / 2
+        self.right_travel_m += dist + turn * self.track_m / 2
+        self.u_mps = u0 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        self.w_radps = w0 + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
 
     def encoder_counts(self) -> tuple[int, int]:
         def counts(travel: float) -> int:

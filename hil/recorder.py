@@ -33,7 +33,7 @@ class Recorder:
         self.rows: list[tuple] = []
         self.events: list[dict] = []
         self._last_state: dict[int, RobotState] = {}
-        world.every(1.0 / RATE_HZ, self.sample)
+        world.every(1.0 / RATE_HZ, self.sample, reads_bodies=True)
 
     def sample(self, now_s: float) -> None:
         row = [round(now_s, 6)]

@@ -19,6 +19,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import cv2
+
 from agc.firmware.build import build
 from agc.firmware.security import load_keys
 from agc.groundstation import mavlink_signing
@@ -34,10 +36,12 @@ from agc.hil.realtime import serve_realtime
 from agc.hil.recorder import Recorder
 from agc.hil.restarts import Restarter
 from agc.hil.scenario import RobotSpec, Scenario, ScenarioError
+from agc.hil.tick_profile import TickProfile, process_cpu_s
 from agc.hil.world import DevicePort, World
 from agc.link.auth import TeamKey, format_key
 
 SHUTDOWN_TIMEOUT_S = 15.0
+PROCESS_POLL_S = 0.2
 LOG_TAIL_LINES = 8
 
 
@@ -79,7 +83,7 @@ def firmware_command(spec: RobotSpec, realtime: bool = False,
     """The robot's own command line; from its built image (``python3 leader.pyz``) or the
     installed package."""
     start = [sys.executable, str(image)] if image else [sys.executable, "-m",
-                                                         f"firmware.{spec.role}.main"]
+                                                         f"agc.firmware.{spec.role}.main"]
     args = [*start, "--motors",
             f"dev/{spec.name}-motors", "--radio", f"dev/{spec.name}-radio",
             "--config", f"{spec.name}.toml"]
@@ -200,13 +204,16 @@ def _tail(path: Path) -> str:
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         duration_s: float | None = None, realtime: bool = False, images: bool = False,
         mjpeg_port: int = 0, ui: str | None = None, key_file: Path | None = None,
-        on_progress: Callable[[float, World, ScriptedOperator], None] | None = None) -> dict:
+        on_progress: Callable[[float, World, ScriptedOperator], None] | None = None,
+        profile: TickProfile | None = None) -> dict:
     """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``); returns
     the summary (also in ``run_dir/summary.json``). With a drone in the scenario, real-time
     runs also serve its camera as MJPEG over HTTP on ``mjpeg_port`` (0: any free port).
     ``ui``: HOST:PORT for the ground station's operator page; a person there is then the
     operator (the scripted one only watches). ``key_file``: the team key to use (copied into
-    the run directory); by default a fresh one is made for the run."""
+    the run directory); by default a fresh one is made for the run. ``profile``: time the
+    world's parts (``hil/tick_profile.py``; the summary's ``world_profile``)."""
+    cv2.setNumThreads(1)  # the world's frames are small: OpenCV's threads only spin
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.toml").write_text(scenario.text)
     (run_dir / "dev").mkdir(exist_ok=True)
@@ -271,9 +278,18 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                               lambda n: next((p.pid for p in world.master.participants
                                               if p.name == n), None))
 
+        polled = {"at": 0.0}
+
         def should_stop() -> bool:
-            return interrupted["flag"] or any(p.poll() is not None for n, p in procs.items()
-                                              if not restarter.is_down(n))
+            """Ctrl-C, or a process gone (looked for five times a second of wall time: one
+            that had connected is noticed at once, by its socket)."""
+            if interrupted["flag"]:
+                return True
+            if time.monotonic() - polled["at"] < PROCESS_POLL_S:
+                return False
+            polled["at"] = time.monotonic()
+            return any(p.poll() is not None for n, p in procs.items()
+                       if not restarter.is_down(n))
 
         world.before_advance = restarter
         page = _PageWatch(run_dir / f"{GS}.log", world) if ui else None
@@ -285,10 +301,17 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
                 on_progress(now_s, world, operator)
 
         clock = WallClock()
+        if profile is not None:
+            profile.instrument(world)
+        cpu_start_s = time.process_time()
         if realtime:
             serve_realtime(world, clock, duration, should_stop, progress)
         else:
             world.serve(len(procs), duration, should_stop, progress)
+        cpu = {"world": time.process_time() - cpu_start_s}
+        cpu |= {n: process_cpu_s(p.pid) for n, p in procs.items()}
+        if profile is not None:
+            profile.stop()
         reason = world.stop_reason or ("interrupted" if interrupted["flag"] else "process died")
         feed_at_stop = drone.feed_frames if drone is not None else None
         died = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
@@ -322,7 +345,10 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         "attacker": None if attacker is None else attacker.summary(),
         "restarts": restarter.record,
         "device_faults": faults,
-        "rejected": _rejected(scenario, operator)}, reports)
+        "rejected": _rejected(scenario, operator),
+        "cpu_s": cpu,
+        "world_profile": None if profile is None else profile.report(
+            round(world.now_s * 100))}, reports)
     world.close()
     return summary
 

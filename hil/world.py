@@ -5,8 +5,8 @@ One thread runs everything (``World.serve``): it reads what firmware processes w
 their ptys and sockets, answers device requests at the current time, and when every
 participant waits (and every byte it wrote has been consumed) it advances time: first it
 hands each participant's radio bytes to its radio in a fixed order (participant name, then
-arrival order), then it steps the physics (1 ms), the air's events and its own periodic tasks
-up to the earliest deadline, or earlier when a participant waiting for input gets some.
+arrival order), then it integrates the physics, runs the air's events and its own periodic
+tasks up to the earliest deadline, or earlier when a participant waiting for input gets some.
 State changes only as time advances, so the same scenario and seed give the same run.
 """
 
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from agc.firmware.params import MotorsSection
 from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
 from agc.hil.events import EventQueue
-from agc.hil.master import TimeMaster
+from agc.hil.master import Participant, TimeMaster
 from agc.hil.plant import Robot, collisions
 from agc.hil.pty import PtyPort
 from agc.hil.radio.air import Air, LossModel
@@ -30,7 +30,6 @@ from agc.hil.radio.emulated_xbee import EmulatedXBee
 from agc.hil.radio.pcap import PcapWriter
 from agc.hil.scenario import Scenario
 
-PHYSICS_DT_S = 0.001
 MARKER_DIAMETER_M = 0.10
 CAMERA_OFFSET_M = 0.18
 SELECT_WAIT_S = 1.0
@@ -51,6 +50,8 @@ class DevicePort:
     consumed: int = 0
     delivered: int = 0
     inbox: bytearray = field(default_factory=bytearray)
+    participant: Participant | None = None
+    """The participant that has this port open (set by the master at its hello)."""
 
     def write(self, data: bytes) -> None:
         self.pty.write(data)
@@ -83,6 +84,10 @@ class World:
         self.by_path: dict[str, DevicePort] = {}
         for spec in scenario.robots:
             self._add_robot(spec)
+        self._leader_robot = self.rigs[scenario.leader.name].robot
+        self._consumer_order: list[DevicePort] | None = None
+        """Ports whose input waits for the next advance, in the order it is handed over
+        (made when first needed: every port is added by then)."""
         self.master = TimeMaster(clock_path)
         self.collision_events: list[tuple[float, str, str]] = []
         self._touching: set[tuple[str, str]] = set()
@@ -136,12 +141,19 @@ class World:
         return EmulatedXBee(name, self.air, self.events,
                             random.Random(f"radio:{self.seed}:{name}"), to_host, addr16=addr16)
 
-    def every(self, period_s: float, fn: Callable[[float], None]) -> None:
-        """Run ``fn(now_s)`` at 0, period, 2 period, ... on the world clock."""
+    def every(self, period_s: float, fn: Callable[[float], None], *,
+              reads_bodies: bool = False) -> None:
+        """Run ``fn(now_s)`` at 0, period, 2 period, ... on the world clock. ``reads_bodies``:
+        ``fn`` looks at the robots' poses, so the physics is brought up to that time first
+        (else it is integrated only when time stops: for a participant's wake, or such a
+        reader)."""
         def tick(k: int) -> None:
+            if reads_bodies:
+                self._physics_to(self.events.now_s)
             fn(self.events.now_s)
             self.events.at((k + 1) * period_s, tick, k + 1)
 
+        tick.__module__, tick.__qualname__ = fn.__module__, fn.__qualname__  # for profiles
         self.events.at(0.0, tick, 0)
 
     # -- the loop -----------------------------------------------------------------------------
@@ -173,41 +185,48 @@ class World:
             sel.close()
 
     def _run_selector(self, sel, until_s, should_stop, on_advance, draining) -> None:
-        ports = list({id(p): p for p in self.by_path.values()}.values())
+        ptys = tuple({id(p.pty): p.pty for p in self.by_path.values()}.values())
+        master = self.master
         while self.stop_reason is None:
             pending = False
-            for port in ports:  # a stream the host has not taken yet: keep handing it over
-                if port.pty.has_pending:
-                    port.pty.flush()
-                    pending = pending or port.pty.has_pending
-            events = sel.select(PENDING_WAIT_S if pending else SELECT_WAIT_S)
+            for pty in ptys:  # a stream the host has not taken yet: keep handing it over
+                if pty.has_pending:
+                    pty.flush()
+                    pending = pending or pty.has_pending
+            events = self.selector_wait(sel, PENDING_WAIT_S if pending else SELECT_WAIT_S)
             if not events and should_stop():
                 return
             for key, _ in events:
-                if isinstance(key.data, DevicePort):
-                    self.pty_input(key.data)
-                elif key.data is self.master.server:
-                    sel.register(self.master.accept(), selectors.EVENT_READ, None)
+                data = key.data
+                if type(data) is DevicePort:
+                    self.pty_input(data)
+                elif data is master.server:
+                    sel.register(master.accept(), selectors.EVENT_READ, None)
                 else:
                     self._socket_input(sel, key)
             if not self._remove_gone(draining):
                 return
-            self._wake_ready_now()
-            if self._all_waiting(self.expected):
-                if self.now_s >= until_s:
-                    self.stop_reason = "duration reached"
+            if not self._wake_ready_now():
+                continue
+            if self.now_s >= until_s:
+                self.stop_reason = "duration reached"
+                return
+            if should_stop():
+                return
+            if self.before_advance is not None:
+                self.before_advance(self.now_s)  # everyone waits: a well-defined moment
+                if not self._remove_gone(draining):
                     return
-                if should_stop():
-                    return
-                if self.before_advance is not None:
-                    self.before_advance(self.now_s)  # everyone waits: a well-defined moment
-                    if not self._remove_gone(draining):
-                        return
-                    if not self._all_waiting(self.expected):
-                        continue
-                self._advance()
-                if on_advance:
-                    on_advance(self.now_s)
+                if not self._all_ready():
+                    continue
+            self._advance()
+            if on_advance:
+                on_advance(self.now_s)
+
+    @staticmethod
+    def selector_wait(sel: selectors.BaseSelector, timeout_s: float) -> list:
+        """Wait for the processes (a method, so a profiler can time it)."""
+        return sel.select(timeout_s)
 
     def _remove_gone(self, draining: bool) -> bool:
         """Drop disconnected participants; False when the run must stop (one died, or all
@@ -217,7 +236,7 @@ class World:
             return True
         if draining:
             for p in gone:
-                self.master.participants.remove(p)
+                self.master.drop(p)
             self.expected = len(self.master.participants)
             return bool(self.master.participants)
         died = [p for p in gone if p.name not in self.expected_deaths]
@@ -225,7 +244,7 @@ class World:
             self.stop_reason = f"process {', '.join(p.name for p in died)} disconnected"
             return False
         for p in gone:
-            self.master.participants.remove(p)
+            self.master.drop(p)
             self.expected_deaths.discard(p.name)
             self.expected -= 1
         return True
@@ -250,6 +269,9 @@ class World:
             reply = port.handle(data, self.now_s)
             if reply:
                 port.write(reply)
+        p = port.participant
+        if p is not None and p.waiting and not p.ready:
+            p.refresh()
 
     def alias(self, path: str, port: DevicePort) -> None:
         """Let participants name a port by another path (a stable symlink in the run dir)."""
@@ -266,33 +288,46 @@ class World:
             raise RuntimeError(f"participant ports belong to {owners}")
         return owners.pop(), ports
 
-    def _wake_ready_now(self) -> None:
+    def _wake_ready_now(self) -> bool:
+        """Wake the ready participants that need no time to pass (a deadline already here,
+        or the input they wait for delivered); True when time may advance: every expected
+        participant is then ready."""
+        now, all_ready, n = self.now_s, True, 0
         for p in self.master.participants:
-            if p.waiting and p.consumed_all() and (p.has_input() or p.until_s <= self.now_s):
-                self.master.wake(p, self.now_s)
+            n += 1
+            if not p.ready:
+                all_ready = False
+            elif p.until_s <= now or (p.wake_at and p.has_input()):
+                self.master.wake(p, now)
+                all_ready = False
+        return all_ready and n == self.expected
 
-    def _all_waiting(self, expected: int) -> bool:
+    def _all_ready(self) -> bool:
         ps = self.master.participants
-        return len(ps) == expected and all(p.waiting and p.consumed_all() for p in ps)
+        return len(ps) == self.expected and all(p.ready for p in ps)
 
     def add_ports(self, ports: list[DevicePort]) -> None:
         """Ports of a device that is no robot's (the drone's MAVLink and video)."""
         for port in ports:
             self.by_path[port.pty.path] = port
+        self._consumer_order = None
 
     def hand_radio_input(self) -> None:
         """Give each waiting input to its consumer (radios, the autopilot) in a fixed order:
         owner name, port name, then arrival."""
-        ports = {id(p): p for p in self.by_path.values() if p.consumer is not None}
-        for port in sorted(ports.values(), key=lambda p: (p.owner, p.port_name)):
+        if self._consumer_order is None:
+            ports = {id(p): p for p in self.by_path.values() if p.consumer is not None}
+            self._consumer_order = sorted(ports.values(), key=lambda p: (p.owner, p.port_name))
+        for port in self._consumer_order:
             if port.inbox:
                 port.consumer(bytes(port.inbox))
                 port.inbox.clear()
 
     def advance_to(self, t: float) -> None:
-        """Physics, then the air's and the world's events, up to ``t`` (real-time mode)."""
-        self._physics_to(t)
+        """The air's and the world's events, then the physics, up to ``t`` (real-time
+        mode)."""
         self.events.run_until(t)
+        self._physics_to(t)
         self.now_s = max(self.now_s, t)
 
     def _advance(self) -> None:
@@ -301,28 +336,37 @@ class World:
         while True:
             nxt = self.events.next_time_s()
             t = target if nxt is None else min(target, nxt)
-            self._physics_to(t)
             self.events.run_until(t)
             self.now_s = t
             woken = [p for p in self.master.participants
-                     if p.waiting and (p.until_s <= t or p.has_input())]
+                     if p.waiting and (p.until_s <= t or (p.wake_at and p.has_input()))]
             if woken or t >= target:
+                self._physics_to(t)
                 for p in woken:
                     self.master.wake(p, t)
                 return
 
     def _physics_to(self, t: float) -> None:
-        rigs = list(self.rigs.values())
-        while self.physics_s + PHYSICS_DT_S <= t + 1e-12:
-            for rig in rigs:
-                rig.motors.advance(self.physics_s)
-                rig.robot.step(PHYSICS_DT_S)
-                if rig.camera is not None:
-                    rig.camera.advance(PHYSICS_DT_S)
-            self.physics_s = round(self.physics_s + PHYSICS_DT_S, 9)
-        leader = self.rigs[self.scenario.leader.name].robot
+        """Integrate every robot from ``physics_s`` to ``t`` (its wheel references held, but
+        for a motor board's serial timeout falling inside: the interval is cut there)."""
+        start = self.physics_s
+        if t <= start:
+            return
+        for rig in self.rigs.values():
+            rig.motors.advance(start)
+            due = rig.motors.timeout_due_s()
+            if due is not None and start < due < t:
+                rig.robot.advance(due - start)
+                rig.motors.advance(due)
+                rig.robot.advance(t - due)
+            else:
+                rig.robot.advance(t - start)
+            if rig.camera is not None:
+                rig.camera.advance(t - start)
+        self.physics_s = t
+        leader = self._leader_robot
         marker = Marker(1, leader.x_m, leader.y_m, MARKER_DIAMETER_M)
-        for rig in rigs:
+        for rig in self.rigs.values():
             self.air.set_position(rig.spec_name, rig.robot.x_m, rig.robot.y_m)
             if rig.camera is not None:
                 rig.camera.markers = [marker]

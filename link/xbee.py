@@ -303,6 +303,14 @@ def parse_frame_data(data: bytes) -> Frame:
     return UnknownFrame(ftype, bytes(body))
 
 
+def _next_special(data: bytes, i: int, n: int) -> int:
+    """The index of the next delimiter or escape in ``data[i:n]``, else ``n``."""
+    a, b = data.find(DELIMITER, i, n), data.find(ESCAPE, i, n)
+    if a < 0:
+        return n if b < 0 else b
+    return a if b < 0 else min(a, b)
+
+
 class XBeeDecoder:
     """Incremental UART decoder: ``feed(bytes) -> list of frames``.
 
@@ -333,9 +341,41 @@ class XBeeDecoder:
             self._raw += data
             self._scan_mode1(frames)
         else:
-            for b in data:
-                self._byte_mode2(b, frames)
+            self._feed_mode2(data, frames)
         return frames
+
+    def _feed_mode2(self, data: bytes, frames: list[Frame]) -> None:
+        """Runs of plain bytes are taken whole (``bytes.find``, slices); the delimiter, an
+        escape and the byte after it one at a time: the same result as byte by byte."""
+        i, n = 0, len(data)
+        while i < n:
+            if not self._in_frame:
+                j = data.find(DELIMITER, i)
+                if j < 0:
+                    self.errors["garbage"] += n - i
+                    return
+                self.errors["garbage"] += j - i
+                self._in_frame, self._pending_escape = True, False
+                self._raw.clear()
+                i = j + 1
+                continue
+            if self._pending_escape or data[i] in (DELIMITER, ESCAPE):
+                self._byte_mode2(data[i], frames)
+                i += 1
+                continue
+            stop = _next_special(data, i, n)
+            while i < stop and self._in_frame:
+                i += self._take_plain(data, i, stop, frames)
+
+    def _take_plain(self, data: bytes, i: int, stop: int, frames: list[Frame]) -> int:
+        """Append plain bytes from ``data[i:stop]`` up to what the frame still needs;
+        returns how many were taken."""
+        raw = self._raw  # the length field first, then length + checksum
+        need = 2 - len(raw) if len(raw) < 2 else ((raw[0] << 8) | raw[1]) + 3 - len(raw)
+        take = max(1, min(need, stop - i))
+        raw += data[i:i + take]
+        self._check_complete_mode2(frames)
+        return take
 
     # -- API mode 2: escaping makes 7E a reliable frame start ---------------------------
     def _byte_mode2(self, b: int, frames: list[Frame]) -> None:

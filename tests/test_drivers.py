@@ -20,6 +20,18 @@ from tests.fakes import FakePixy, FakeRoboClaw, FakeSerial, port_for
 def test_roboclaw_crc_is_ccitt_xmodem():
     assert rc.crc16(b"123456789") == 0x31C3
 
+    def by_the_manual(data: bytes) -> int:  # the manual's bitwise loop
+        crc = 0
+        for b in data:
+            crc ^= b << 8
+            for _ in range(8):
+                crc = (((crc << 1) ^ 0x1021) if crc & 0x8000 else crc << 1) & 0xFFFF
+        return crc
+
+    for n in range(40):
+        data = bytes((7 * i + n) & 0xFF for i in range(n))
+        assert rc.crc16(data) == by_the_manual(data)
+
 
 def test_roboclaw_request_layout_from_the_manual():
     # [Address, 37, SpeedM1 (4 bytes), SpeedM2 (4 bytes), CRC (2 bytes)], big-endian

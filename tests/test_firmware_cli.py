@@ -67,7 +67,7 @@ def _read_until(proc, text, timeout_s=WAIT_S):
 
 
 def _firmware(kind, *args):
-    proc = subprocess.Popen([sys.executable, "-m", f"firmware.{kind}.main", *args],
+    proc = subprocess.Popen([sys.executable, "-m", f"agc.firmware.{kind}.main", *args],
                             stderr=subprocess.PIPE, text=True)
     return _attach_reader(proc)
 
@@ -140,7 +140,7 @@ def test_follower_boots_with_camera_and_stops_on_sigint(tmp_path):
 
 
 def _fails(kind, args, code, expected):
-    proc = subprocess.run([sys.executable, "-m", f"firmware.{kind}.main", *args],
+    proc = subprocess.run([sys.executable, "-m", f"agc.firmware.{kind}.main", *args],
                           capture_output=True, text=True, timeout=60)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == code, proc.stderr

@@ -182,3 +182,22 @@ def test_long_random_stream_with_embedded_frames(api_mode):
     recovered = sum(f in found for f in sent) / len(sent)
     assert recovered == 1.0 if api_mode == 2 else recovered > 0.99
     assert decoder.errors["garbage"] > 0 and decoder.errors["bad_checksum"] > 0
+
+
+@given(st.lists(st.one_of(frames_st.map(lambda f: xbee.encode(f, api_mode=2)),
+                          st.binary(max_size=30),
+                          st.sampled_from([b"\x7e", b"\x7d", b"\x7d\x5e", b"\x7e\x00"])),
+                max_size=12),
+       st.integers(min_value=1, max_value=40))
+def test_property_mode2_in_chunks_decodes_as_byte_by_byte(pieces, chunk):
+    """The decoder takes runs of plain bytes whole: any chunking gives the frames and the
+    error counts of its byte-at-a-time state machine."""
+    stream = b"".join(pieces)
+    whole, single, chunked = (xbee.XBeeDecoder(api_mode=2) for _ in range(3))
+    expected: list = []
+    for b in stream:
+        single._byte_mode2(b, expected)
+    assert whole.feed(stream) == expected
+    assert [f for i in range(0, len(stream), chunk)
+            for f in chunked.feed(stream[i:i + chunk])] == expected
+    assert whole.errors == single.errors == chunked.errors

@@ -4,6 +4,8 @@ Each call writes one request and waits up to ``reply_timeout_s`` for its respons
 ``begin_*``/``finish_*`` pairs split a call so requests on two ports can be in flight at once.
 Errors (timeouts, bad checksums, error responses) are counted in ``errors``; a call that fails
 returns None, and ``get_blocks`` returns None when the camera is busy (no new frame yet).
+``post_set_servos`` leaves the servo command's result to be read before the next request
+(``posted_ok`` then says how it went), so a loop need not wait for it.
 """
 
 from __future__ import annotations
@@ -24,8 +26,18 @@ class PixyCamera:
         self.errors: Counter[str] = Counter()
         self._decoder = px.PacketDecoder()
         self._expect = px.RESP_RESULT
+        self._posted = False
+        self.posted_ok: bool | None = None
+        """Whether the camera accepted the last posted command (None: none yet)."""
+
+    def collect_posted(self) -> None:
+        """Read the result of a posted command, if one is outstanding."""
+        if self._posted:
+            self._posted = False
+            self.posted_ok = self._finish() is not None
 
     def _begin(self, request: bytes, expect: int) -> None:
+        self.collect_posted()
         self.port.discard_input()
         self._decoder = px.PacketDecoder()
         self.port.write(request)
@@ -79,6 +91,11 @@ class PixyCamera:
 
     def finish_set_servos(self) -> bool:
         return self._finish() is not None
+
+    def post_set_servos(self, pan: int, tilt: int) -> None:
+        """Like ``set_servos``, but its result is read later (``collect_posted``)."""
+        self.begin_set_servos(pan, tilt)
+        self._posted = True
 
     def set_servos(self, pan: int, tilt: int) -> bool:
         self.begin_set_servos(pan, tilt)

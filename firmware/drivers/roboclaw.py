@@ -4,7 +4,10 @@ Request/response on the caller's thread: each call writes one request and waits 
 up to ``reply_timeout_s``. A missing or corrupt reply is counted in ``errors`` and the call
 returns None (reads) or False (writes), so a control loop can go on and decide.
 The ``begin_*``/``finish_*`` pairs split a call in two, so a loop can have requests to two
-devices on two ports in flight at once (write both, then read both).
+devices on two ports in flight at once (write both, then read both). ``post_set_speeds``
+writes a speed command and leaves its one-byte acknowledgement to be read before the next
+request on the port (a control loop's next tick, when it has long arrived): the loop does not
+wait for the board after its last command. ``posted_ok`` says how the last one went.
 """
 
 from __future__ import annotations
@@ -22,11 +25,21 @@ class MotorBoard:
         self.reply_timeout_s = reply_timeout_s
         self.errors: Counter[str] = Counter()
         self._pending: int | None = None
+        self._posted = False
+        self.posted_ok: bool | None = None
+        """Whether the board acknowledged the last posted command (None: none yet)."""
 
     def _begin(self, command: int, request: bytes) -> None:
+        self.collect_posted()
         self.port.discard_input()
         self.port.write(request)
         self._pending = command
+
+    def collect_posted(self) -> None:
+        """Read the acknowledgement of a posted command, if one is outstanding."""
+        if self._posted:
+            self._posted = False
+            self.posted_ok = self._finish() is not None
 
     def _finish(self) -> bytes | None:
         command, self._pending = self._pending, None
@@ -47,6 +60,11 @@ class MotorBoard:
 
     def finish_set_speeds(self) -> bool:
         return self._finish() is not None
+
+    def post_set_speeds(self, m1_cps: int, m2_cps: int) -> None:
+        """Like ``set_speeds``, but its acknowledgement is read later (``collect_posted``)."""
+        self.begin_set_speeds(m1_cps, m2_cps)
+        self._posted = True
 
     def set_speeds(self, m1_cps: int, m2_cps: int) -> bool:
         """Both motors' speeds in encoder counts per second (signed)."""
@@ -83,6 +101,7 @@ class MotorBoard:
     def read_version(self) -> str | None:
         """The firmware string; waits the whole reply timeout (the length is not known)."""
         request = rc.encode_request(self.address, rc.READ_VERSION)
+        self.collect_posted()
         self.port.discard_input()
         self.port.write(request)
         reply = self.port.read_exactly(rc.VERSION_MAX_LEN + 2, self.reply_timeout_s)

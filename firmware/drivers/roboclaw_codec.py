@@ -13,6 +13,7 @@ Not modelled: duty/position/acceleration commands, status and battery reads.
 
 from __future__ import annotations
 
+import binascii
 import struct
 from collections import Counter
 from dataclasses import dataclass
@@ -38,14 +39,10 @@ class RoboClawError(ValueError):
 
 
 def crc16(data: bytes) -> int:
-    """CRC16-CCITT as the RoboClaw manual computes it (XMODEM): ``b"123456789"`` -> 31C3."""
-    crc = 0
-    for b in data:
-        crc ^= b << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else crc << 1
-            crc &= 0xFFFF
-    return crc
+    """CRC16-CCITT as the RoboClaw manual computes it (XMODEM: poly 1021, init 0, no
+    reflection): ``b"123456789"`` -> 31C3. The standard library's ``binascii.crc_hqx`` is
+    exactly this CRC, in C."""
+    return binascii.crc_hqx(data, 0)
 
 
 def _signed(body: bytes) -> bytes:

@@ -51,8 +51,11 @@ class FollowerApp:
         received = [r.message for r in self.io.radio.poll()] if self.io.radio else []
         formation = tuple(m for m in received if isinstance(m, FormationCommand))
         stops = tuple(m for m in received if isinstance(m, StopCommand))
-        # camera and motor board are on two ports: both requests in flight at once
+        # camera and motor board are on two ports: both requests in flight at once (each
+        # driver first reads what its device said to the command posted last tick)
         self.camera.begin_get_blocks(1 << (self.params.follower.marker_signature - 1))
+        if self.camera.posted_ok is False:
+            self._servo = -1  # the servo command was not taken: send it again
         self.io.motors.begin_read_encoders()
         blocks = self.camera.finish_get_blocks()
         encoders = self.io.motors.finish_read_encoders()
@@ -62,13 +65,10 @@ class FollowerApp:
                                 formation, stops)
         u, r = self.controller.step(self.state, inputs)
         servo = servo_position(self.state.pan_rad)
-        move_servo = servo != self._servo
-        if move_servo:
-            self.camera.begin_set_servos(servo, TILT_LEVEL)
-        self.io.begin_drive(u, r)
-        if move_servo and self.camera.finish_set_servos():
+        if servo != self._servo:
+            self.camera.post_set_servos(servo, TILT_LEVEL)
             self._servo = servo
-        self.io.motors.finish_set_speeds()
+        self.io.drive(u, r)
         self._log_changes(now_s, formation)
 
     def _log_changes(self, now_s: float, formation: tuple) -> None:

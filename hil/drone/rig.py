@@ -74,7 +74,7 @@ class DroneRig:
         self._leader = scenario.leader.name
         self._followers = [f.name for f in scenario.followers]
         world.every(AUTOPILOT_PERIOD_S, self._tick)
-        world.every(1.0 / scenario.drone_fps, self._frame)
+        world.every(1.0 / scenario.drone_fps, self._frame, reads_bodies=True)
 
     def _count_centred(self, leader: RobotTop, c) -> None:
         cal = self.renderer.cal
