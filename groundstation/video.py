@@ -1,7 +1,8 @@
 """Where the ground station's frames come from.
 
-``harness:PORT``: the harness's feed on a serial line (each frame ``AGCF``, a 4-byte
-little-endian length, a JPEG). Anything else goes to ``cv2.VideoCapture``: a device index
+``harness:PORT``: the harness's feed on a serial line (``groundstation/frame_feed.py``: each
+frame a JPEG, or in lockstep a raw frame in a ring both ends map). Anything else goes to
+``cv2.VideoCapture``: a device index
 (``0``), a file, or a network stream (``http://.../stream``, ``rtsp://...``). A capture is read
 on its own thread so a slow or stalled source never holds up the 50 Hz loop; a file is paced
 at its own frame rate, as a camera would deliver it, and ends (``ended``) after its last frame.
@@ -22,6 +23,12 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from agc.firmware.ports import Port  # noqa: E402
+from agc.groundstation.frame_feed import (  # noqa: E402
+    JPEG_TAG,
+    RAW_TAG,
+    RingReader,
+    parse_raw_record,
+)
 
 HARNESS_PREFIX = "harness:"
 DEFAULT_FILE_FPS = 30.0
@@ -33,14 +40,13 @@ class VideoError(ValueError):
 
 class HarnessVideo:
     """Frames from the harness's feed. Joins mid-stream by looking for the next ``AGCF``
-    followed by a plausible JPEG.
+    followed by a plausible JPEG, or the next ``AGCR`` raw-frame record.
 
     On the lockstep clock the port is read at each tick (the clock accounts for every byte
     and keeps the stream flowing while the station waits). On the wall clock (``threaded``) a
     reader thread drains the line as bytes come, so the feed's rate is not capped at one pty
     buffer (about 12 kB) per tick."""
 
-    MAGIC = b"AGCF"
     MAX_FRAME_BYTES = 8 << 20
     READ_TIMEOUT_S = 0.1
 
@@ -57,7 +63,9 @@ class HarnessVideo:
         self.skipped_bytes = 0
         self.ended = False
         self.last_jpeg: bytes | None = None
-        """The newest frame as it came (so nobody encodes it again)."""
+        """The newest frame as it came, when it came as a JPEG (so nobody encodes it
+        again); None for raw frames."""
+        self._ring = RingReader()
         if self._thread is not None:
             self._thread.start()
 
@@ -80,20 +88,34 @@ class HarnessVideo:
         if newest is None:
             return None
         self.frames += 1
-        self.last_jpeg = newest
-        return cv2.imdecode(np.frombuffer(newest, np.uint8), cv2.IMREAD_COLOR)
+        if isinstance(newest, bytes):
+            self.last_jpeg = newest
+            return cv2.imdecode(np.frombuffer(newest, np.uint8), cv2.IMREAD_COLOR)
+        self.last_jpeg = None
+        path, slot, width, height, _seq = newest
+        return self._ring.frame(path, slot, width, height)
 
-    def _newest_in_buffer(self) -> bytes | None:
-        newest = None
+    def _newest_in_buffer(self) -> bytes | tuple | None:
+        """The newest whole record's frame (JPEG bytes, or the raw record's fields); the
+        records before it are dropped."""
+        newest: bytes | tuple | None = None
         while True:
-            start = self.buffer.find(self.MAGIC)
+            start = _find_tag(self.buffer)
             if start < 0:
-                keep = len(self.MAGIC) - 1
+                keep = len(JPEG_TAG) - 1
                 self.skipped_bytes += max(0, len(self.buffer) - keep)
                 del self.buffer[:max(0, len(self.buffer) - keep)]
                 break
             self.skipped_bytes += start
             del self.buffer[:start]
+            if self.buffer.startswith(RAW_TAG):
+                parsed = parse_raw_record(self.buffer, 0)
+                if parsed is None:
+                    break
+                size, newest = parsed
+                del self.buffer[:size]
+                self.received += 1
+                continue
             if len(self.buffer) < 10:
                 break
             (n,) = struct.unpack_from("<I", self.buffer, 4)
@@ -111,6 +133,15 @@ class HarnessVideo:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        self._ring.close()
+
+
+def _find_tag(buf: bytearray) -> int:
+    """The first record tag (JPEG or raw) in ``buf``, else -1."""
+    a, b = buf.find(JPEG_TAG), buf.find(RAW_TAG)
+    if a < 0:
+        return b
+    return a if b < 0 else min(a, b)
 
 
 class CaptureVideo:

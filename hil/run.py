@@ -349,6 +349,8 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         "cpu_s": cpu,
         "world_profile": None if profile is None else profile.report(
             round(world.now_s * 100))}, reports)
+    if drone is not None:
+        drone.close()
     world.close()
     return summary
 

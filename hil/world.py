@@ -98,6 +98,9 @@ class World:
         """Participants the harness killed on purpose (``hil/restarts.py``)."""
         self.before_advance: Callable[[float], None] | None = None
         """Called when every participant waits, before time moves on (lockstep)."""
+        self.before_wake: dict[str, Callable[[], None]] = {}
+        """By participant name: called just before it is woken (lockstep), to hand it what
+        is due by then (the drone camera's frame rendered on a worker thread)."""
         self.video_url: str | None = None
         self.ui_url: str | None = None
         """The ground station's operator page, once it is up."""
@@ -298,9 +301,15 @@ class World:
             if not p.ready:
                 all_ready = False
             elif p.until_s <= now or (p.wake_at and p.has_input()):
-                self.master.wake(p, now)
+                self._wake(p, now)
                 all_ready = False
         return all_ready and n == self.expected
+
+    def _wake(self, p: Participant, now_s: float) -> None:
+        hook = self.before_wake.get(p.name)
+        if hook is not None:
+            hook()
+        self.master.wake(p, now_s)
 
     def _all_ready(self) -> bool:
         ps = self.master.participants
@@ -343,7 +352,7 @@ class World:
             if woken or t >= target:
                 self._physics_to(t)
                 for p in woken:
-                    self.master.wake(p, t)
+                    self._wake(p, t)
                 return
 
     def _physics_to(self, t: float) -> None:

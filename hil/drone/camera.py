@@ -56,7 +56,10 @@ class DroneCameraRenderer:
                                     np.arange(h, dtype=np.float32)), axis=-1).reshape(-1, 1, 2)
         ideal = cv2.undistortPoints(grid, cal.camera_matrix, cal.distortion,
                                     P=cal.camera_matrix).reshape(h, w, 2)
-        self.map_x, self.map_y = ideal[..., 0].copy(), ideal[..., 1].copy()
+        # the lens's remap in OpenCV's fixed-point form: a third faster than float maps,
+        # within 1/32 px
+        self.map_xy, self.map_frac = cv2.convertMaps(ideal[..., 0].copy(), ideal[..., 1].copy(),
+                                                     cv2.CV_16SC2)
         self._ideal = Calibration(cal.camera_matrix, np.zeros((1, 5)), w, h)
         # sensor noise from a seeded bank, as two saturating planes (cv2.add/subtract are fast)
         bank = [np.rint(self.rng.normal(0, noise_dn, (h, w, 3))) for _ in range(NOISE_FRAMES)]
@@ -101,7 +104,7 @@ class DroneCameraRenderer:
                                     borderValue=(90, 95, 100))
         for robot in sorted(robots, key=lambda r: r.leader):
             self._draw_robot(ideal, robot, cam_east_m, cam_north_m, altitude_m, yaw_rad)
-        frame = cv2.remap(ideal, self.map_x, self.map_y, cv2.INTER_LINEAR)
+        frame = cv2.remap(ideal, self.map_xy, self.map_frac, cv2.INTER_LINEAR)
         if blur_px > 1:
             frame = cv2.blur(frame, (blur_px, 1))
         if self.noise_dn > 0:

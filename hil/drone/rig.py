@@ -2,23 +2,30 @@
 (a telemetry radio's serial line) and its camera's frames on another pty.
 
 The autopilot ticks every 10 ms of world time; MAVLink bytes from the ground station wait for
-the next advance like radio bytes (so lockstep stays exact). The camera renders at ``fps``;
-each frame goes out as ``AGCF``, a 4-byte little-endian length and a JPEG, and is kept as
-``latest_jpeg`` for the real-time MJPEG stream. In real-time mode a frame already a period late
-is dropped, so rendering never holds up the answers the firmware is waiting for.
+the next advance like radio bytes (so lockstep stays exact). The camera renders at ``fps``
+(``groundstation/frame_feed.py`` has the feed's format): in lockstep each frame goes to a
+shared frame ring and its record on the feed (both ends are ours: no JPEG round trip); in
+real-time runs as a JPEG, kept as ``latest_jpeg`` for the MJPEG stream, and a frame already
+a period late is dropped, so rendering never holds up the answers the firmware is waiting
+for. In lockstep with no ground station nobody sees the frames, so none is rendered.
+In lockstep the frame is rendered on a worker thread from the poses at its instant, while the
+world goes on answering the firmware (time stands still meanwhile, so nothing it draws from
+changes), and handed to the feed just before the ground station is next woken: the station
+sees the same frame at the same tick as if it had been drawn on the spot.
 """
 
 from __future__ import annotations
 
 import random
-import struct
 import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import resources
 
 import cv2
 import numpy as np
 
 from agc.groundstation import mavlink_signing
+from agc.groundstation.frame_feed import FrameRing, jpeg_record
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
 from agc.hil.drone.autopilot import Autopilot
 from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
@@ -30,9 +37,6 @@ from agc.hil.world import DevicePort, World
 OWNER = "drone"
 AUTOPILOT_PERIOD_S = 0.01
 JPEG_QUALITY = 85
-FRAME_MAGIC = b"AGCF"
-"""Each video frame on the feed: this, a 4-byte little-endian length, the JPEG. A reader that
-joins mid-stream (opening a serial port flushes what was waiting) resyncs on it."""
 
 
 def default_calibration() -> str:
@@ -62,6 +66,11 @@ class DroneRig:
         self.video = DevicePort(owner, "video", PtyPort(max_pending_bytes=1 << 31), None)
         world.add_ports([self.mavlink, self.video])
         self.latest_jpeg: bytes | None = None
+        """The newest frame as a JPEG, for the MJPEG stream (real-time runs)."""
+        self._ring: FrameRing | None = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._inflight: Future | None = None
+        """Lockstep: the frame being rendered on the worker, until it is handed over."""
         self.frames = 0
         self.dropped_frames = 0
         self.feed_frames = 0
@@ -106,7 +115,8 @@ class DroneRig:
             self.mavlink.write(out)
 
     def _frame(self, now_s: float) -> None:
-        if self.world.wall_now_s is not None and self.world.wall_now_s() - now_s > self._period_s:
+        realtime = self.world.wall_now_s is not None
+        if realtime and self.world.wall_now_s() - now_s > self._period_s:
             self.dropped_frames += 1  # real time and already late: a real camera drops it too
             return
         c = self.autopilot.copter
@@ -115,19 +125,59 @@ class DroneRig:
         robots += [RobotTop(self.world.rigs[n].robot.x_m, self.world.rigs[n].robot.y_m,
                             self.world.rigs[n].robot.heading_rad, False, i)
                    for i, n in enumerate(self._followers)]
-        image = self.renderer.render(c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad,
-                                     robots)
         if c.altitude_m > 2.0:
             self._count_centred(robots[0], c)
+        if not realtime and self.owner == OWNER:
+            return  # lockstep with no ground station: nobody sees the frames
+        if not realtime:  # lockstep: rendered on the worker, handed over at the next wake
+            self._deliver()
+            self._inflight = self._worker().submit(self._render_to_ring, c.east_m, c.north_m,
+                                                   max(c.altitude_m, 0.5), c.yaw_rad, robots)
+            return
+        image = self.renderer.render(c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad,
+                                     robots)
+        self.frames += 1
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        if ok:
-            self.latest_jpeg = jpeg.tobytes()
-            self.frames += 1
-            if self.owner == OWNER:
-                return
-            if self.world.wall_now_s is not None and self.video.pty.has_pending:
-                self.dropped_frames += 1  # real time, the reader is behind: drop whole frames
-            else:  # a ground station takes the feed
-                self.video.write(FRAME_MAGIC + struct.pack("<I", len(self.latest_jpeg))
-                                 + self.latest_jpeg)
-                self.feed_frames += 1
+        if not ok:
+            return
+        self.latest_jpeg = jpeg.tobytes()
+        if self.owner == OWNER:
+            return
+        if self.video.pty.has_pending:
+            self.dropped_frames += 1  # real time, the reader is behind: drop whole frames
+        else:  # a ground station takes the feed
+            self.video.write(jpeg_record(self.latest_jpeg))
+            self.feed_frames += 1
+
+    def _worker(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="drone-camera")
+            self.world.before_wake[self.owner] = self._deliver
+        return self._pool
+
+    def _render_to_ring(self, east_m, north_m, altitude_m, yaw_rad, robots) -> bytes:
+        """On the worker thread (OpenCV lets go of the GIL): render, copy into the ring;
+        returns the record that announces the frame."""
+        image = self.renderer.render(east_m, north_m, altitude_m, yaw_rad, robots)
+        if self._ring is None:
+            self._ring = FrameRing(image.shape[1], image.shape[0])
+        return self._ring.put(image)
+
+    def _deliver(self) -> None:
+        """The frame in flight onto the feed: before the station is woken (so it sees the
+        frame at the same tick as if it had been rendered on the spot) or the next frame."""
+        if self._inflight is None:
+            return
+        record, self._inflight = self._inflight.result(), None
+        self.video.write(record)
+        self.frames += 1
+        self.feed_frames += 1
+
+    def close(self) -> None:
+        """Stop the worker; remove the frame ring (if one was made)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        if self._ring is not None:
+            self._ring.close()
+            self._ring = None
