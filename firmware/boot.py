@@ -23,7 +23,13 @@ from agc.firmware.params import ConfigError, Params, load
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.robot import BootError, Log, RobotIO
 from agc.firmware.scheduler import Scheduler
-from agc.firmware.security import ReplayState, SecurityError, load_keys, make_verifier
+from agc.firmware.security import (
+    ReplayState,
+    SecurityError,
+    load_keys,
+    make_verifier,
+    refuse_simulation_keys,
+)
 
 CAMERA_BAUD = 115200
 
@@ -143,7 +149,9 @@ def _security(args, params: Params) -> tuple[list, ReplayState]:
         raise ConfigError(f"{args.config}: no team key: give --key FILE or [security] key_file "
                           f"(or [security] authenticate = false to accept unauthenticated "
                           f"commands)")
-    return load_keys(path), replay
+    keys = load_keys(path)
+    refuse_simulation_keys(keys, str(path), args.clock)
+    return keys, replay
 
 
 def _security_line(params: Params, io: RobotIO) -> str:

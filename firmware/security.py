@@ -14,7 +14,7 @@ import os
 import stat
 from pathlib import Path
 
-from agc.link.auth import KeyError_, TeamKey, Verifier, parse_keys
+from agc.link.auth import SIMULATION_KEY_ID, KeyError_, TeamKey, Verifier, parse_keys
 
 SAVE_PERIOD_S = 1.0
 
@@ -35,6 +35,17 @@ def load_keys(path: str | Path) -> list[TeamKey]:
         return parse_keys(text, str(path))
     except KeyError_ as exc:
         raise SecurityError(str(exc)) from None
+
+
+def refuse_simulation_keys(keys: list[TeamKey], source: str, clock_spec: str) -> None:
+    """A simulation-only key (id ``SIMULATION_KEY_ID``, derived from a scenario's seed, so
+    anyone can make it) is good only on the harness's lockstep clock."""
+    if clock_spec.startswith("lockstep") or not any(k.key_id == SIMULATION_KEY_ID
+                                                    for k in keys):
+        return
+    raise SecurityError(f"{source}: key id {SIMULATION_KEY_ID} is a simulation-only key "
+                        f"(derived from a scenario's seed: anyone can make it); refused "
+                        f"outside the lockstep harness; make a real one with agc-gs keygen")
 
 
 class ReplayState:

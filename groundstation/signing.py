@@ -8,7 +8,7 @@ import argparse
 import os
 
 from agc.firmware.drivers.xbee_radio import XBeeRadio
-from agc.firmware.security import SecurityError, load_keys
+from agc.firmware.security import SecurityError, load_keys, refuse_simulation_keys
 from agc.groundstation.counter_file import CounterFile
 from agc.link import auth
 
@@ -24,15 +24,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "authenticate = false obey them)")
 
 
-def team_key(args) -> auth.TeamKey | None:
+def team_key(args, clock_spec: str = "wall") -> auth.TeamKey | None:
     """The key to sign with (None with ``--no-auth``), read before any port is opened.
-    Raises SecurityError (one line) when it is missing or bad."""
+    Raises SecurityError (one line) when it is missing or bad, or a simulation-only key
+    off the lockstep clock."""
     if args.no_auth:
         return None
     if not args.key:
         raise SecurityError("no team key: give --key FILE (agc-gs keygen makes one), or "
                             "--no-auth for robots that accept unauthenticated commands")
-    return load_keys(args.key)[0]
+    keys = load_keys(args.key)
+    refuse_simulation_keys(keys, args.key, clock_spec)
+    return keys[0]
 
 
 def sealer(key: auth.TeamKey | None, args, radio: XBeeRadio):

@@ -30,7 +30,7 @@ from agc.firmware.clock import CLOCKS, ClockError, make_clock
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
-from agc.firmware.security import SecurityError, load_keys
+from agc.firmware.security import SecurityError, load_keys, refuse_simulation_keys
 from agc.groundstation import mavlink_signing, signing
 from agc.groundstation.console import Console
 from agc.groundstation.counter_file import CounterError
@@ -290,11 +290,15 @@ def _open(args) -> Opened:
     """Everything the station needs, or an error the user can act on (one line)."""
     if args.altitude <= 0:
         raise ValueError(f"--altitude must be > 0 m, got {args.altitude}")
-    key = signing.team_key(args)
+    key = signing.team_key(args, args.clock)
     followers = parse_followers(args.follower)
     listen = None if args.no_ui else parse_listen(args.ui)
     site = load_site(args.site) if args.site else SiteMap()
-    mavlink_secret = load_keys(args.mavlink_key)[0].secret if args.mavlink_key else None
+    mavlink_secret = None
+    if args.mavlink_key:
+        mavlink_keys = load_keys(args.mavlink_key)
+        refuse_simulation_keys(mavlink_keys, args.mavlink_key, args.clock)
+        mavlink_secret = mavlink_keys[0].secret
     cal = load_calibration(args.calib)
     planned = read_waypoint_file(args.waypoints) if args.waypoints not in (None, "-") else []
     clock = make_clock(args.clock)

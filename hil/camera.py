@@ -56,6 +56,10 @@ class PixyRenderer:
         self.width_px, self.height_px = width_px, height_px
         self.lighting = lighting
         self.signatures = signatures
+        self._colour = {s.number: tuple(int(min(255, c * lighting)) for c in s.bgr)
+                        for s in signatures}
+        self._bounds = [(s.number, [(np.array(lo, np.uint8), np.array(hi, np.uint8))
+                                    for lo, hi in s.hsv_ranges]) for s in signatures]
         self.rng = np.random.default_rng(seed)
         rows = np.linspace(0.8, 1.1, height_px, dtype=np.float32)[:, None]
         cols = np.linspace(0.95, 1.05, width_px, dtype=np.float32)[None, :]
@@ -90,7 +94,8 @@ class PixyRenderer:
         frame = self.background[y0:y1, x0:x1].copy()
         shift = 4  # sub-pixel drawing: coordinates in 1/16 px
         for d in sorted(discs, key=lambda d: d.radius_px):  # nearer (larger) drawn last
-            colour = tuple(int(min(255, c * self.lighting)) for c in d.signature.bgr)
+            colour = self._colour.get(d.signature.number) or tuple(
+                int(min(255, c * self.lighting)) for c in d.signature.bgr)
             centre = (round((d.x_px - x0) * 16), round((d.y_px - y0) * 16))
             # OpenCV's filled circles come out about a pixel wider than their radius says
             radius = max(1, round((d.radius_px - CIRCLE_OVERDRAW_PX) * 16))
@@ -105,14 +110,13 @@ class PixyRenderer:
         """Colour-connected components of ``frame`` (a window at x0, y0 of the image)."""
         hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
         blocks = []
-        for sig in self.signatures:
-            mask = np.zeros(frame.shape[:2], np.uint8)
-            for lo, hi in sig.hsv_ranges:
-                mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+        for number, bounds in self._bounds:
+            mask = cv2.inRange(hsv, *bounds[0])
+            for lo, hi in bounds[1:]:
+                mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi))
             n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-            for left, top, w, h, area in stats[1:n]:
+            for left, top, w, h, area in stats[1:n].tolist():
                 if area >= MIN_BLOB_AREA_PX:
-                    blocks.append(Block(sig.number, int(x0 + left + w // 2),
-                                        int(y0 + top + h // 2), int(w), int(h), 0, 1,
-                                        min(255, frame_index)))
+                    blocks.append(Block(number, x0 + left + w // 2, y0 + top + h // 2, w, h,
+                                        0, 1, min(255, frame_index)))
         return sorted(blocks, key=lambda b: -b.width * b.height)

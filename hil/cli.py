@@ -47,7 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--realtime")
     r.add_argument("--key", type=Path, metavar="FILE",
                    help="the team key to authenticate commands with (agc-gs keygen); by "
-                        "default each run makes its own")
+                        "default a simulation-only key derived from the scenario and seed "
+                        "(so runs repeat byte for byte; a fresh one with --realtime)")
     r.add_argument("--images", action="store_true",
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")

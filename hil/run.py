@@ -25,7 +25,7 @@ from agc.firmware.build import build
 from agc.firmware.security import load_keys
 from agc.groundstation import mavlink_signing
 from agc.groundstation.signing import write_new_key
-from agc.hil import device_faults
+from agc.hil import device_faults, sim_keys
 from agc.hil.attacker import Attacker
 from agc.hil.clock import WallClock
 from agc.hil.drone.mjpeg import start_mjpeg
@@ -181,17 +181,30 @@ def _rejected(scenario: Scenario, operator: ScriptedOperator) -> dict:
     return out
 
 
-def _team_key(run_dir: Path, given: Path | None) -> TeamKey:
-    """The run's team key in ``run_dir/team.key`` (owner-only): the given one, or a new one."""
+def _team_key(run_dir: Path, given: Path | None, scenario: Scenario, seed: int,
+              realtime: bool) -> TeamKey:
+    """The run's team key in ``run_dir/team.key`` (owner-only): the given one; in lockstep
+    one derived from the scenario and seed (simulation-only, so runs repeat byte for byte);
+    in real time a fresh random one (real-time runs do not repeat anyway)."""
     path = run_dir / KEY_FILE
-    path.unlink(missing_ok=True)
-    if given is None:
+    if given is not None:
+        keys = load_keys(given)
+        path.unlink(missing_ok=True)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write("".join(format_key(k) for k in keys))
+        return keys[0]
+    return _run_key(path, "team", scenario, seed, realtime)
+
+
+def _run_key(path: Path, purpose: str, scenario: Scenario, seed: int,
+             realtime: bool) -> TeamKey:
+    if realtime:
+        path.unlink(missing_ok=True)
         return write_new_key(str(path), 1)
-    keys = load_keys(given)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write("".join(format_key(k) for k in keys))
-    return keys[0]
+    return sim_keys.write_key(path, sim_keys.derived_key(purpose, scenario.name, seed),
+                              f"simulation-only {purpose} key of scenario {scenario.name} "
+                              f"seed {seed}: anyone can derive it; refused outside lockstep")
 
 
 def _tail(path: Path) -> str:
@@ -225,15 +238,15 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         raise ScenarioError("--ui needs the ground station in the loop")
     mavlink_key = None
     if scenario.ground_station:  # the ground station and the drone sign their link
-        (run_dir / MAVLINK_KEY_FILE).unlink(missing_ok=True)
-        mavlink_key = write_new_key(str(run_dir / MAVLINK_KEY_FILE), 1).secret
+        mavlink_key = _run_key(run_dir / MAVLINK_KEY_FILE, "mavlink", scenario, world.seed,
+                               realtime).secret
     # the signing timestamps: the wall's in real time (the ground station's clock is), a fixed
     # date in lockstep (so runs repeat)
     epoch = time.time() if realtime else mavlink_signing.SIM_EPOCH_S
     drone = DroneRig(world, scenario, GS if scenario.ground_station else "drone",
                      mavlink_key, epoch) if scenario.drone else None
     clicks = _ground_station_ports(world) if scenario.ground_station else None
-    key = _team_key(run_dir, key_file)
+    key = _team_key(run_dir, key_file, scenario, world.seed, realtime)
     faults = device_faults.install(world, scenario.device_faults, world.seed)
     operator = ScriptedOperator(world, scenario, clicks, drone, scripted=ui is None, key=key)
     attacker = None

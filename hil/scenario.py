@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from agc.hil import formation
 from agc.hil.attacker import AttackerSpec
 from agc.hil.device_faults import DEVICES, KINDS, DeviceFault
 from agc.hil.plant import Obstacle
@@ -144,9 +145,11 @@ def _choice(r: _Reader, table: dict, key: str, options: tuple[str, ...], default
 
 def parse(text: str, source: str) -> Scenario:
     try:
-        data = tomllib.loads(text)
+        data = formation.expand(tomllib.loads(text))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    except formation.FormationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     r = _Reader(source)
     robots = tuple(_robot(r, i, t) for i, t in enumerate(data.get("robot", [])))
     if sum(x.role == "leader" for x in robots) != 1:

@@ -341,13 +341,22 @@ class World:
 
     def _advance(self) -> None:
         self.hand_radio_input()
-        target = min(p.until_s for p in self.master.participants)
+        participants = self.master.participants
+        target = min(p.until_s for p in participants)
+        if not any(p.wake_at for p in participants):  # nobody can be woken by an event
+            self.events.run_until(target)
+            self.now_s = target
+            self._physics_to(target)
+            for p in participants:
+                if p.until_s <= target:
+                    self._wake(p, target)
+            return
         while True:
             nxt = self.events.next_time_s()
             t = target if nxt is None else min(target, nxt)
             self.events.run_until(t)
             self.now_s = t
-            woken = [p for p in self.master.participants
+            woken = [p for p in participants
                      if p.waiting and (p.until_s <= t or (p.wake_at and p.has_input()))]
             if woken or t >= target:
                 self._physics_to(t)

@@ -32,6 +32,9 @@ DOMAIN = b"agc-cmd-v2"
 TAG_BYTES = 16
 HEADER = struct.Struct("<BBBHI")
 KEY_BYTES = 32
+SIMULATION_KEY_ID = 255
+"""The key id of keys derived from a scenario's seed (``agc.hil.sim_keys``): anyone can derive
+them, so robots and the ground station refuse them outside the lockstep harness."""
 COMMAND_TYPES = (messages.TYPE_WAYPOINT, messages.TYPE_FORMATION, messages.TYPE_STOP)
 REASONS = ("bad_tag", "replay", "unknown_sender", "unknown_key", "unauthenticated", "malformed")
 """Why a command is rejected; ``malformed`` covers every framing or value error."""
