@@ -2,11 +2,15 @@
 
 Each tick the station hands the console what it learned (telemetry, the newest frame) and
 the console carries out the operator's commands from the desk at that moment: waypoints
-(anchored to the ground with this tick's drone pose, refused on an obstacle or off the
-mapped ground), formation changes (sent to the follower until its telemetry echoes them),
+(through the station's one way in, ``place`` and ``move``: anchored to the ground with this
+tick's drone pose, refused on an obstacle or off the mapped ground in the words every other
+source gets), formation changes (sent to the follower until its telemetry echoes them),
 the emergency stop (broadcast to every robot at 10 Hz while engaged, and the drone made to
 hover), start/pause of the mission (a paused leader gets ``HOLD``), drone take-off and land.
 Then it publishes the state the page draws (``snapshot``) with the frame as JPEG.
+
+The two sides meet at named interfaces: ``ConsoleStation`` (below) is what the console uses
+of the station; ``station.OperatorConsole`` is what the station asks of the console.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -21,11 +26,19 @@ from pymavlink.mavutil import mode_mapping_acm
 
 from agc.groundstation import desk as d
 from agc.groundstation.detect import follower_blobs
-from agc.groundstation.drone_control import Phase
+from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.estop import StopSender
-from agc.groundstation.pinhole import ground_to_pixels, pixels_to_ground
-from agc.groundstation.site_map import SiteMap
-from agc.link.messages import FormationCommand, RobotState, StopCommand, Telemetry
+from agc.groundstation.operator_input import PixelWaypoint
+from agc.groundstation.pinhole import Calibration, ground_to_pixels
+from agc.groundstation.waypoints import (
+    DronePose,
+    Entry,
+    NotAnchoredYet,
+    Waypoint,
+    WaypointQueue,
+    WaypointRefused,
+)
+from agc.link.messages import FormationCommand, Message, RobotState, StopCommand, Telemetry
 
 FORMATION_RESEND_S = 0.2
 FORMATION_MAX_SENDS = 50
@@ -58,11 +71,46 @@ class ConsoleState:
     stop_seq: int = 0
 
 
+class RadioOut(Protocol):
+    def send(self, dest16: int, message: Message) -> None: ...
+
+    def link_quality(self) -> dict: ...
+
+
+class ConsoleStation(Protocol):
+    """The station as the console sees it (``station.GroundStation``), and all the console
+    uses of it: what the station knows (read for the page), the waypoint calls (the station's
+    one way in for every source: ``place`` and ``move`` anchor and check a waypoint, or raise
+    ``WaypointRefused``), the radio to send stops and formations on, and the drone client's
+    take-off and land requests. The console writes no field of the station."""
+
+    cal: Calibration
+    client: DroneClient
+    radio: RadioOut
+    queue: WaypointQueue
+    """Read for the page; the console only removes and clears pending waypoints."""
+    leader: tuple[float, float, float] | None
+
+    @property
+    def input_errors(self) -> int:
+        """Command-line waypoint lines that did not parse."""
+
+    @property
+    def waypoints_refused(self) -> int:
+        """Waypoints refused, from every source."""
+
+    def drone_pose(self) -> DronePose | None: ...
+
+    def place(self, entry: Entry) -> Waypoint: ...
+
+    def move(self, waypoint_id: int, entry: Entry) -> Waypoint | None: ...
+
+
 class Console:
-    def __init__(self, station, desk: d.Desk, site: SiteMap, followers: dict[int, int],
+    def __init__(self, station: ConsoleStation, desk: d.Desk, followers: dict[int, int],
                  running: bool = True, leader_addr16: int = 0x0010) -> None:
         """``followers``: robot id -> the follower's 16-bit radio address."""
-        self.station, self.desk, self.site, self.followers = station, desk, site, followers
+        self.station, self.desk, self.followers = station, desk, followers
         self.s = ConsoleState(running=running)
         self.stops = StopSender({0: leader_addr16, **followers})
         self._jpeg_frame: d.Frame | None = None
@@ -96,6 +144,11 @@ class Console:
         """The drone must hover in place (emergency stop)."""
         return self.s.estop
 
+    @property
+    def mission_running(self) -> bool:
+        """False: the operator paused the mission (or engaged the emergency stop)."""
+        return self.s.running
+
     # -- each tick ----------------------------------------------------------------------------
     def tick(self, now_s: float) -> None:
         """Carry out the operator's commands, send what is due, publish; each command is
@@ -122,22 +175,19 @@ class Console:
     def _carry_out(self, now_s: float, c: d.Command) -> dict:
         st = self.station
         if isinstance(c, d.AddWaypoint):
-            x, y = self._ground(c.u_px, c.v_px)
-            wp = st.queue.add_ground(x, y, c.u_px, c.v_px)
+            wp = self._waypoint(lambda: st.place(PixelWaypoint(c.u_px, c.v_px)))
             return {"id": wp.id, "x_m": wp.x_m, "y_m": wp.y_m}
         if isinstance(c, d.MoveWaypoint):
-            x, y = self._ground(c.u_px, c.v_px)
-            if not st.queue.move(c.waypoint_id, x, y, c.u_px, c.v_px):
+            wp = self._waypoint(lambda: st.move(c.waypoint_id, PixelWaypoint(c.u_px, c.v_px)))
+            if wp is None:
                 raise d.Refused(f"no pending waypoint {c.waypoint_id}", 404)
-            return {"id": c.waypoint_id, "x_m": x, "y_m": y}
+            return {"id": wp.id, "x_m": wp.x_m, "y_m": wp.y_m}
         if isinstance(c, d.RemoveWaypoint):
             if not st.queue.remove(c.waypoint_id):
                 raise d.Refused(f"no pending waypoint {c.waypoint_id}", 404)
             return {"removed": c.waypoint_id}
         if isinstance(c, d.ClearWaypoints):
-            n = len(st.queue.pending)
-            st.queue.pending.clear()
-            return {"removed": n}
+            return {"removed": st.queue.clear()}
         if isinstance(c, d.SetFormation):
             if c.robot_id not in self.followers:
                 raise d.Refused(f"no follower {c.robot_id} (known: "
@@ -153,23 +203,22 @@ class Console:
             return {"running": c.running}
         if isinstance(c, d.DroneAction):
             if c.action == "land":
-                st.client.land_requested = True
+                st.client.request_land()
             elif not st.client.request_takeoff():
                 raise d.Refused(f"the drone is already flying ({st.client.phase.value})", 409)
             return {"drone": c.action}
         raise d.Refused(f"unknown command {c!r}", 400)
 
-    def _ground(self, u_px: float, v_px: float) -> tuple[float, float]:
-        c = self.station.client
-        if c.local is None:
-            raise d.Refused("no drone position yet: cannot anchor a waypoint", 409)
-        (de, dn), = pixels_to_ground(self.station.cal, np.array([[u_px, v_px]]), -c.local[2],
-                                     c.yaw_rad)
-        x, y = c.local[1] + de, c.local[0] + dn
-        reason = self.site.refusal(x, y)
-        if reason is not None:
-            raise d.Refused(f"waypoint refused: {reason}")
-        return x, y
+    @staticmethod
+    def _waypoint(call) -> Waypoint | None:
+        """The station's answer to a waypoint command; its refusal, in the station's words,
+        as the page's: 409 when it cannot be anchored yet, 422 when the site map refuses."""
+        try:
+            return call()
+        except NotAnchoredYet as exc:
+            raise d.Refused(str(exc), 409) from None
+        except WaypointRefused as exc:
+            raise d.Refused(str(exc), 422) from None
 
     def _estop(self, now_s: float, engaged: bool) -> dict:
         s = self.s
@@ -201,7 +250,9 @@ class Console:
     def snapshot(self, now_s: float) -> dict:
         st, c, s = self.station, self.station.client, self.s
         cal = st.cal
-        pose = None if c.local is None else (c.local[1], c.local[0], -c.local[2], c.yaw_rad)
+        drone = st.drone_pose()
+        pose = None if drone is None else (drone.east_m, drone.north_m, drone.height_m,
+                                           drone.yaw_rad)
 
         def px(x_m: float, y_m: float, height_m: float = 0.0) -> dict | None:
             if pose is None or pose[2] - height_m <= 0.1:
@@ -253,7 +304,8 @@ class Console:
                           for rid, r in s.formation.items()},
             "link": st.radio.link_quality(),
             "ground_station": {"fps": None if fps is None else round(fps, 1),
-                               "input_errors": st.input_errors},
+                               "input_errors": st.input_errors,
+                               "waypoints_refused": st.waypoints_refused},
         }
 
     @staticmethod

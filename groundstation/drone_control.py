@@ -164,6 +164,10 @@ class DroneClient:
                             f"the signature check: it signs with another key")
 
     # -- the mission --------------------------------------------------------------------------
+    def request_land(self) -> None:
+        """Land at the next step (the operator's command)."""
+        self.land_requested = True
+
     def request_takeoff(self) -> bool:
         """After a landing, fly again (GUIDED, arm, take off); False if already flying."""
         if self.phase not in (Phase.LANDING, Phase.LANDED):

@@ -9,24 +9,24 @@ harness's lockstep clock with ``--clock``.
 
 Video: ``harness:PORT`` (the harness's feed) or any ``cv2.VideoCapture`` source
 (``groundstation/video.py``). MAVLink: a serial line, or ``udpin:``/``udpout:`` URLs
-(``groundstation/mavlink_port.py``). Waypoints (``groundstation/operator_input.py``): the
-harness's ``--clicks PORT`` (taken at once), and ``--waypoints FILE`` or ``--waypoints -``
-(standard input, typed while running), taken once the drone holds over the leader and has
-seen it.
+(``groundstation/mavlink_port.py``). Waypoints come from the operator's page
+(``console.py``), the harness's ``--clicks PORT`` (taken at once), and ``--waypoints FILE`` or
+``--waypoints -`` (standard input, typed while running; taken once the drone holds over the
+leader and has seen it; ``line_sources.py``); every one goes through ``GroundStation.place``,
+which anchors it and applies the ``--site`` map's refusals, page or no page.
 """
 
 from __future__ import annotations
 
 import argparse
-import queue
 import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 from agc.firmware.cliutil import OneLineParser
-from agc.firmware.clock import CLOCKS, ClockError, make_clock
+from agc.firmware.clock import CLOCKS, Clock, ClockError, make_clock
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
@@ -37,53 +37,124 @@ from agc.groundstation.counter_file import CounterError
 from agc.groundstation.desk import Desk
 from agc.groundstation.detect import LeaderDetector
 from agc.groundstation.drone_control import DroneClient, Phase
+from agc.groundstation.line_sources import Given, LineSources, read_waypoint_file, stdin_lines
 from agc.groundstation.locate import leader_pose
-from agc.groundstation.mavlink_port import is_udp, open_mavlink
-from agc.groundstation.operator_input import (
-    InputError,
-    PixelWaypoint,
-    StartFrameWaypoint,
-    parse_line,
-    start_frame_to_ground,
-)
-from agc.groundstation.pinhole import CalibrationError, bearing_in_robot_frame, load_calibration
+from agc.groundstation.mavlink_port import UdpMavlink, open_mavlink
+from agc.groundstation.operator_input import InputError
+from agc.groundstation.pinhole import Calibration, CalibrationError, load_calibration
 from agc.groundstation.site_map import SiteError, SiteMap, load_site
-from agc.groundstation.video import VideoError, open_video
-from agc.groundstation.waypoints import WaypointQueue
+from agc.groundstation.video import VideoError, VideoSource, open_video
+from agc.groundstation.waypoints import (
+    DronePose,
+    Entry,
+    Waypoint,
+    WaypointQueue,
+    WaypointRefused,
+    anchor,
+)
 from agc.groundstation.web import UiError, WebUi, is_loopback, parse_listen
 from agc.link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 
 RATE_HZ = 50.0
 BUDGET_S = 0.015
 
-Entry = PixelWaypoint | StartFrameWaypoint
+
+class OperatorConsole(Protocol):
+    """What the station asks of the operator's interface (``console.Console``), and all it
+    asks: it hands over what it learned, lets the console act once a tick, and reads two
+    answers back."""
+
+    @property
+    def holding_drone(self) -> bool:
+        """The drone must hover in place (emergency stop)."""
+
+    @property
+    def mission_running(self) -> bool:
+        """False: the operator paused the mission (the leader gets ``HOLD``)."""
+
+    def on_frame(self, now_s: float, frame, jpeg: bytes | None) -> None: ...
+
+    def on_telemetry(self, now_s: float, m: Telemetry, rssi_dbm: int) -> None: ...
+
+    def tick(self, now_s: float) -> None: ...
 
 
 class GroundStation:
-    def __init__(self, args, cal, radio: XBeeRadio, mavlink, video, clicks: Port | None,
-                 client: DroneClient, planned: list[Entry] | None = None,
-                 typed: queue.Queue | None = None) -> None:
-        """``planned``: waypoints from a file; ``typed``: lines from standard input. Both wait
-        until the drone holds over the leader and has seen it (``ready``)."""
-        self.console: Console | None = None
+    def __init__(self, cal: Calibration, radio: XBeeRadio, client: DroneClient, *,
+                 site: SiteMap | None = None, leader_addr16: int = 0x0010, mavlink=None,
+                 video=None, sources: LineSources | None = None) -> None:
+        """``site``: the map waypoints are checked against (every source, page or not);
+        ``mavlink``, ``video``: the drone's line and camera (``tick`` needs both);
+        ``sources``: the command-line waypoints (clicks port, file, standard input)."""
+        self.console: OperatorConsole | None = None
         """The operator's interface, when there is one (``--ui``)."""
-        self.args, self.cal, self.radio, self.mavlink = args, cal, radio, mavlink
-        self.video, self.clicks, self.client = video, clicks, client
+        self.cal, self.radio, self.client = cal, radio, client
+        self.site = site if site is not None else SiteMap()
+        self.leader_addr16 = leader_addr16
+        self.mavlink, self.video = mavlink, video
+        self.sources = sources if sources is not None else LineSources()
         self._problem_shown: str | None = None
         self.detector = LeaderDetector()
         self.queue = WaypointQueue()
         self.leader: tuple[float, float, float] | None = None
         self.leader_start: tuple[float, float, float] | None = None
-        self.waiting: list[Entry] = list(planned or [])
-        self.typed = typed
-        self.input_errors = 0
-        self._click_buffer = b""
+        self.waypoints_refused = 0
+        """Waypoints the site map refused, from every source."""
         self._seq = 0
 
     @property
     def ready(self) -> bool:
         return self.client.phase == Phase.HOLDING and self.leader_start is not None
 
+    @property
+    def input_errors(self) -> int:
+        """Command-line waypoint lines that did not parse."""
+        return self.sources.input_errors
+
+    def drone_pose(self) -> DronePose | None:
+        return DronePose.from_local_ned(self.client.local, self.client.yaw_rad)
+
+    # -- waypoints: the one way in ------------------------------------------------------------
+    def place(self, entry: Entry) -> Waypoint:
+        """An operator's waypoint from any source (the page, the harness's clicks, a file,
+        standard input), anchored to the ground now and checked against the site map
+        (``waypoints.anchor``), then queued. Raises ``WaypointRefused`` (``NotAnchoredYet``
+        before the drone's position or the leader's start is known)."""
+        try:
+            point = anchor(entry, self.cal, self.site, self.drone_pose(), self.leader_start)
+        except WaypointRefused:
+            self.waypoints_refused += 1
+            raise
+        return self.queue.add(point)
+
+    def move(self, waypoint_id: int, entry: Entry) -> Waypoint | None:
+        """A pending waypoint moved to ``entry``, anchored and checked as ``place`` does; None
+        if there is no such pending waypoint. Raises ``WaypointRefused``."""
+        if not self.queue.has_pending(waypoint_id):
+            return None
+        try:
+            point = anchor(entry, self.cal, self.site, self.drone_pose(), self.leader_start)
+        except WaypointRefused:
+            self.waypoints_refused += 1
+            raise
+        return self.queue.move(waypoint_id, point)
+
+    def take_waypoints(self) -> None:
+        """The command-line sources' due waypoints; a refusal is one line on standard error,
+        naming the source, in the words the page shows."""
+        for given in self.sources.take(self.client.local is not None, self.ready):
+            self._place_given(given)
+
+    def _place_given(self, given: Given) -> None:
+        try:
+            wp = self.place(given.entry)
+        except WaypointRefused as exc:
+            print(f"agc-gs: {given.source}: {exc}", file=sys.stderr, flush=True)
+            return
+        print(f"agc-gs: waypoint {wp.id} at ({wp.x_m:.2f}, {wp.y_m:.2f}) m from "
+              f"{given.source}", file=sys.stderr, flush=True)
+
+    # -- each tick ----------------------------------------------------------------------------
     def tick(self, now_s: float) -> None:
         self.client.receive(self.mavlink.read_available())
         frame = self.video.latest()
@@ -91,8 +162,7 @@ class GroundStation:
             self._see(frame)
             if self.console is not None:
                 self.console.on_frame(now_s, frame, self.video.last_jpeg)
-        self._read_clicks()
-        self._take_waypoints()
+        self.take_waypoints()
         for rec in self.radio.poll():
             m = rec.message
             if not isinstance(m, Telemetry):
@@ -104,12 +174,7 @@ class GroundStation:
         if self.console is not None:
             self.console.tick(now_s)
         self._command_leader(now_s)
-        offset = None
-        if self.leader is not None and self.client.local is not None and not (
-                self.console is not None and self.console.holding_drone):
-            north, east, _ = self.client.local
-            offset = (self.leader[0] - east, self.leader[1] - north)
-        self.client.step(now_s, offset)
+        self.client.step(now_s, self._leader_offset())
         if self.client.problem != self._problem_shown:
             self._problem_shown = self.client.problem
             print(f"agc-gs: drone link: {self.client.problem or 'fine again'}", file=sys.stderr,
@@ -118,80 +183,42 @@ class GroundStation:
         if out:
             self.mavlink.write(out)
 
+    def _leader_offset(self) -> tuple[float, float] | None:
+        """The leader's ground position from the point under the camera (metres east, north),
+        for the drone to hold; None when not seen or the operator holds the drone."""
+        drone = self.drone_pose()
+        if self.leader is None or drone is None or (
+                self.console is not None and self.console.holding_drone):
+            return None
+        return self.leader[0] - drone.east_m, self.leader[1] - drone.north_m
+
     def _see(self, frame) -> None:
-        c = self.client
-        if c.local is None:
+        drone = self.drone_pose()
+        if drone is None:
             return
         sighting = self.detector.detect(frame)
         if sighting is None:
             self.leader = None
             return
-        self.leader = leader_pose(self.cal, sighting, c.local[1], c.local[0], -c.local[2],
-                                  c.yaw_rad)
-        if self.leader_start is None and c.phase == Phase.HOLDING:
+        self.leader = leader_pose(self.cal, sighting, drone.east_m, drone.north_m,
+                                  drone.height_m, drone.yaw_rad)
+        if self.leader_start is None and self.client.phase == Phase.HOLDING:
             self.leader_start = self.leader
 
-    def add(self, entry: Entry) -> None:
-        """One operator waypoint, anchored to the ground now."""
-        c = self.client
-        if isinstance(entry, PixelWaypoint):
-            self.queue.add_pixel(self.cal, entry.u_px, entry.v_px, c.local[1], c.local[0],
-                                 -c.local[2], c.yaw_rad)
-        else:
-            x, y = start_frame_to_ground(self.leader_start[:2], self.leader_start[2], entry)
-            self.queue.add_ground(x, y)
-
-    def _read_clicks(self) -> None:
-        """The harness's operator clicks on the current image: taken as they come."""
-        if self.clicks is None or self.client.local is None:
-            return
-        self._click_buffer += self.clicks.read_available()
-        while b"\n" in self._click_buffer:
-            line, self._click_buffer = self._click_buffer.split(b"\n", 1)
-            self._take_line(line.decode("utf-8", "replace"), at_once=True)
-
-    def _take_line(self, line: str, at_once: bool) -> None:
-        try:
-            entry = parse_line(line)
-        except InputError as exc:
-            self.input_errors += 1
-            print(f"agc-gs: ignored: {exc}", file=sys.stderr, flush=True)
-            return
-        if entry is None:
-            return
-        if at_once and isinstance(entry, PixelWaypoint):
-            self.add(entry)
-        else:
-            self.waiting.append(entry)
-
-    def _take_waypoints(self) -> None:
-        while self.typed is not None and not self.typed.empty():
-            self._take_line(self.typed.get_nowait(), at_once=False)
-        if self.waiting and self.ready:
-            for entry in self.waiting:
-                self.add(entry)
-                wp = self.queue.pending[-1]
-                print(f"agc-gs: waypoint {wp.id} at ({wp.x_m:.2f}, {wp.y_m:.2f}) m",
-                      file=sys.stderr, flush=True)
-            self.waiting.clear()
-
     def _command_leader(self, now_s: float) -> None:
-        """The current waypoint's (d, alpha); when the queue is done, the last one again (the
-        leader stays stopped there rather than stopping on its link-loss watchdog)."""
+        """The queue's command for the leader (``WaypointQueue.command``), over the radio."""
         if self.leader is None:
             return
-        last = self.queue.reached[-1] if self.queue.reached else None
-        wp = self.queue.current or last
-        if wp is None:
+        command = self.queue.command(self.leader[:2], self.leader[2])
+        if command is None:
             return
-        wid, (d, alpha) = wp.id, bearing_in_robot_frame(self.leader[:2], self.leader[2],
-                                                        (wp.x_m, wp.y_m))
         self._seq = (self._seq + 1) & 0xFFFF
-        flags = WaypointFlags.LAST if len(self.queue.pending) <= 1 else WaypointFlags.NONE
-        if self.console is not None and not self.console.s.running:
+        flags = WaypointFlags.LAST if command.last else WaypointFlags.NONE
+        if self.console is not None and not self.console.mission_running:
             flags |= WaypointFlags.HOLD
-        self.radio.send(self.args.leader, WaypointCommand(self._seq, int(now_s * 1000) &
-                                                          0xFFFFFFFF, wid, flags, d, alpha))
+        self.radio.send(self.leader_addr16, WaypointCommand(
+            self._seq, int(now_s * 1000) & 0xFFFFFFFF, command.waypoint_id, flags,
+            command.d_m, command.alpha_rad))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -220,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-ui", action="store_true", help="no web page")
     p.add_argument("--site", metavar="FILE",
                    help="the site map ([site] extent_m and obstacles, TOML): waypoints off "
-                        "the ground or on an obstacle are refused")
+                        "the ground or on an obstacle are refused, from every source (the page, "
+                        "--clicks, --waypoints), with or without the page")
     p.add_argument("--follower", action="append", default=[], metavar="ID=ADDR16",
                    help="a follower the page may send formation changes to, e.g. 1=0x0011 "
                         "(repeat for each)")
@@ -244,46 +272,23 @@ def parse_followers(items: list[str]) -> dict[int, int]:
     return out
 
 
-def read_waypoint_file(path: str) -> list[Entry]:
-    try:
-        lines = open(path, encoding="utf-8").read().splitlines()  # noqa: SIM115
-    except OSError as exc:
-        raise InputError(f"--waypoints {path}: {exc.strerror}") from None
-    entries = []
-    for number, line in enumerate(lines, 1):
-        try:
-            entry = parse_line(line)
-        except InputError as exc:
-            raise InputError(f"{path}:{number}: {exc}") from None
-        if entry is not None:
-            entries.append(entry)
-    return entries
-
-
-def _stdin_lines() -> queue.Queue:
-    lines: queue.Queue = queue.Queue()
-
-    def read() -> None:
-        for line in sys.stdin:
-            lines.put(line)
-
-    threading.Thread(target=read, name="stdin", daemon=True).start()
-    return lines
-
-
 @dataclass
 class Opened:
-    cal: object
-    planned: list
-    clock: object
-    ports: dict
-    mavlink: object
-    video: object
+    cal: Calibration
+    site: SiteMap
+    """Checked for every waypoint, with or without the page."""
+    sources: LineSources
+    clock: Clock
+    ports: dict[str, Port]
+    mavlink: Port | UdpMavlink
+    video: VideoSource
     radio: XBeeRadio
     mavlink_secret: bytes | None
     epoch_at_zero_s: float
     """Unix time at the clock's zero: the wall's, or the lockstep harness's fixed date."""
-    ui: tuple | None
+    ui: tuple[Desk, str, str] | None
+    """The page's desk, URL and listening host, when there is a page."""
+    followers: dict[int, int]
 
 
 def _open(args) -> Opened:
@@ -301,7 +306,7 @@ def _open(args) -> Opened:
     epoch = mavlink_signing.SIM_EPOCH_S if args.clock != "wall" else time.time() - clock.now_s()
     ports = {"radio": open_port("radio", args.radio, 115200)}
     mavlink = open_mavlink(args.mavlink)
-    if not is_udp(args.mavlink):
+    if isinstance(mavlink, Port):  # a serial line: the lockstep clock counts its bytes
         ports["mavlink"] = mavlink
     if args.clicks:
         ports["clicks"] = open_port("clicks", args.clicks, 115200)
@@ -318,9 +323,11 @@ def _open(args) -> Opened:
     ui = None
     if listen is not None:
         desk = Desk()
-        ui = (desk, site, followers, WebUi(desk, cal.width_px, cal.height_px).start(*listen),
-              listen[0])
-    return Opened(cal, planned, clock, ports, mavlink, video, radio, mavlink_secret, epoch, ui)
+        ui = (desk, WebUi(desk, cal.width_px, cal.height_px).start(*listen), listen[0])
+    sources = LineSources(ports.get("clicks"), planned,
+                          stdin_lines() if args.waypoints == "-" else None)
+    return Opened(cal, site, sources, clock, ports, mavlink, video, radio, mavlink_secret, epoch,
+                  ui, followers)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -334,14 +341,11 @@ def main(argv: list[str] | None = None) -> int:
     tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life
     client = DroneClient(altitude_m=args.altitude, tlog=tlog.write,
                          signing_key=o.mavlink_secret, epoch_at_zero_s=o.epoch_at_zero_s)
-    station = GroundStation(args, o.cal, o.radio, o.mavlink, o.video, o.ports.get("clicks"),
-                            client, o.planned,
-                            _stdin_lines() if args.waypoints == "-" else None)
-    video, clock = o.video, o.clock
+    station = GroundStation(o.cal, o.radio, client, site=o.site, leader_addr16=args.leader,
+                            mavlink=o.mavlink, video=o.video, sources=o.sources)
     if o.ui is not None:
-        desk, site, followers, url, host = o.ui
-        station.console = Console(station, desk, site, followers,
-                                  leader_addr16=args.leader)
+        desk, url, host = o.ui
+        station.console = Console(station, desk, o.followers, leader_addr16=args.leader)
         print(f"agc-gs: operator's page at {url}", file=sys.stderr, flush=True)
         if not is_loopback(host):
             print(f"agc-gs: warning: the page listens on {host}: anyone who can reach this "
@@ -349,9 +353,9 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))
-    print(f"agc-gs: running; radio {args.radio}, MAVLink {args.mavlink}, video {args.video}",
-          file=sys.stderr, flush=True)
-    scheduler = Scheduler(clock, [Task("station", RATE_HZ, BUDGET_S, station.tick)], RATE_HZ)
+    print(f"agc-gs: running; radio {args.radio}, MAVLink {args.mavlink}, video "
+          f"{args.video}", file=sys.stderr, flush=True)
+    scheduler = Scheduler(o.clock, [Task("station", RATE_HZ, BUDGET_S, station.tick)], RATE_HZ)
     try:
         scheduler.run(lambda: stop["flag"])
     except (PortError, ClockError) as exc:
@@ -359,10 +363,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     finally:
         tlog.close()
-        video.close()
-    print(f"agc-gs: stopped; frames {station.video.frames} (received "
-          f"{station.video.received}), drone {station.client.phase.value}, waypoints reached "
-          f"{len(station.queue.reached)}", file=sys.stderr)
+        o.video.close()
+    print(f"agc-gs: stopped; frames {o.video.frames} (received {o.video.received}), drone "
+          f"{client.phase.value}, waypoints reached {len(station.queue.reached)}, refused "
+          f"{station.waypoints_refused}", file=sys.stderr)
     return 0
 
 

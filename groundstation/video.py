@@ -166,8 +166,11 @@ class CaptureVideo:
         self.capture.release()
 
 
+VideoSource = HarnessVideo | CaptureVideo
+
+
 def open_video(source: str, open_serial: Callable[[str], Port],
-               threaded: bool = True) -> HarnessVideo | CaptureVideo:
+               threaded: bool = True) -> VideoSource:
     """``open_serial(path)`` opens the harness feed's port (so a lockstep clock can bind it);
     ``threaded``: read the feed on its own thread (wall clock only)."""
     if source.startswith(HARNESS_PREFIX):

@@ -11,8 +11,10 @@ import pytest
 import serial
 
 from agc.firmware.security import load_keys
+from agc.groundstation.operator_input import PixelWaypoint
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
-from agc.groundstation.waypoints import WaypointQueue
+from agc.groundstation.site_map import SiteMap
+from agc.groundstation.waypoints import DronePose, GroundPoint, WaypointQueue, anchor
 from agc.hil.radio.pcap import read_records
 from agc.link import auth, mac, xbee
 
@@ -24,15 +26,22 @@ def test_waypoints_stay_anchored_to_the_ground_and_advance():
     cal = load_calibration(CAL)
     (u, v), = ground_to_pixels(cal, np.array([[1.0, 2.0]]), 4.0, 0.4)
     q = WaypointQueue()
-    wp = q.add_pixel(cal, u, v, drone_east_m=3.0, drone_north_m=-1.0, height_m=4.0,
-                     yaw_rad=0.4)
+    drone = DronePose(east_m=3.0, north_m=-1.0, height_m=4.0, yaw_rad=0.4)
+    wp = q.add(anchor(PixelWaypoint(u, v), cal, SiteMap(), drone, None))
     assert (wp.x_m, wp.y_m) == pytest.approx((4.0, 1.0), abs=1e-6)
-    q.add_ground(6.0, 1.0)
-    wid, d, alpha = q.command((4.0, 0.0), math.pi / 2)  # leader facing north, 1 m south of it
-    assert (wid, d, alpha) == pytest.approx((1, 1.0, 0.0), abs=1e-6)
+    assert (wp.u_px, wp.v_px) == (u, v)
+    q.add(GroundPoint(6.0, 1.0))
+    c = q.command((4.0, 0.0), math.pi / 2)  # leader facing north, 1 m south of it
+    assert (c.waypoint_id, c.d_m, c.alpha_rad, c.last) == pytest.approx((1, 1.0, 0.0, False),
+                                                                        abs=1e-6)
     assert not q.mark_reached(2) and q.mark_reached(1)
-    assert q.command((4.0, 1.0), 0.0) == pytest.approx((2, 2.0, 0.0), abs=1e-6)
-    assert q.remove(2) and q.command((0, 0), 0) is None
+    c = q.command((4.0, 1.0), 0.0)
+    assert (c.waypoint_id, c.d_m, c.alpha_rad, c.last) == pytest.approx((2, 2.0, 0.0, True),
+                                                                        abs=1e-6)
+    assert q.remove(2) and q.pending == []
+    again = q.command((4.0, 0.0), math.pi / 2)  # done: the last one reached, again
+    assert (again.waypoint_id, again.d_m) == pytest.approx((1, 1.0))
+    assert WaypointQueue().command((0, 0), 0) is None
 
 
 def _gs(*args, cwd=None):

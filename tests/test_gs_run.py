@@ -5,10 +5,13 @@ the radio on ``agc-air``; the test plays the leader's side of the radio."""
 from __future__ import annotations
 
 import math
+import queue
+import re
 import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import cv2
@@ -18,11 +21,12 @@ from pymavlink import mavutil
 from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import open_port
 from agc.firmware.security import load_keys
+from agc.groundstation.line_sources import read_waypoint_file
 from agc.groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
-from agc.groundstation.station import read_waypoint_file
 from agc.hil.drone.camera import DroneCameraRenderer, RobotTop
 from agc.hil.drone.rig import default_calibration
+from agc.hil.pty import PtyPort
 from agc.link import auth
 from agc.link.messages import RobotState, Telemetry, WaypointCommand
 
@@ -136,3 +140,92 @@ def test_waypoint_lines():
     # 2 m ahead, 1 m left of a leader at (1, 1) facing north: (0, 3)
     x, y = start_frame_to_ground((1.0, 1.0), math.pi / 2, StartFrameWaypoint(2, 1))
     assert (x, y) == pytest.approx((0.0, 3.0))
+
+
+class StderrLines:
+    """A process's standard error, line by line, read on a thread: ``wait_for`` a line."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self.lines: queue.Queue = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, args=(proc.stderr,), daemon=True).start()
+
+    def _read(self, pipe) -> None:
+        for line in pipe:
+            self.lines.put(line.rstrip("\n"))
+        self.lines.put(None)
+
+    def wait_for(self, pattern: str) -> re.Match:
+        deadline = time.monotonic() + EVENT_TIMEOUT_S
+        for seen in self.seen:
+            if (m := re.search(pattern, seen)) is not None:
+                return m
+        while True:
+            line = self.lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            assert line is not None, f"exited without {pattern!r}: {self.seen}"
+            self.seen.append(line)
+            if (m := re.search(pattern, line)) is not None:
+                return m
+
+    def rest(self) -> str:
+        while (line := self.lines.get(timeout=EVENT_TIMEOUT_S)) is not None:
+            self.seen.append(line)
+        return "\n".join(self.seen)
+
+
+def _gs_run(air, tmp_path, team_key, mavlink: str, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "agc.groundstation.cli", "run", "--radio", air.port("gs"),
+         "--mavlink", mavlink, "--video", str(tmp_path / "nadir.avi"),
+         "--calib", default_calibration(), "--altitude", str(ALTITUDE_M),
+         "--tlog", str(tmp_path / "gs.tlog"), "--key", str(team_key), *extra],
+        stdin=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _leader_radio(air, team_key) -> XBeeRadio:
+    leader = XBeeRadio(open_port("radio", air.port("leader"), 115200))
+    leader.receiver.verifier = auth.Verifier(load_keys(team_key), {0x0001})
+    return leader
+
+
+def _stop(gs: subprocess.Popen, err: StderrLines) -> str:
+    gs.send_signal(signal.SIGINT)
+    text = err.rest()
+    assert gs.wait(timeout=30) == 0, text
+    return text
+
+
+def test_the_site_map_refuses_command_line_waypoints_without_the_page(agc_air, copter,
+                                                                      tmp_path, team_key):
+    """``--site`` with ``--no-ui``: a metres waypoint typed on standard input and a harness
+    click, both on the obstacle 2 m ahead of the leader, are refused in one line each (the
+    words the page would show); the waypoint beside it is flown to."""
+    cal = load_calibration(default_calibration())
+    _video_file(tmp_path / "nadir.avi", cal, seconds=60)
+    (tmp_path / "site.toml").write_text("[site]\nobstacles = [[1.5, -0.5, 2.5, 0.5]]\n")
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
+    leader = _leader_radio(air, team_key)
+    clicks = PtyPort()
+    gs = _gs_run(air, tmp_path, team_key, f"udpin:127.0.0.1:{copter}", "--no-ui",
+                 "--site", str(tmp_path / "site.toml"), "--waypoints", "-",
+                 "--clicks", clicks.path)
+    err = StderrLines(gs)
+    refused = r"waypoint refused: \(\d\.\d\d, -?\d\.\d\d\) m is on obstacle 1 \(or " \
+              r"within 0\.30 m of it\)$"
+    try:
+        gs.stdin.write("m 2 0\nm 1 0\n")
+        gs.stdin.flush()
+        assert err.wait_for(r"^agc-gs: stdin: " + refused)
+        got = _commands_for(leader, 1, 10)  # the one beside it: the drone holds, sees
+        assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in got)
+        assert all(m.alpha_rad == pytest.approx(0.0, abs=0.1) for m in got)
+        (u, v), = ground_to_pixels(cal, [[2.0, 0.0]], ALTITUDE_M, 0.0)  # 2 m east, on it
+        clicks.write(f"click {u:.1f} {v:.1f}\n".encode())
+        assert err.wait_for(r"^agc-gs: clicks: " + refused)
+        text = _stop(gs, err)
+    finally:
+        if gs.poll() is None:
+            gs.kill()
+        leader.port.serial.close()
+        clicks.close()
+    assert "waypoints reached 0, refused 2" in text

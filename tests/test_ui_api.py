@@ -20,9 +20,10 @@ import pytest
 from agc.groundstation.console import Console
 from agc.groundstation.desk import Desk
 from agc.groundstation.drone_control import DroneClient, Phase
+from agc.groundstation.line_sources import LineSources
 from agc.groundstation.pinhole import load_calibration, pixels_to_ground
 from agc.groundstation.site_map import SiteMap
-from agc.groundstation.waypoints import WaypointQueue
+from agc.groundstation.station import GroundStation
 from agc.groundstation.web import WebUi, parse_listen
 from agc.hil.drone.rig import default_calibration
 from agc.link.messages import FormationCommand, RobotState, StopCommand, Telemetry
@@ -41,27 +42,28 @@ class FakeRadio:
         return {"rssi_dbm": -40, "tx_status": {"0": 3}, "delivery_ratio": 1.0, "rejected": {}}
 
 
-class FakeStation:
-    """What the console uses of a station: the drone holding 8 m over (1, 2), the leader
-    seen below it, a waypoint queue, a radio that records."""
+SITE = SiteMap((-6.0, -6.0, 16.0, 10.0), ((3.0, 1.5, 4.0, 2.5),))
 
-    def __init__(self) -> None:
-        self.cal = load_calibration(default_calibration())
-        self.client = DroneClient(altitude_m=ALTITUDE_M)
-        self.client.local = (2.0, 1.0, -ALTITUDE_M)  # north, east, down
-        self.client.phase, self.client.mode, self.client.armed = Phase.HOLDING, 4, True
-        self.queue = WaypointQueue()
-        self.radio = FakeRadio()
-        self.leader = (1.0, 2.0, 0.0)
-        self.input_errors = 0
+
+class FakeStation(GroundStation):
+    """The real station's state and waypoint path (``place``, ``move``) with stand-ins for
+    its drone link, radio and camera: the drone holding 8 m over (1, 2), the leader seen
+    below it facing east, a radio that records."""
+
+    def __init__(self, site: SiteMap = SITE, sources: LineSources | None = None) -> None:
+        client = DroneClient(altitude_m=ALTITUDE_M)
+        client.local = (2.0, 1.0, -ALTITUDE_M)  # north, east, down
+        client.phase, client.mode, client.armed = Phase.HOLDING, 4, True
+        super().__init__(load_calibration(default_calibration()), FakeRadio(), client,
+                         site=site, sources=sources)
+        self.leader = self.leader_start = (1.0, 2.0, 0.0)
 
 
 @pytest.fixture
 def ui():
     station = FakeStation()
     desk = Desk()
-    site = SiteMap((-6.0, -6.0, 16.0, 10.0), ((3.0, 1.5, 4.0, 2.5),))
-    console = Console(station, desk, site, {1: 0x0011})
+    console = Console(station, desk, {1: 0x0011})
     server = WebUi(desk, station.cal.width_px, station.cal.height_px)
     url = server.start("127.0.0.1", 0)
     stop = threading.Event()
@@ -165,15 +167,25 @@ def test_bad_waypoint_requests_get_400_with_a_reason(ui, body, raw, expected):
 
 
 def test_waypoints_on_an_obstacle_or_off_the_map_are_refused(ui):
-    url, station, _ = ui
+    url, station, console = ui
     # the obstacle spans east 3..4, north 1.5..2.5: 2.5 m east of the drone at 8 m altitude
     u_obstacle = 320 + 2.5 * station.cal.camera_matrix[0, 0] / ALTITUDE_M
     status, reply = call(url, "POST", "/api/waypoints", {"u": u_obstacle, "v": 240})
-    assert status == 422 and "on obstacle 1" in reply["error"]
+    assert status == 422
+    assert reply["error"].startswith("waypoint refused: (") and "on obstacle 1" in reply["error"]
+    wid = call(url, "POST", "/api/waypoints", {"u": 320, "v": 240})[1]["id"]
+    status, reply = call(url, "PUT", f"/api/waypoints/{wid}", {"u": u_obstacle, "v": 240})
+    assert status == 422 and "on obstacle 1" in reply["error"]  # a drag onto it, too
+    assert [(w.x_m, w.y_m) for w in station.queue.pending] == [pytest.approx((1.0, 2.0))]
     station.client.local = (2.0, 14.0, -ALTITUDE_M)  # near the map's east edge (16 m)
     status, reply = call(url, "POST", "/api/waypoints", {"u": 630, "v": 240})
     assert status == 422 and "outside the mapped ground" in reply["error"]
-    assert station.queue.pending == []
+    state = state_when(url, console.desk,
+                       lambda s: s["ground_station"]["waypoints_refused"] == 3)
+    assert len(state["waypoints"]) == 1
+    station.client.local = None
+    status, reply = call(url, "POST", "/api/waypoints", {"u": 320, "v": 240})
+    assert status == 409 and "no drone position yet" in reply["error"]
 
 
 def test_formation_is_sent_until_the_follower_echoes_it(ui):
