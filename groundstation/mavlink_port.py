@@ -1,10 +1,20 @@
-"""The drone's MAVLink line: a serial port (a telemetry radio; device path or pyserial URL) or
-UDP, named as MAVProxy and pymavlink name them.
+"""The drone's MAVLink line, named as MAVProxy and pymavlink name them:
 
+``/dev/ttyUSB0``, ``/dev/pts/7``, ``socket://HOST:PORT``, ...: a serial line (a telemetry
+radio), any device path or pyserial URL (``agc.firmware.ports.Port``).
 ``udpin:HOST:PORT`` (or ``udp:HOST:PORT``): listen there; replies go to whoever sent last
 (SITL, ``agc-hil copter --mavlink udpout:...`` or a telemetry bridge sends first).
 ``udpout:HOST:PORT``: send there from an ephemeral port; replies come back to it.
-Both give ``read_available()`` and ``write()`` like ``agc.firmware.ports.Port``.
+``tcp:HOST:PORT``: connect there, as pymavlink's ``tcp:`` (ArduPilot SITL listens on
+``tcp:127.0.0.1:5760``); a refused connection is an error at once.
+``tcpin:HOST:PORT``: listen there and serve one peer at a time: the first to connect, and
+when it leaves, the next (as pymavlink's ``tcpin:``); until then what we send is dropped.
+
+A port to connect to is 1-65535; a port to listen on 0-65535 (0: any free port, which
+``describe`` names). Every line gives ``read_available()`` (never waits) and ``write()``
+like ``Port``; errors are ``PortError`` with one line. Not done: reconnecting when the drone
+closes a ``tcp:`` connection (the next read raises ``PortError``, as a serial line that goes
+away; MAVProxy's ``autoreconnect`` would retry).
 """
 
 from __future__ import annotations
@@ -15,27 +25,57 @@ import socket
 from agc.firmware.ports import Port, PortError, open_port
 
 UDP_SCHEMES = ("udpin", "udp", "udpout")
+TCP_SCHEMES = ("tcp", "tcpin")
+LISTENING = ("udpin", "udp", "tcpin")
+CONNECT_TIMEOUT_S = 5.0
+MAX_UNSENT_BYTES = 65536
+"""A TCP peer that reads nothing: what we hold for it before dropping more (set-points go
+stale; the drone's heartbeat check notices)."""
+READ_CHUNK = 65536
+
+
+def parse_address(url: str) -> tuple[str, str, int]:
+    """``SCHEME:HOST:PORT`` (``[::1]`` for IPv6) -> (scheme, host, port); ``PortError``."""
+    scheme, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port.isdigit():
+        raise PortError(f"mavlink: expected {scheme}:HOST:PORT, got {url!r}")
+    lowest = 0 if scheme in LISTENING else 1
+    if not lowest <= int(port) <= 65535:
+        raise PortError(f"mavlink {url}: port {int(port)} is outside {lowest}-65535")
+    return scheme, host, int(port)
+
+
+def _resolve(url: str, host: str, port: int, passive: bool) -> tuple:
+    """(family, address) of ``host``; ``PortError`` for an unknown host."""
+    try:
+        info = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                  flags=socket.AI_PASSIVE if passive else 0)
+    except socket.gaierror as exc:
+        raise PortError(f"mavlink {url}: unknown host {host!r} ({exc.strerror})") from None
+    family, _, _, _, address = info[0]
+    return family, address
 
 
 class UdpMavlink:
     def __init__(self, url: str) -> None:
-        scheme, _, rest = url.partition(":")
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit():
-            raise PortError(f"mavlink: expected {scheme}:HOST:PORT, got {url!r}")
+        scheme, host, port = parse_address(url)
         self.url = url
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self.peer: tuple[str, int] | None = None
         try:
             if scheme == "udpout":
-                self.peer = (host, int(port))
+                self.peer = (host, port)
                 self.sock.bind(("0.0.0.0", 0))
             else:
-                self.sock.bind((host, int(port)))
+                self.sock.bind((host, port))
         except OSError as exc:
             self.sock.close()
             raise PortError(f"mavlink {url}: {exc.strerror}") from None
+        self.description = url if scheme == "udpout" else \
+            f"{scheme}:{host}:{self.sock.getsockname()[1]}"
         self.bytes_read = self.bytes_written = 0
 
     def read_available(self) -> bytes:
@@ -62,9 +102,171 @@ class UdpMavlink:
         self.sock.close()
 
 
+class _Stream:
+    """One connected TCP socket, non-blocking: reads what has come, sends what the OS takes
+    and holds the rest (up to ``MAX_UNSENT_BYTES``; beyond, counted in ``bytes_dropped``)."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.sock = sock
+        self.unsent = bytearray()
+        self.bytes_dropped = 0
+
+    def read(self) -> tuple[bytes, str | None]:
+        """(what has arrived, why the connection ended or None)."""
+        data = bytearray()
+        while True:
+            try:
+                chunk = self.sock.recv(READ_CHUNK)
+            except BlockingIOError:
+                return bytes(data), None
+            except OSError as exc:
+                return bytes(data), f"connection lost ({exc.strerror or exc})"
+            if not chunk:
+                return bytes(data), "the peer closed the connection"
+            data += chunk
+
+    def write(self, data: bytes) -> str | None:
+        """Send; returns why the connection ended, or None."""
+        room = MAX_UNSENT_BYTES - len(self.unsent)
+        self.unsent += data[:max(room, 0)]
+        self.bytes_dropped += max(len(data) - max(room, 0), 0)
+        try:
+            sent = self.sock.send(self.unsent) if self.unsent else 0
+        except BlockingIOError:
+            return None
+        except OSError as exc:
+            return f"connection lost ({exc.strerror or exc})"
+        del self.unsent[:sent]
+        return None
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class TcpMavlink:
+    """``tcp:HOST:PORT``: connected when made, or ``PortError`` (refused, no answer in
+    ``CONNECT_TIMEOUT_S``, unknown host). A lost connection is a ``PortError`` at the next
+    read or write."""
+
+    def __init__(self, url: str) -> None:
+        _, host, port = parse_address(url)
+        self.url, self.description = url, url
+        family, address = _resolve(url, host, port, passive=False)
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock.settimeout(CONNECT_TIMEOUT_S)
+        try:
+            sock.connect(address)
+        except ConnectionRefusedError:
+            sock.close()
+            raise PortError(f"mavlink {url}: connection refused (nothing listens on "
+                            f"{host}:{port}: is the drone or SITL running?)") from None
+        except TimeoutError:
+            sock.close()
+            raise PortError(f"mavlink {url}: no answer in {CONNECT_TIMEOUT_S:g} s") from None
+        except OSError as exc:
+            sock.close()
+            raise PortError(f"mavlink {url}: {exc.strerror or exc}") from None
+        self.stream = _Stream(sock)
+        self.bytes_read = self.bytes_written = 0
+
+    def read_available(self) -> bytes:
+        data, ended = self.stream.read()
+        self.bytes_read += len(data)
+        if ended is not None and not data:
+            raise PortError(f"mavlink {self.url}: {ended}")
+        return data  # an end after data: raised at the next read
+
+    def write(self, data: bytes) -> None:
+        if not data:
+            return
+        ended = self.stream.write(data)
+        if ended is not None:
+            raise PortError(f"mavlink {self.url}: {ended}")
+        self.bytes_written += len(data)
+
+    def close(self) -> None:
+        self.stream.close()
+
+
+class TcpInMavlink:
+    """``tcpin:HOST:PORT``: listens; one peer at a time, accepted at a read."""
+
+    def __init__(self, url: str) -> None:
+        _, host, port = parse_address(url)
+        self.url = url
+        family, address = _resolve(url, host, port, passive=True)
+        self.listener = socket.socket(family, socket.SOCK_STREAM)
+        self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.listener.bind(address)
+            self.listener.listen(1)
+        except OSError as exc:
+            self.listener.close()
+            raise PortError(f"mavlink {url}: {exc.strerror or exc}") from None
+        self.listener.setblocking(False)
+        shown = f"[{host}]" if ":" in host else host
+        self.description = f"tcpin:{shown}:{self.listener.getsockname()[1]}"
+        self.peer: _Stream | None = None
+        self.peers_served = 0
+        self.bytes_read = self.bytes_written = 0
+
+    def read_available(self) -> bytes:
+        if self.peer is None:
+            try:
+                sock, _ = self.listener.accept()
+            except BlockingIOError:
+                return b""
+            self.peer = _Stream(sock)
+            self.peers_served += 1
+        data, ended = self.peer.read()
+        if ended is not None:
+            self._drop_peer()
+        self.bytes_read += len(data)
+        return data
+
+    def write(self, data: bytes) -> None:
+        if not data or self.peer is None:
+            return  # nobody connected: nowhere to send (as pymavlink's tcpin)
+        if self.peer.write(data) is not None:
+            self._drop_peer()
+            return
+        self.bytes_written += len(data)
+
+    def _drop_peer(self) -> None:
+        self.peer.close()
+        self.peer = None
+
+    def close(self) -> None:
+        if self.peer is not None:
+            self._drop_peer()
+        self.listener.close()
+
+
+MavlinkLine = Port | UdpMavlink | TcpMavlink | TcpInMavlink
+
+
+def scheme_of(url: str) -> str | None:
+    """The network scheme of a MAVLink URL, or None for a serial line."""
+    scheme = url.partition(":")[0]
+    return scheme if scheme in UDP_SCHEMES + TCP_SCHEMES and "://" not in url else None
+
+
 def is_udp(url: str) -> bool:
-    return url.partition(":")[0] in UDP_SCHEMES and "://" not in url
+    return scheme_of(url) in UDP_SCHEMES
 
 
-def open_mavlink(url: str, baud: int = 57600) -> Port | UdpMavlink:
-    return UdpMavlink(url) if is_udp(url) else open_port("mavlink", url, baud)
+def open_mavlink(url: str, baud: int = 57600) -> MavlinkLine:
+    """The line ``url`` names; ``PortError`` (one line) if it cannot be opened."""
+    scheme = scheme_of(url)
+    if scheme == "tcp":
+        return TcpMavlink(url)
+    if scheme == "tcpin":
+        return TcpInMavlink(url)
+    return UdpMavlink(url) if scheme is not None else open_port("mavlink", url, baud)
+
+
+def describe(line: MavlinkLine) -> str:
+    """The line as a user names it, with the port a listener took (``udpin:...:0``)."""
+    return line.url if isinstance(line, Port) else line.description

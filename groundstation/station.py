@@ -8,8 +8,8 @@ set-point to hold the leader under the camera. It runs on the wall clock, or on 
 harness's lockstep clock with ``--clock``.
 
 Video: ``harness:PORT`` (the harness's feed) or any ``cv2.VideoCapture`` source
-(``groundstation/video.py``). MAVLink: a serial line, or ``udpin:``/``udpout:`` URLs
-(``groundstation/mavlink_port.py``). Waypoints come from the operator's page
+(``groundstation/video.py``). MAVLink: a serial line, or ``udpin:``/``udpout:``/``tcp:``/
+``tcpin:`` URLs (``groundstation/mavlink_port.py``). Waypoints come from the operator's page
 (``console.py``), the harness's ``--clicks PORT`` (taken at once), and ``--waypoints FILE`` or
 ``--waypoints -`` (standard input, typed while running; taken once the drone holds over the
 leader and has seen it; ``line_sources.py``); every one goes through ``GroundStation.place``,
@@ -39,7 +39,7 @@ from agc.groundstation.detect import LeaderDetector
 from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.line_sources import Given, LineSources, read_waypoint_file, stdin_lines
 from agc.groundstation.locate import leader_pose
-from agc.groundstation.mavlink_port import UdpMavlink, open_mavlink
+from agc.groundstation.mavlink_port import MavlinkLine, describe, open_mavlink
 from agc.groundstation.operator_input import InputError
 from agc.groundstation.pinhole import Calibration, CalibrationError, load_calibration
 from agc.groundstation.site_map import SiteError, SiteMap, load_site
@@ -227,7 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--radio", required=True, metavar="PORT", help="XBee in API mode 2")
     p.add_argument("--mavlink", required=True, metavar="URL",
                    help="the drone: a serial line (device path or pyserial URL), "
-                        "udpin:HOST:PORT (listen; e.g. udpin:0.0.0.0:14550) or udpout:HOST:PORT")
+                        "udpin:HOST:PORT (listen; e.g. udpin:0.0.0.0:14550), udpout:HOST:PORT, "
+                        "tcp:HOST:PORT (connect; SITL: tcp:127.0.0.1:5760) or tcpin:HOST:PORT "
+                        "(listen for one peer)")
     p.add_argument("--video", required=True, metavar="SOURCE",
                    help="harness:PORT, or a device index, file or URL for cv2.VideoCapture")
     p.add_argument("--calib", required=True, metavar="FILE",
@@ -280,7 +282,7 @@ class Opened:
     sources: LineSources
     clock: Clock
     ports: dict[str, Port]
-    mavlink: Port | UdpMavlink
+    mavlink: MavlinkLine
     video: VideoSource
     radio: XBeeRadio
     mavlink_secret: bytes | None
@@ -353,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))
-    print(f"agc-gs: running; radio {args.radio}, MAVLink {args.mavlink}, video "
+    print(f"agc-gs: running; radio {args.radio}, MAVLink {describe(o.mavlink)}, video "
           f"{args.video}", file=sys.stderr, flush=True)
     scheduler = Scheduler(o.clock, [Task("station", RATE_HZ, BUDGET_S, station.tick)], RATE_HZ)
     try:

@@ -4,6 +4,7 @@ the radio on ``agc-air``; the test plays the leader's side of the radio."""
 
 from __future__ import annotations
 
+import json
 import math
 import queue
 import re
@@ -104,6 +105,9 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
     (["--video", "missing.avi"], "video source 'missing.avi': no such file"),
     (["--mavlink", "udpin:127.0.0.1:notaport"], "expected udpin:HOST:PORT"),
     (["--mavlink", "udpin:203.0.113.9:14550"], "mavlink udpin:203.0.113.9:14550"),
+    (["--mavlink", "tcp:127.0.0.1:1"], "mavlink tcp:127.0.0.1:1: connection refused"),
+    (["--mavlink", "tcp:127.0.0.1:99999"], "port 99999 is outside 1-65535"),
+    (["--mavlink", "tcpin:localhost"], "expected tcpin:HOST:PORT"),
     (["--waypoints", "bad.txt"], "bad.txt:2: expected 'click U V'"),
     (["--waypoints", "none.txt"], "--waypoints none.txt: No such file"),
     (["--altitude", "0"], "--altitude must be > 0"),
@@ -193,6 +197,48 @@ def _stop(gs: subprocess.Popen, err: StderrLines) -> str:
     text = err.rest()
     assert gs.wait(timeout=30) == 0, text
     return text
+
+
+def _copter(url: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, "-m", "agc.hil.cli", "copter", "--mavlink", url],
+                            stdout=subprocess.PIPE, text=True)
+    return proc, json.loads(proc.stdout.readline())["port"]
+
+
+@pytest.mark.parametrize("gs_listens", [False, True], ids=["gs-tcp", "gs-tcpin"])
+def test_the_drone_flies_over_tcp_either_side_listening(gs_listens, agc_air, tmp_path,
+                                                        team_key):
+    """ArduPilot SITL's way (it listens on 5760, the station connects with ``tcp:``), and the
+    other (the station listens with ``tcpin:``, a bridge or the drone connects)."""
+    _video_file(tmp_path / "nadir.avi", load_calibration(default_calibration()), seconds=60)
+    (tmp_path / "plan.txt").write_text("m 1.0 0.0\n")
+    air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
+    leader = _leader_radio(air, team_key)
+    copter = None
+    if not gs_listens:
+        copter, where = _copter("tcpin:127.0.0.1:0")
+        gs = _gs_run(air, tmp_path, team_key, f"tcp:127.0.0.1:{where.rpartition(':')[2]}",
+                     "--waypoints", str(tmp_path / "plan.txt"), "--no-ui")
+        err = StderrLines(gs)
+    else:
+        gs = _gs_run(air, tmp_path, team_key, "tcpin:127.0.0.1:0",
+                     "--waypoints", str(tmp_path / "plan.txt"), "--no-ui")
+        err = StderrLines(gs)
+        port = err.wait_for(r"running; .*MAVLink tcpin:127\.0\.0\.1:(\d+),")[1]
+        copter, _ = _copter(f"tcp:127.0.0.1:{port}")
+    try:
+        got = _commands_for(leader, 1, 10)  # the drone took off and holds over the leader
+        assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in got)
+        text = _stop(gs, err)
+    finally:
+        if gs.poll() is None:
+            gs.kill()
+        copter.terminate()
+        copter.wait(timeout=10)
+        leader.port.serial.close()
+    assert "drone holding the leader" in text, text
+    said = [line for line in text.splitlines() if "drone link:" in line]
+    assert not said or said[-1].endswith("drone link: fine again"), text  # slow to start
 
 
 def test_the_site_map_refuses_command_line_waypoints_without_the_page(agc_air, copter,
