@@ -8,6 +8,10 @@ The hold law is a PD law on the leader's ground offset from the point under the 
 the leader's own ground velocity as feed-forward (estimated from its successive positions, so
 a leader driving steadily is held without lag), saturated, sent at ``SETPOINT_RATE_HZ`` (well
 above ArduCopter's 2 Hz need within its 3 s guided timeout), in the local NED frame.
+
+``problem`` says what is wrong in words that name what was seen (``link_watch.py``: no
+heartbeat, and what came instead; heartbeats but no acknowledgement, and whether the drone
+signs when we do not), else that the drone is landing on its own (a failsafe).
 """
 
 from __future__ import annotations
@@ -21,9 +25,9 @@ from enum import Enum
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from agc.groundstation import mavlink_signing
+from agc.groundstation.link_watch import LinkWatch
 
 SETPOINT_RATE_HZ = 10.0
-IGNORED_AFTER_COMMANDS = 4
 REQUEST_RATE_HZ = 10
 GUIDED = 4
 LAND = 9
@@ -76,10 +80,9 @@ class DroneClient:
         self.mav, self._sink = mavlink_signing.make_codec(self.sysid, self.compid,
                                                           self.signing_key,
                                                           self.epoch_at_zero_s)
-        self.unanswered_commands = 0
-        """Commands sent since the drone last acknowledged one."""
-        self.problem: str | None = None
-        """What is wrong with the link, in words (the drone drops our commands, ...)."""
+        self.watch = LinkWatch(we_sign=self.signing_key is not None)
+        """What we have seen of the link (``link_watch.py``): the ``problem`` it names."""
+        self._landing_on_its_own: str | None = None
         self.phase = Phase.CONNECTING
         self.now_s = 0.0
         self.target = (1, 1)
@@ -98,10 +101,20 @@ class DroneClient:
         self.land_requested = False
 
     # -- bytes --------------------------------------------------------------------------------
+    @property
+    def problem(self) -> str | None:
+        """What is wrong, in words that name what was seen: the link's trouble (no heartbeat,
+        and what came instead; heartbeats but no acknowledgement), else the drone landing on
+        its own (a failsafe, with its STATUSTEXT); None when all is well."""
+        return self.watch.problem(self.now_s) or self._landing_on_its_own
+
     def receive(self, data: bytes) -> None:
+        self.watch.on_bytes(len(data))
         for msg in self.mav.parse_buffer(data) or []:
             if msg.get_type() == "BAD_DATA":
+                self.watch.on_bad_data(bytes(msg.get_msgbuf()), msg.reason)
                 continue
+            self.watch.on_packet(bytes(msg.get_msgbuf()))
             self._log(msg.get_msgbuf())
             self._on(msg)
 
@@ -121,6 +134,7 @@ class DroneClient:
     def _on(self, msg) -> None:
         kind = msg.get_type()
         if kind == "HEARTBEAT" and msg.type == mav2.MAV_TYPE_QUADROTOR:
+            self.watch.on_heartbeat()
             self.target = (msg.get_srcSystem(), msg.get_srcComponent())
             self.mode = msg.custom_mode
             self.armed = bool(msg.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -134,9 +148,7 @@ class DroneClient:
         elif kind == "SYS_STATUS":
             self.battery_pct = msg.battery_remaining
         elif kind == "COMMAND_ACK":
-            self.unanswered_commands = 0
-            if self.problem is not None and self.problem.startswith("the drone ignores"):
-                self.problem = None
+            self.watch.on_ack()
             if msg.result != mav2.MAV_RESULT_ACCEPTED:
                 self.rejections.append(f"command {msg.command} result {msg.result}")
         elif kind == "STATUSTEXT":
@@ -149,19 +161,7 @@ class DroneClient:
     def _command(self, command: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
         self._send(self.mav.command_long_encode(*self.target, command, 0, *p))
-        self.unanswered_commands += 1
-        if self.unanswered_commands >= IGNORED_AFTER_COMMANDS and self.problem is None:
-            self.problem = ("the drone ignores our commands (heartbeats come, no "
-                            "acknowledgement): its link is signed with another key, or "
-                            "signed and we are not" if self.signing_key is None else
-                            "the drone ignores our commands (heartbeats come, no "
-                            "acknowledgement): does it have our signing key?")
-
-    def check_signatures(self) -> None:
-        """Note when the drone's packets fail our signature check (another key?)."""
-        if self.mav.signing.badsig_count and self.problem is None:
-            self.problem = (f"{self.mav.signing.badsig_count} packets from the drone failed "
-                            f"the signature check: it signs with another key")
+        self.watch.on_command()
 
     # -- the mission --------------------------------------------------------------------------
     def request_land(self) -> None:
@@ -172,7 +172,7 @@ class DroneClient:
         """After a landing, fly again (GUIDED, arm, take off); False if already flying."""
         if self.phase not in (Phase.LANDING, Phase.LANDED):
             return False
-        self.land_requested = False
+        self.land_requested, self._landing_on_its_own = False, None
         self.phase, self._next_retry_s = Phase.GUIDED, 0.0
         return True
 
@@ -180,8 +180,8 @@ class DroneClient:
         """Advance the mission at ``now_s``. ``leader_offset_en``: the leader's ground position
         relative to the point under the camera (metres east, north), or None if not seen."""
         self.now_s = now_s
+        self.watch.step(now_s)
         mavlink_signing.follow_clock(self.mav, self.epoch_at_zero_s, now_s)
-        self.check_signatures()
         if now_s >= self._next_heartbeat_s:  # a GCS is heard at 1 Hz (the drone's failsafe)
             self._next_heartbeat_s = now_s + 1.0
             self._send(self.mav.heartbeat_encode(mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID,
@@ -189,7 +189,7 @@ class DroneClient:
         if self.phase in (Phase.HOLDING, Phase.HOVERING) and self.mode == LAND:
             self.phase = Phase.LANDING  # not ours: a failsafe took over (its STATUSTEXT says)
             said = self.rejections[-1] if self.rejections else "no reason given"
-            self.problem = f"the drone is landing on its own: {said}"
+            self._landing_on_its_own = f"the drone is landing on its own: {said}"
         if self.land_requested and self.phase not in (Phase.LANDING, Phase.LANDED):
             self._command(mav2.MAV_CMD_NAV_LAND)
             self.phase = Phase.LANDING

@@ -3,10 +3,13 @@ clock: take-off, holding a moving leader under the camera, hover when lost, land
 read back by pymavlink."""
 
 import math
+import re
 
 import pytest
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from agc.groundstation import mavlink_signing
 from agc.groundstation.drone_control import DroneClient, HoldLaw, Phase
 from agc.hil.drone.autopilot import Autopilot
 
@@ -91,12 +94,20 @@ def test_signed_link_flies_and_the_drone_drops_unsigned_or_wrongly_signed_comman
     _fly(unsigned, ap, 15.0, still)
     assert not ap.armed and ap.mode == "STABILIZE" and ap.commands_received == 0
     assert ap.mav.signing.reject_count > 0  # dropped, as ArduPilot drops them
-    assert "the drone ignores our commands" in unsigned.problem
+    assert re.fullmatch(
+        r"heartbeats come but none of our last \d+ commands was acknowledged: the drone signs "
+        r"its packets and we do not, so it drops our commands \(give --mavlink-key with its "
+        r"key\)", unsigned.problem)
     other_key, ap = DroneClient(altitude_m=4.0, signing_key=bytes(32)), Autopilot(
         signing_key=KEY)
     _fly(other_key, ap, 15.0, still)
     assert not ap.armed and other_key.phase == Phase.CONNECTING  # its heartbeats fail
-    assert "failed the signature check" in other_key.problem
+    assert other_key.problem.startswith("no heartbeat from the drone: ")
+    assert other_key.problem.endswith("packets from it failed the signature check (it signs "
+                                      "with another key)")
+    signing_only_here, ap = DroneClient(altitude_m=4.0, signing_key=KEY), Autopilot()
+    _fly(signing_only_here, ap, 5.0, still)
+    assert "unsigned packets from it were dropped because we sign" in signing_only_here.problem
 
 
 def test_the_drone_lands_when_the_ground_station_falls_silent_or_the_battery_runs_low():
@@ -120,3 +131,76 @@ def test_the_drone_lands_when_the_ground_station_falls_silent_or_the_battery_run
     _fly(client, ap, 45.0, still)
     assert [why for _, why in ap.failsafes] == ["Battery Failsafe"]
     assert client.phase in (Phase.LANDING, Phase.LANDED) and "Battery Failsafe" in client.problem
+
+
+class CraftedDrone:
+    """A drone's side of the link, packet by packet: heartbeats as ArduCopter's, or bytes."""
+
+    def __init__(self, key: bytes | None = None) -> None:
+        self.mav, self.out = mavlink_signing.make_codec(1, 1, key, mavlink_signing.SIM_EPOCH_S)
+
+    def heartbeat(self, now_s: float) -> bytes:
+        mavlink_signing.follow_clock(self.mav, mavlink_signing.SIM_EPOCH_S, now_s)
+        self.mav.send(self.mav.heartbeat_encode(mav2.MAV_TYPE_QUADROTOR,
+                                                mav2.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+                                                mav2.MAV_STATE_STANDBY))
+        return self.out.take()
+
+    def attitude(self) -> bytes:
+        self.mav.send(self.mav.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        return self.out.take()
+
+    def ack(self, command: int) -> bytes:
+        self.mav.send(self.mav.command_ack_encode(command, mav2.MAV_RESULT_ACCEPTED))
+        return self.out.take()
+
+
+def _listen(client: DroneClient, seconds: float, feed=lambda t: b"", t0: float = 0.0) -> float:
+    t = t0
+    for _ in range(round(seconds / DT)):
+        t += DT
+        client.receive(feed(t))
+        client.step(t, None)
+        client.take_output()
+    return t
+
+
+def _every_second(make):
+    return lambda t: make(t) if abs(t - round(t)) < DT / 2 else b""
+
+
+@pytest.mark.parametrize("feed,words", [
+    (lambda t: b"", "no heartbeat from the drone: nothing arrives on the link"),
+    (lambda t: b"\x00\x55" * 20, "bytes came, none parse as MAVLink (a wrong baud rate"),
+    (lambda t: CraftedDrone().attitude(), "MAVLink packets came, none a vehicle's heartbeat"),
+])
+def test_a_silent_drone_is_named_by_what_came_instead_of_heartbeats(feed, words):
+    client = DroneClient()
+    _listen(client, 2.9, feed)
+    assert client.problem is None  # within the heartbeat timeout: still connecting
+    _listen(client, 0.5, feed, t0=2.9)
+    assert client.problem.startswith("no heartbeat from the drone") and words in client.problem
+    assert "sign" not in client.problem
+
+
+def test_heartbeats_without_acknowledgement_blame_signing_only_when_the_drone_signs():
+    for key, blamed in ((None, False), (KEY, True)):
+        client, drone = DroneClient(), CraftedDrone(key)
+        _listen(client, 5.5, _every_second(drone.heartbeat))
+        assert client.phase == Phase.GUIDED  # it heard the drone, and asks for GUIDED
+        assert re.match(r"heartbeats come but none of our last [45] commands was acknowledged",
+                        client.problem)
+        assert ("signs its packets and we do not" in client.problem) is blamed
+        assert ("does not hear us" in client.problem) is not blamed
+        client.receive(drone.ack(mav2.MAV_CMD_DO_SET_MODE))
+        assert client.problem is None
+
+
+def test_heartbeats_that_stop_are_noticed_and_their_return_clears_it():
+    client, drone = DroneClient(), CraftedDrone()
+    t = _listen(client, 2.5, lambda t: drone.heartbeat(t) + drone.ack(mav2.MAV_CMD_DO_SET_MODE))
+    assert client.problem is None
+    t = _listen(client, 4.0, t0=t)
+    assert client.problem == "no heartbeat from the drone for 4 s: nothing arrives on the link"
+    client.receive(drone.heartbeat(t))
+    assert client.problem is None
