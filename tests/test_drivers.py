@@ -179,3 +179,32 @@ def test_open_port_errors_are_one_line():
     port.write(b"abc")
     assert port.read_exactly(3, 0.5) == b"abc" and port.bytes_written == 3
     assert math.isfinite(port.bytes_read)
+
+
+def test_a_socket_radio_port_is_read_whole_at_each_50_hz_poll():
+    """``socket://`` (pyserial's TCP client; a radio behind a serial-to-TCP bridge): each
+    poll of the 50 Hz loop takes every frame that has arrived, not the 0 or 1 byte its
+    ``in_waiting`` would say. The peer is a local TCP server; waits are on the socket."""
+    import select
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        radio = XBeeRadio(open_port("radio", f"socket://127.0.0.1:{server.getsockname()[1]}",
+                                    115200))
+        peer, _ = server.accept()
+        with peer:
+            sent = 0
+            for period in range(10):  # ten periods of 20 ms, five frames come in each
+                burst = [messages.WaypointCommand(sent + i + 1, period * 20, 1,
+                                                  messages.WaypointFlags.NONE, 1.0, 0.25 * i)
+                         for i in range(5)]
+                data = b"".join(xbee.encode(xbee.Rx16(0x0001, 40, 0, messages.encode(m)))
+                                for m in burst)
+                peer.sendall(data)
+                sent += len(burst)
+                while radio.port.in_waiting() < len(data):  # arrived: wait on the socket
+                    assert select.select([radio.port.fileno()], [], [], 5.0)[0], "no data"
+                got = [r.message for r in radio.poll()]
+                assert got == burst
+            assert radio.port.bytes_read == radio.port.arrived() and sent == 50
+        radio.port.close()
