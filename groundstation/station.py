@@ -47,6 +47,7 @@ from agc.groundstation.video import VideoError, VideoSource, open_video
 from agc.groundstation.waypoints import (
     DronePose,
     Entry,
+    GroundPoint,
     Waypoint,
     WaypointQueue,
     WaypointRefused,
@@ -120,24 +121,21 @@ class GroundStation:
         standard input), anchored to the ground now and checked against the site map
         (``waypoints.anchor``), then queued. Raises ``WaypointRefused`` (``NotAnchoredYet``
         before the drone's position or the leader's start is known)."""
-        try:
-            point = anchor(entry, self.cal, self.site, self.drone_pose(), self.leader_start)
-        except WaypointRefused:
-            self.waypoints_refused += 1
-            raise
-        return self.queue.add(point)
+        return self.queue.add(self._anchor(entry))
 
     def move(self, waypoint_id: int, entry: Entry) -> Waypoint | None:
         """A pending waypoint moved to ``entry``, anchored and checked as ``place`` does; None
         if there is no such pending waypoint. Raises ``WaypointRefused``."""
         if not self.queue.has_pending(waypoint_id):
             return None
+        return self.queue.move(waypoint_id, self._anchor(entry))
+
+    def _anchor(self, entry: Entry) -> GroundPoint:
         try:
-            point = anchor(entry, self.cal, self.site, self.drone_pose(), self.leader_start)
+            return anchor(entry, self.cal, self.site, self.drone_pose(), self.leader_start)
         except WaypointRefused:
             self.waypoints_refused += 1
             raise
-        return self.queue.move(waypoint_id, point)
 
     def take_waypoints(self) -> None:
         """The command-line sources' due waypoints; a refusal is one line on standard error,
