@@ -106,8 +106,8 @@ def run(kind: str, argv: list[str] | None = None) -> int:
     try:
         params = load(args.config)
         if params.robot.role != kind:
-            raise ConfigError(f"{args.config}: [robot] role is {params.robot.role!r}, "
-                              f"this is the {kind} firmware")
+            raise ConfigError(f"{args.config}: robot.role: expected \"{kind}\" (this is the "
+                              f"{kind} firmware), got {params.robot.role!r}")
         keys, replay = _security(args, params)
         clock = make_clock(args.clock)
         ports = _open_ports(kind, args, params)

@@ -1,156 +1,345 @@
 """Robot parameters from a TOML file, one file per robot, validated on load.
 
-Sections and keys are the dataclasses below; every key has a default (the `paper` values of
-PAPER-NOTES) except ``robot.role``. Unknown sections or keys, wrong types and values out of
-range raise ``ConfigError`` naming the file, the key and what was expected.
+Sections and keys are the dataclasses below. Every key has a default (the ``paper`` values of
+PAPER-NOTES) except ``robot.role``, and declares what it allows beside its default; each
+section's docstring ends with the table of them, made from those declarations
+(``python -m agc.firmware.params`` prints every table; ``docs/inputs.md`` holds them). The
+rules: numbers are finite everywhere (no nan, no inf); rates and timeouts are > 0 and bounded,
+so no number switches a watchdog or failsafe off; rules between keys (z0 < z0* < z1, K min <=
+K initial <= K max, the telemetry rate dividing the control rate) fault the key they name.
+
+Unknown sections or keys (with the nearest known one), wrong types and values out of range
+raise ``ConfigError``, one line: ``FILE: table.key: what was expected, got VALUE``. ``load``
+also refuses a file that is not UTF-8, and a ``replay_state_file`` whose directory does not
+exist or cannot be written (the file is first written at the first accepted command, long
+after boot).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import math
+import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 
 class ConfigError(ValueError):
-    pass
+    """One clear line. Raised with ``at``, it keeps ``table``, ``key`` and ``detail`` (the
+    text after the key) for callers that name the key their own way (a scenario's robot)."""
+
+    def __init__(self, message: str, *, table: str = "", key: str = "",
+                 detail: str = "") -> None:
+        super().__init__(message)
+        self.table, self.key, self.detail = table, key, detail
+
+    @classmethod
+    def at(cls, source: str, table: str, key: str, detail: str) -> ConfigError:
+        where = ".".join(bare(p) for p in (table, key) if p)
+        return cls(f"{source}: {where}: {detail}", table=table, key=key, detail=detail)
 
 
-def _check(ok: bool, what: str) -> None:
-    if not ok:
-        raise ValueError(what)
+def bare(name: str) -> str:
+    """A key as TOML writes it bare, else quoted (a key may hold any character)."""
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else repr(name)
+
+
+def shown(value: object, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters: always one line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def unknown(known: list[str], name: str, what: str = "key") -> str:
+    """The detail for an unknown key: the nearest known one, else all of them."""
+    near = difflib.get_close_matches(name, known, n=1)
+    if near:
+        return f"unknown {what}; did you mean {near[0]!r}?"
+    return f"unknown {what}; expected one of {', '.join(known)}"
+
+
+# -- what a key allows ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Number:
+    """A finite number from ``lo`` (excluded if ``above``) to ``hi``."""
+
+    lo: float
+    hi: float
+    above: bool = False
+    hex: bool = False
+
+    def allows(self, v: object) -> bool:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            return False
+        if isinstance(v, float) and not math.isfinite(v):
+            return False
+        return (v > self.lo if self.above else v >= self.lo) and v <= self.hi
+
+    def show(self, x: float) -> str:
+        if self.hex:
+            return f"0x{int(x):0{2 if self.hi <= 0xFF else 4}X}"
+        return f"{x:.6g}" if isinstance(x, float) else str(x)
+
+    def text(self, name: str = "x") -> str:
+        return f"{self.show(self.lo)} {'<' if self.above else '<='} {name} <= {self.show(self.hi)}"
 
 
 @dataclass(frozen=True)
-class RobotSection:
-    role: str = ""
-    robot_id: int = 0
-    name: str = ""
+class OneOf:
+    options: tuple
 
-    def __post_init__(self) -> None:
-        _check(self.role in ("leader", "follower"), 'expected "leader" or "follower"')
-        _check(0 <= self.robot_id <= 255, "expected 0-255")
+    def allows(self, v: object) -> bool:
+        return type(v) is type(self.options[0]) and v in self.options
 
-
-@dataclass(frozen=True)
-class RadioSection:
-    addr16: int = 0x0010
-    ground_station_addr16: int = 0x0001
-    baud: int = 115200
-    min_backoff_exponent: int = 3
-    """RN set at boot: the XBee default 0 makes senders that start together collide."""
-    telemetry_rate_hz: float = 10.0
-
-    def __post_init__(self) -> None:
-        _check(0 <= self.addr16 < 0xFFFE and 0 <= self.ground_station_addr16 < 0xFFFE,
-               "expected 16-bit addresses below 0xFFFE")
-        _check(0 <= self.min_backoff_exponent <= 3, "expected RN 0-3")
-        _check(self.telemetry_rate_hz > 0, "expected a rate > 0")
+    def text(self, name: str = "x") -> str:
+        return "one of " + ", ".join(f'"{o}"' if isinstance(o, str) else str(o)
+                                     for o in self.options)
 
 
 @dataclass(frozen=True)
-class MotorsSection:
-    address: int = 0x80
-    baud: int = 38400
-    wheel_radius_m: float = 0.0975
-    track_m: float = 0.381
-    counts_per_rev: int = 500 * 4 * 38
-    """Quadrature counts per wheel turn (500-line encoder, x4, 38:1 gear)."""
-    max_wheel_speed_mps: float = 1.2
-    serial_timeout_s: float = 0.5
-    reply_timeout_s: float = 0.02
+class Text:
+    pattern: str
+    what: str
+
+    def allows(self, v: object) -> bool:
+        return isinstance(v, str) and re.fullmatch(self.pattern, v) is not None
+
+    def text(self, name: str = "x") -> str:
+        return self.what
+
+
+@dataclass(frozen=True)
+class Addresses:
+    """``lo``-``hi`` distinct 16-bit addresses (below 0xFFFE, the XBee's "no short address")."""
+
+    lo: int
+    hi: int
+
+    def allows(self, v: object) -> bool:
+        return isinstance(v, tuple) and self.lo <= len(v) <= self.hi and len(set(v)) == len(v) \
+            and all(ADDR16.allows(a) and isinstance(a, int) for a in v)
+
+    def text(self, name: str = "x") -> str:
+        return f"{self.lo}-{self.hi} distinct addresses, each {ADDR16.text()}"
+
+
+class Flag:
+    def allows(self, v: object) -> bool:
+        return True
+
+    def text(self, name: str = "x") -> str:
+        return "true or false"
+
+
+ADDR16 = Number(0, 0xFFFD, hex=True)
+NAME = Text(r"[A-Za-z0-9_-]{0,32}", "0-32 letters, digits, '_' or '-' (safe as a file name)")
+PATH = Text(r"[^\x00-\x1f\x7f]{0,4096}", "a path (no control characters, at most 4096)")
+XBEE_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400)
+ROBOCLAW_BAUDS = (2400, 9600, 19200, 38400, 57600, 115200, 230400, 460800)
+
+
+def _key(default, allowed, doc: str, unit: str = ""):
+    return field(default=default, metadata={"allowed": allowed, "doc": doc, "unit": unit})
+
+
+class _Invalid(ValueError):
+    def __init__(self, key: str, expected: str, value: object) -> None:
+        super().__init__(f"{key}: expected {expected}, got {shown(value)}")
+        self.key, self.expected, self.value = key, expected, value
+
+
+class _Section:
+    """Checks every key against what it allows, then ``_relations`` between keys."""
 
     def __post_init__(self) -> None:
-        _check(0x80 <= self.address <= 0x87, "expected a packet serial address 0x80-0x87")
-        _check(self.wheel_radius_m > 0 and self.track_m > 0 and self.counts_per_rev > 0,
-               "expected positive geometry")
-        _check(0.1 <= self.serial_timeout_s <= 25.5, "expected 0.1-25.5 s")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not f.metadata["allowed"].allows(value):
+                raise _Invalid(f.name, f.metadata["allowed"].text(f.name), value)
+        self._relations()
+
+    def _relations(self) -> None:
+        pass
+
+
+_UNITS = (("_per_s2", "1/s²"), ("_per_s", "1/s"), ("_radps", "rad/s"), ("_mps", "m/s"),
+          ("_rad", "rad"), ("_deg", "deg"), ("_hz", "Hz"), ("_dn", "DN"), ("_m", "m"),
+          ("_s", "s"))
+
+
+def unit_of(name: str) -> str:
+    return next((u for suffix, u in _UNITS if name.endswith(suffix)), "")
+
+
+def table_rows(cls: type) -> list[str]:
+    """Markdown rows (key, type, unit, allowed, default, meaning) of a section's keys."""
+    rows = []
+    for f in dataclasses.fields(cls):
+        m = f.metadata
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        shown_default = "(required)" if f.name == "role" else (
+            "true" if default is True else "false" if default is False else
+            m["allowed"].show(default) if getattr(m["allowed"], "hex", False) else
+            f"{default:.6g}" if isinstance(default, float) else
+            f'"{default}"' if isinstance(default, str) else
+            "[" + ", ".join(f"0x{a:04X}" for a in default) + "]"
+            if isinstance(default, tuple) else str(default))
+        rows.append(f"| `{f.name}` | {f.type} | {m['unit'] or unit_of(f.name) or '-'} | "
+                    f"{m['allowed'].text(f.name)} | {shown_default} | {m['doc']} |")
+    return rows
+
+
+def _documented(cls: type) -> type:
+    cls.__doc__ = (cls.__doc__ or "").rstrip() + "\n\nKeys (type, unit, allowed, default):\n\n" \
+        + "\n".join(table_rows(cls)) + "\n"
+    return cls
+
+
+# -- the sections -----------------------------------------------------------------------------
+@_documented
+@dataclass(frozen=True)
+class RobotSection(_Section):
+    """Who this robot is."""
+
+    role: str = _key("", OneOf(("leader", "follower")), "which firmware this config is for")
+    robot_id: int = _key(0, Number(0, 255), "the robot's number in telemetry (the leader 0)")
+    name: str = _key("", NAME, "the name in logs (empty: the role)")
+
+
+@_documented
+@dataclass(frozen=True)
+class RadioSection(_Section):
+    """The XBee radio (802.15.4, API mode 2)."""
+
+    addr16: int = _key(0x0010, ADDR16, "this radio's 16-bit address (MY)")
+    ground_station_addr16: int = _key(0x0001, ADDR16, "where telemetry goes")
+    baud: int = _key(115200, OneOf(XBEE_BAUDS), "UART rate", "baud")
+    min_backoff_exponent: int = _key(
+        3, Number(0, 3), "RN set at boot: the XBee default 0 makes senders that start "
+        "together collide")
+    telemetry_rate_hz: float = _key(10.0, Number(0.1, 50.0),
+                                    "telemetry rate; must divide scheduler.rate_hz")
+
+    def _relations(self) -> None:
+        if self.ground_station_addr16 == self.addr16:
+            raise _Invalid("ground_station_addr16", f"an address other than addr16 "
+                           f"(0x{self.addr16:04X})", self.ground_station_addr16)
+
+
+@_documented
+@dataclass(frozen=True)
+class MotorsSection(_Section):
+    """The RoboClaw motor board (packet serial) and the wheels it drives."""
+
+    address: int = _key(0x80, Number(0x80, 0x87, hex=True), "packet serial address")
+    baud: int = _key(38400, OneOf(ROBOCLAW_BAUDS), "UART rate", "baud")
+    wheel_radius_m: float = _key(0.0975, Number(0.01, 1.0), "wheel radius")
+    track_m: float = _key(0.381, Number(0.05, 5.0), "distance between the wheels")
+    counts_per_rev: int = _key(500 * 4 * 38, Number(1, 10_000_000),
+                               "quadrature counts per wheel turn (500-line encoder, x4, 38:1 "
+                               "gear)", "counts")
+    max_wheel_speed_mps: float = _key(1.2, Number(0.01, 5.0), "wheel speed limit")
+    serial_timeout_s: float = _key(0.5, Number(0.1, 25.5), "the board stops the motors when "
+                                   "no command came for this long (0 would switch it off)")
+    reply_timeout_s: float = _key(0.02, Number(0.001, 1.0), "wait for a reply at most this long")
 
     @property
     def metres_per_count(self) -> float:
         return 2 * math.pi * self.wheel_radius_m / self.counts_per_rev
 
 
+@_documented
 @dataclass(frozen=True)
-class LeaderSection:
-    gain_k_per_s: float = 0.1
-    offset_l_m: float = 0.18
-    u_max_mps: float = 0.4
-    r_max_radps: float = 1.0
-    reached_m: float = 0.05
-    watchdog_s: float = 0.2
+class LeaderSection(_Section):
+    """The leader's controller, eq. (23), and its link-loss watchdog."""
 
-    def __post_init__(self) -> None:
-        _check(self.gain_k_per_s > 0 and self.offset_l_m > 0, "expected K > 0 and L > 0")
-        _check(self.u_max_mps > 0 and self.r_max_radps > 0, "expected positive limits")
-        _check(self.watchdog_s > 0 and self.reached_m > 0, "expected positive times/distances")
+    gain_k_per_s: float = _key(0.1, Number(0.001, 10.0), "controller gain K")
+    offset_l_m: float = _key(0.18, Number(0.01, 2.0), "heading point L ahead of the axle")
+    u_max_mps: float = _key(0.4, Number(0.01, 5.0), "forward speed limit")
+    r_max_radps: float = _key(1.0, Number(0.01, 20.0), "yaw rate limit")
+    reached_m: float = _key(0.05, Number(0.001, 1.0), "a waypoint this close is reached")
+    watchdog_s: float = _key(0.2, Number(0.02, 2.0), "stop when no command came for this long")
 
 
+@_documented
 @dataclass(frozen=True)
-class FollowerSection:
-    camera_offset_l_m: float = 0.18
-    z0_m: float = 0.80
-    theta0_rad: float = math.pi / 6
-    z0_star_m: float = 0.82
-    z1_m: float = 1.2
-    gain_k_initial_per_s: float = 0.5
-    beta_per_s2: float = 1.0
-    gain_k_min_per_s: float = 0.1
-    gain_k_max_per_s: float = 10.0
-    des_gamma_z: float = 0.2
-    des_lambda_z: float = 0.02
-    des_gamma_theta: float = 0.2
-    des_lambda_theta: float = 0.02
-    forecast_steps: int = 20
-    u_max_mps: float = 0.8
-    r_max_radps: float = 2.0
-    exact_linearising: bool = False
-    marker_signature: int = 1
-    marker_diameter_m: float = 0.10
-    camera_hfov_rad: float = math.radians(60)
-    pan_limit_rad: float = math.pi / 2
-    pan_gain: float = 0.5
-    sweep_rate_radps: float = 1.0
-    target_lost_s: float = 0.2
+class FollowerSection(_Section):
+    """The follower's vision, smoother (eqs. 11-16), gain law (19) and controller (17)."""
 
-    def __post_init__(self) -> None:
-        _check(0 < self.z0_m < self.z0_star_m < self.z1_m, "expected 0 < z0 < z0* < z1")
-        _check(abs(self.theta0_rad) <= math.pi / 2, "expected |theta0| <= pi/2")
-        _check(0 < self.gain_k_min_per_s <= self.gain_k_initial_per_s <= self.gain_k_max_per_s,
-               "expected K min <= K initial <= K max, all > 0")
-        for g in (self.des_gamma_z, self.des_lambda_z, self.des_gamma_theta,
-                  self.des_lambda_theta):
-            _check(0 <= g <= 1, "expected DES factors in [0, 1]")
-        _check(1 <= self.marker_signature <= 7, "expected a colour signature 1-7")
-        _check(self.forecast_steps >= 1, "expected m >= 1")
+    camera_offset_l_m: float = _key(0.18, Number(0.01, 2.0), "camera ahead of the axle, L")
+    z0_m: float = _key(0.80, Number(0.1, 10.0), "desired range to the leader")
+    theta0_rad: float = _key(math.pi / 6, Number(-math.pi / 2, math.pi / 2),
+                             "desired bearing (positive: the leader on the right); |theta0| "
+                             "<= pan_limit_rad")
+    z0_star_m: float = _key(0.82, Number(0.1, 10.0), "range the gain law aims at; z0 < z0* < z1")
+    z1_m: float = _key(1.2, Number(0.1, 10.0), "upper range of the formation; z0* < z1")
+    gain_k_initial_per_s: float = _key(0.5, Number(0.001, 100.0), "K at start; K min <= it "
+                                       "<= K max")
+    beta_per_s2: float = _key(1.0, Number(0.0, 100.0), "gain law rate beta (0: fixed K)")
+    gain_k_min_per_s: float = _key(0.1, Number(0.001, 100.0), "K lower clamp")
+    gain_k_max_per_s: float = _key(10.0, Number(0.001, 100.0), "K upper clamp")
+    des_gamma_z: float = _key(0.2, Number(0.0, 1.0, above=True), "DES level factor on z")
+    des_lambda_z: float = _key(0.02, Number(0.0, 1.0), "DES trend factor on z")
+    des_gamma_theta: float = _key(0.2, Number(0.0, 1.0, above=True), "DES level factor on theta")
+    des_lambda_theta: float = _key(0.02, Number(0.0, 1.0), "DES trend factor on theta")
+    forecast_steps: int = _key(20, Number(1, 1000), "forecast horizon m of eq. (15)", "samples")
+    u_max_mps: float = _key(0.8, Number(0.01, 5.0), "forward speed limit")
+    r_max_radps: float = _key(2.0, Number(0.01, 20.0), "yaw rate limit")
+    exact_linearising: bool = _key(False, Flag(), "keep the rotation terms (not the paper's)")
+    marker_signature: int = _key(1, Number(1, 7), "the leader marker's Pixy2 colour signature")
+    marker_diameter_m: float = _key(0.10, Number(0.01, 1.0), "the marker ball's diameter")
+    camera_hfov_rad: float = _key(math.radians(60), Number(0.1, 3.0), "camera horizontal "
+                                  "field of view")
+    pan_limit_rad: float = _key(math.pi / 2, Number(0.05, math.pi / 2), "pan servo limit, +-")
+    pan_gain: float = _key(0.5, Number(0.0, 1.0, above=True),
+                           "fraction of the blob's offset the pan turns per frame")
+    sweep_rate_radps: float = _key(1.0, Number(0.01, 20.0), "pan sweep rate, target lost")
+    target_lost_s: float = _key(0.2, Number(0.02, 2.0), "stop when the marker was not seen for "
+                                "this long")
+
+    def _relations(self) -> None:
+        if not self.z0_m < self.z1_m:
+            raise _Invalid("z1_m", f"z1_m > z0_m ({self.z0_m:g})", self.z1_m)
+        if not self.z0_m < self.z0_star_m < self.z1_m:
+            raise _Invalid("z0_star_m", f"z0_m < z0_star_m < z1_m ({self.z0_m:g} < z0_star_m < "
+                           f"{self.z1_m:g})", self.z0_star_m)
+        if self.gain_k_min_per_s > self.gain_k_max_per_s:
+            raise _Invalid("gain_k_max_per_s", f"gain_k_max_per_s >= gain_k_min_per_s "
+                           f"({self.gain_k_min_per_s:g})", self.gain_k_max_per_s)
+        if not self.gain_k_min_per_s <= self.gain_k_initial_per_s <= self.gain_k_max_per_s:
+            raise _Invalid("gain_k_initial_per_s", f"K min <= K initial <= K max "
+                           f"({self.gain_k_min_per_s:g} <= gain_k_initial_per_s <= "
+                           f"{self.gain_k_max_per_s:g})", self.gain_k_initial_per_s)
+        if abs(self.theta0_rad) > self.pan_limit_rad:
+            raise _Invalid("theta0_rad", f"|theta0_rad| <= pan_limit_rad "
+                           f"({self.pan_limit_rad:g})", self.theta0_rad)
 
 
+@_documented
 @dataclass(frozen=True)
-class SecuritySection:
-    authenticate: bool = True
-    """Accept only authenticated commands (``docs/security.md``); false is for bench tests
-    with tools that cannot sign, and is printed in the banner."""
-    key_file: str = ""
-    """The team key file (``agc-gs keygen``); ``--key`` on the command line overrides it."""
-    senders: tuple[int, ...] = (0x0001,)
-    """16-bit addresses whose authenticated commands this robot obeys."""
-    replay_state_file: str = ""
-    """Where the last accepted counter of each sender is kept across restarts (empty: not
-    kept, and the banner says so)."""
+class SecuritySection(_Section):
+    """Authenticated commands (``docs/security.md``)."""
 
-    def __post_init__(self) -> None:
-        _check(all(0 <= a < 0xFFFE for a in self.senders), "expected 16-bit sender addresses")
+    authenticate: bool = _key(True, Flag(), "accept only authenticated commands; false is "
+                              "for bench tools that cannot sign, and is printed in the banner")
+    key_file: str = _key("", PATH, "the team key file (agc-gs keygen); --key overrides it")
+    senders: tuple[int, ...] = _key((0x0001,), Addresses(1, 16),
+                                    "addresses whose authenticated commands this robot obeys")
+    replay_state_file: str = _key("", PATH, "where the last accepted counter of each sender is "
+                                  "kept across restarts (empty: not kept, and the banner says "
+                                  "so); its directory must exist and be writable")
 
 
+@_documented
 @dataclass(frozen=True)
-class SchedulerSection:
-    rate_hz: float = 100.0
+class SchedulerSection(_Section):
+    """The fixed-step loop (``firmware/scheduler.py``)."""
 
-    def __post_init__(self) -> None:
-        _check(self.rate_hz > 0, "expected a rate > 0")
+    rate_hz: float = _key(100.0, Number(1.0, 1000.0), "control loop rate")
 
 
 @dataclass(frozen=True)
@@ -166,58 +355,132 @@ class Params:
     """sha256 of the file's bytes, first 12 hex digits (for the boot banner and logs)."""
 
 
-_SECTIONS = {"robot": RobotSection, "radio": RadioSection, "motors": MotorsSection,
-             "leader": LeaderSection, "follower": FollowerSection,
-             "scheduler": SchedulerSection, "security": SecuritySection}
+SECTIONS = {"robot": RobotSection, "radio": RadioSection, "motors": MotorsSection,
+            "leader": LeaderSection, "follower": FollowerSection,
+            "scheduler": SchedulerSection, "security": SecuritySection}
 _TYPES = {"int": int, "float": (int, float), "bool": bool, "str": str,
           "tuple[int, ...]": list}
 
 
+def _typed(section: str, key: str, kind: str, value: object, source: str) -> object:
+    expected = _TYPES[kind]
+    if isinstance(value, bool) and expected is not bool or not isinstance(value, expected) \
+            or expected is list and not all(isinstance(v, int) and not isinstance(v, bool)
+                                            for v in value):
+        raise ConfigError.at(source, section, key, f"expected {kind}, got {shown(value)}")
+    if kind == "float" and isinstance(value, int):
+        try:
+            return float(value)
+        except OverflowError:
+            raise ConfigError.at(source, section, key, f"expected a finite float, got "
+                                 f"{shown(value)}") from None
+    return tuple(value) if isinstance(value, list) else value
+
+
 def _build(cls: type, section: str, table: object, source: str):
     if not isinstance(table, dict):
-        raise ConfigError(f"{source}: [{section}] must be a table")
+        raise ConfigError.at(source, section, "", f"expected a table, got {shown(table)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in table:
         if key not in fields:
-            raise ConfigError(f"{source}: [{section}] unknown key {key!r}; expected one of "
-                              f"{', '.join(fields)}")
-    for key, value in table.items():
-        expected = _TYPES[fields[key].type]
-        if isinstance(value, bool) and expected is not bool or not isinstance(value, expected) \
-                or expected is list and not all(isinstance(v, int) and not isinstance(v, bool)
-                                                for v in value):
-            raise ConfigError(f"{source}: [{section}] {key}: expected {fields[key].type}, "
-                              f"got {value!r}")
-    table = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+            raise ConfigError.at(source, section, key, unknown(list(fields), key))
+    values = {k: _typed(section, k, fields[k].type, v, source) for k, v in table.items()}
     try:
-        return cls(**table)
-    except ValueError as exc:
-        bad = ", ".join(f"{k} = {v!r}" for k, v in table.items()) or "defaults"
-        raise ConfigError(f"{source}: [{section}] {exc} ({bad})") from None
+        return cls(**values)
+    except _Invalid as exc:  # shown as written (an int, not the float it became)
+        raise ConfigError.at(source, section, exc.key, f"expected {exc.expected}, got "
+                             f"{shown(table.get(exc.key, exc.value))}") from None
 
 
-def parse(text: str, source: str = "<config>") -> Params:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+def _between_sections(sections: dict, source: str) -> None:
+    rate_hz, telemetry_hz = sections["scheduler"].rate_hz, sections["radio"].telemetry_rate_hz
+    ratio = rate_hz / telemetry_hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError.at(source, "radio", "telemetry_rate_hz",
+                             f"expected a rate that divides scheduler.rate_hz ({rate_hz:g} "
+                             f"Hz), got {shown(telemetry_hz)}")
+
+
+def from_tables(data: dict, source: str = "<config>", digest: str = "") -> Params:
+    """Parameters from decoded TOML tables (``{"robot": {"role": ...}, ...}``), checked as
+    ``parse`` checks a file. Raises ``ConfigError``."""
     for name in data:
-        if name not in _SECTIONS:
-            raise ConfigError(f"{source}: unknown section [{name}]; expected one of "
-                              f"{', '.join(_SECTIONS)}")
-    if "robot" not in data:
-        raise ConfigError(f"{source}: missing section [robot] (role = \"leader\" or "
-                          f"\"follower\")")
+        if name not in SECTIONS:
+            raise ConfigError.at(source, name, "", unknown(list(SECTIONS), name, "table"))
+    robot = data.get("robot")
+    if robot is None or isinstance(robot, dict) and "role" not in robot:
+        raise ConfigError.at(source, "robot", "role", 'missing; expected "leader" or '
+                             '"follower" in a [robot] table')
     sections = {name: _build(cls, name, data.get(name, {}), source)
-                for name, cls in _SECTIONS.items()}
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+                for name, cls in SECTIONS.items()}
+    _between_sections(sections, source)
     return Params(**sections, digest=digest)
 
 
-def load(path: str | Path) -> Params:
-    """Parameters from a TOML file. Raises ``ConfigError`` with one clear line."""
+def toml_tables(text: str, source: str, error: type[Exception] = ConfigError) -> dict:
+    """``tomllib.loads``, its every failure as ``error``: bad syntax, an integer of more
+    than 4300 digits (a ValueError), arrays nested too deeply (a RecursionError)."""
     try:
-        text = Path(path).read_text()
+        return tomllib.loads(text)
+    except ValueError as exc:
+        raise error(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{source}: not valid TOML: nested too deeply") from None
+
+
+def parse(text: str, source: str = "<config>") -> Params:
+    data = toml_tables(text, source)
+    digest = hashlib.sha256(text.encode(errors="surrogatepass")).hexdigest()[:12]
+    return from_tables(data, source, digest)
+
+
+def _check_state_file(params: Params, source: str) -> None:
+    name = params.security.replay_state_file
+    if not name:
+        return
+    path, problem = Path(name), ""
+    directory = path.parent
+    if path.is_dir():
+        problem = "it is a directory"
+    elif not directory.is_dir():
+        problem = f"no directory {str(directory)!r}"
+    elif not os.access(directory, os.W_OK | os.X_OK):
+        problem = f"directory {str(directory)!r} is not writable"
+    if problem:
+        raise ConfigError.at(source, "security", "replay_state_file",
+                             f"expected a file in an existing, writable directory, got "
+                             f"{shown(name)} ({problem})")
+
+
+def decode(raw: bytes, source: str, error: type[Exception] = ConfigError) -> str:
+    """UTF-8 text, else ``error`` naming the line and the byte."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise error(f"{source}: line {line}: expected UTF-8 text, got byte "
+                    f"0x{raw[exc.start]:02X} ({exc.reason})") from None
+
+
+def load(path: str | Path) -> Params:
+    """Parameters from a TOML file (UTF-8). Raises ``ConfigError`` with one clear line."""
+    try:
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
-    return parse(text, str(path))
+    text = decode(raw, str(path))
+    params = parse(text, str(path))
+    _check_state_file(params, str(path))
+    return params
+
+
+def markdown() -> str:
+    """Every section's table, as in ``docs/inputs.md``."""
+    head = ("| key | type | unit | allowed | default | meaning |\n"
+            "| --- | --- | --- | --- | --- | --- |")
+    return "\n\n".join(f"### `[{name}]`\n\n{cls.__doc__.splitlines()[0]}\n\n{head}\n"
+                       + "\n".join(table_rows(cls)) for name, cls in SECTIONS.items()) + "\n"
+
+
+if __name__ == "__main__":
+    print(markdown(), end="")

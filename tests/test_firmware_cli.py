@@ -173,7 +173,16 @@ def test_bad_starts_give_one_line(tmp_path):
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config",
                       str(tmp_path / "missing.toml")], 2, "cannot read config")
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(bad)], 2,
-           "[leader] expected K > 0")
+           "leader.gain_k_per_s: expected 0.001 <= gain_k_per_s <= 10, got -1")
+    latin1 = tmp_path / "latin1.toml"
+    latin1.write_bytes('[robot]\nrole = "leader"\nname = "Müller"\n'.encode("latin-1"))
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(latin1)], 2,
+           "line 3: expected UTF-8 text, got byte 0xFC")
+    lost = tmp_path / "lost.toml"
+    lost.write_text(cfg.read_text().replace(str(tmp_path / "leader.replay.json"),
+                                            str(tmp_path / "gone" / "leader.replay.json")))
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(lost)], 2,
+           "security.replay_state_file: expected a file in an existing, writable directory")
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config",
                       str(follower_cfg)], 2, "this is the leader firmware")
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
