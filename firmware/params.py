@@ -129,7 +129,7 @@ class Addresses:
 
 class Flag:
     def allows(self, v: object) -> bool:
-        return True
+        return isinstance(v, bool)
 
     def text(self, name: str = "x") -> str:
         return "true or false"
@@ -273,8 +273,8 @@ class FollowerSection(_Section):
     camera_offset_l_m: float = _key(0.18, Number(0.01, 2.0), "camera ahead of the axle, L")
     z0_m: float = _key(0.80, Number(0.1, 10.0), "desired range to the leader")
     theta0_rad: float = _key(math.pi / 6, Number(-math.pi / 2, math.pi / 2),
-                             "desired bearing (positive: the leader on the right); |theta0| "
-                             "<= pan_limit_rad")
+                             "desired bearing (positive: the leader on the right); "
+                             "abs(theta0_rad) <= pan_limit_rad")
     z0_star_m: float = _key(0.82, Number(0.1, 10.0), "range the gain law aims at; z0 < z0* < z1")
     z1_m: float = _key(1.2, Number(0.1, 10.0), "upper range of the formation; z0* < z1")
     gain_k_initial_per_s: float = _key(0.5, Number(0.001, 100.0), "K at start; K min <= it "
@@ -315,7 +315,7 @@ class FollowerSection(_Section):
                            f"({self.gain_k_min_per_s:g} <= gain_k_initial_per_s <= "
                            f"{self.gain_k_max_per_s:g})", self.gain_k_initial_per_s)
         if abs(self.theta0_rad) > self.pan_limit_rad:
-            raise _Invalid("theta0_rad", f"|theta0_rad| <= pan_limit_rad "
+            raise _Invalid("theta0_rad", f"abs(theta0_rad) <= pan_limit_rad "
                            f"({self.pan_limit_rad:g})", self.theta0_rad)
 
 

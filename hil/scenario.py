@@ -1,20 +1,45 @@
 """Scenarios: TOML files naming the site, the robots, the radio, the noise, the operator's
 waypoints and formation changes, the seed and the duration. ``load("paper")`` finds the
-built-in one; any other argument is a path. Errors name the file, the key and what was
-expected."""
+built-in one; any other argument is a path.
+
+Every key is in ``SCHEMA`` with its type, what it allows and its default (``docs/inputs.md``
+holds the table; ``python -m agc.hil.scenario`` prints it). ``parse`` checks all of it before
+anything runs: unknown or misspelt keys and tables (naming the nearest known one), wrong
+types, numbers that are not finite or out of range, rectangles that are not four numbers with
+min < max, points off the site or nearer an obstacle than the ground station accepts, robots
+that start in contact, times after the end of the run, robot names that are not safe as file
+names, duplicate names, ``robot_id`` or ``addr16``, and each robot's ``[robot.<table>]``
+config overrides against ``firmware/params.py``. Errors are
+``ScenarioError``, one line: ``FILE: table.key: what was expected, got VALUE``.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from agc.firmware.params import (
+    ConfigError,
+    Flag,
+    Number,
+    OneOf,
+    Text,
+    bare,
+    decode,
+    from_tables,
+    shown,
+    toml_tables,
+    unit_of,
+    unknown,
+)
+from agc.groundstation.site_map import DEFAULT_MARGIN_M
+from agc.hil.attacker import ADDR16 as ATTACKER_ADDR16
 from agc.hil.attacker import AttackerSpec
 from agc.hil.device_faults import DEVICES, KINDS, DeviceFault
-from agc.hil.plant import Obstacle
+from agc.hil.plant import Obstacle, Robot
 
 
 class ScenarioError(ValueError):
@@ -39,7 +64,8 @@ class RobotSpec:
     heading_rad: float
     addr16: int
     config: dict = field(default_factory=dict)
-    """Extra robot-config tables (e.g. {"follower": {"theta0_rad": -0.52}})."""
+    """Extra robot-config tables (e.g. {"follower": {"theta0_rad": -0.52}}), checked against
+    ``firmware/params.py`` with the robot's role, robot_id, name and addr16."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +107,7 @@ class Scenario:
     drone_x_m: float = 0.0
     drone_y_m: float = 0.0
     drone_calibration: str = ""
+    """An absolute path (a relative one in the file is taken from the file's folder)."""
     drone_fps: float = 30.0
     ground_station: bool = False
     """Run ``agc-gs run`` in the loop (needs the drone); the scripted operator then clicks."""
@@ -105,152 +132,452 @@ class Scenario:
         return sorted((r for r in self.robots if r.role == "follower"), key=lambda r: r.robot_id)
 
 
+# -- the keys ---------------------------------------------------------------------------------
+class Shape:
+    """A list key: what it allows is checked by its own code; this only describes it."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+
+    def allows(self, value: object) -> bool:
+        return True
+
+    def text(self, name: str = "x") -> str:
+        return self.what
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: type
+    default: object
+    allowed: object
+    doc: str
+    unit: str = ""
+    """Else the unit its name ends in (``_m``, ``_s``...)."""
+
+
+REQUIRED = "(required)"
+DAY_S = 86_400.0
+"""The longest run, and so the bound of every time in a scenario."""
+COORD_M = 1000.0
+SITE_SIDE_M = (1.0, 100.0)
+"""The drone camera's map of the site is 40 px/m (``hil/drone/camera.py``)."""
+MAX_FOLLOWERS = 8
+ROBOT_CLEARANCE = (Robot.radius_m, "a robot's radius: else it starts in contact")
+WAYPOINT_CLEARANCE = (DEFAULT_MARGIN_M, "the ground station refuses nearer ones")
+ROBOT_NAME = Text(r"[A-Za-z0-9_-]{1,32}", "1-32 letters, digits, '_' or '-' (safe as a file "
+                  "name)")
+RESERVED_NAMES = ("groundstation", "drone", "operator", "attacker", "scenario", "summary")
+"""Names the run directory or the air already use (``hil/run.py``, ``hil/operator.py``)."""
+RESERVED_ADDR16 = {0x0001: "the ground station", 0x0002: "the scripted operator",
+                   ATTACKER_ADDR16: "the attacker"}
+"""Radios of the harness (``hil/run.py`` GS_ADDR16, ``hil/operator.py``)."""
+FLAG = Flag()
+TIME = Number(0.0, DAY_S)
+RECT = "[x_min_m, y_min_m, x_max_m, y_max_m], min < max"
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "": {"name": Key(str, "", Text(r"[A-Za-z0-9_.-]{1,64}", "1-64 letters, digits, '_', '.' "
+                                    "or '-'"), "the run directory's prefix (default: the file's "
+                     "name)"),
+         "seed": Key(int, 1, Number(0, 2**63 - 1), "seeds every random source"),
+         "duration_s": Key(float, 600.0, Number(1.0, DAY_S), "the run stops after this long")},
+    "site": {"extent_m": Key(list, [-6.0, -6.0, 16.0, 10.0], Shape(
+                 f"{RECT}, sides {SITE_SIDE_M[0]:g}-{SITE_SIDE_M[1]:g} m"), "the mapped ground"),
+             "obstacles": Key(list, [], Shape(f"0-100 rectangles {RECT}, on the site"),
+                              "boxes the robots must not touch", "m"),
+             "stop_on_collision": Key(bool, False, FLAG, "end the run at the first contact")},
+    "radio": {"loss": Key(float, 0.0, Number(0.0, 1.0), "packet error rate at any distance",
+                          "probability"),
+              "range_full_m": Key(float, 30.0, Number(0.0, 10_000.0),
+                                  "full delivery up to here; <= range_max_m"),
+              "range_max_m": Key(float, 100.0, Number(0.0, 10_000.0), "no delivery beyond")},
+    "noise": {"range_m": Key(float, 0.01, Number(0.0, 1.0), "camera range noise, 1 sigma"),
+              "bearing_deg": Key(float, 0.5, Number(0.0, 10.0), "camera bearing noise, 1 sigma"),
+              "camera_fps": Key(float, 60.0, Number(1.0, 120.0), "follower camera frame rate",
+                                "frames/s"),
+              "camera_render": Key(str, "opencv", OneOf(("opencv", "geometric")),
+                                   "render and segment frames, or project the markers"),
+              "pixel_noise_dn": Key(float, 4.0, Number(0.0, 64.0), "sensor noise (of 0-255)"),
+              "lighting": Key(float, 1.0, Number(0.05, 4.0), "scene brightness factor")},
+    "drone": {"enabled": Key(bool, False, FLAG, "the drone and its camera in the world"),
+              "x_m": Key(float, 0.0, Number(-COORD_M, COORD_M), "start east, on the site"),
+              "y_m": Key(float, 0.0, Number(-COORD_M, COORD_M), "start north, on the site"),
+              "calibration": Key(str, "", Text(r"[^\x00-\x1f\x7f]{0,4096}", "a path to an "
+                                 "existing file (relative: from the scenario's folder)"),
+                                 "camera calibration (empty: the built-in one)"),
+              "fps": Key(float, 30.0, Number(1.0, 120.0), "drone camera frame rate", "frames/s"),
+              "mavlink_loss": Key(float, 0.0, Number(0.0, 1.0), "probability that a 10 ms burst "
+                                  "of MAVLink is lost", "probability")},
+    "ground_station": {"enabled": Key(bool, False, FLAG, "agc-gs in the loop (needs the drone)"),
+                       "altitude_m": Key(float, 8.0, Number(2.0, 120.0), "drone altitude")},
+    "operator": {"waypoints": Key(list, REQUIRED, Shape(
+                     f"1-1000 points [x_m, y_m] on the site, {WAYPOINT_CLEARANCE[0]:g} m or more "
+                     f"from every obstacle"),
+                                  "the operator's clicks, in order", "m"),
+                 "settle_s": Key(float, 5.0, Number(0.0, 600.0), "wait after the last waypoint")},
+    "attacker": {"start_s": Key(float, 5.0, TIME, "first attack; <= duration_s"),
+                 "rate_hz": Key(float, 10.0, Number(0.1, 100.0), "attack frames per second"),
+                 "replay_delay_s": Key(float, 2.0, Number(0.0, 3600.0), "replay frames this old"),
+                 "target": Key(str, "leader", ROBOT_NAME, "a robot's name")},
+    "robot": {"name": Key(str, REQUIRED, ROBOT_NAME, "unique; names its files in the run"),
+              "role": Key(str, REQUIRED, OneOf(("leader", "follower")), "exactly one leader"),
+              "robot_id": Key(int, 0, Number(0, 255), "unique; the leader 0, followers 1-255"),
+              "x_m": Key(float, REQUIRED, Number(-COORD_M, COORD_M), "start east; see below"),
+              "y_m": Key(float, REQUIRED, Number(-COORD_M, COORD_M), "start north; see below"),
+              "heading_deg": Key(float, 0.0, Number(-360.0, 360.0), "start heading, CCW from "
+                                 "east"),
+              "addr16": Key(int, REQUIRED, Number(0, 0xFFFD, hex=True),
+                            "unique radio address, not a harness radio's (0x0001, 0x0002, "
+                            "0x0666)")},
+    "formation_change": {"t_s": Key(float, REQUIRED, TIME, "when; <= duration_s"),
+                         "robot": Key(str, REQUIRED, ROBOT_NAME, "a follower's name"),
+                         "z0_m": Key(float, REQUIRED, Number(0.1, 10.0), "new desired range"),
+                         "theta0_deg": Key(float, REQUIRED, Number(-90.0, 90.0),
+                                           "new desired bearing")},
+    "blackout": {"t_s": Key(float, REQUIRED, TIME, "start; <= duration_s"),
+                 "duration_s": Key(float, REQUIRED, Number(0.0, DAY_S, above=True),
+                                   "every frame on the air lost for this long")},
+    "restart": {"robot": Key(str, REQUIRED, ROBOT_NAME, "a robot's name"),
+                "t_s": Key(float, REQUIRED, Number(0.0, DAY_S, above=True),
+                           "SIGKILL at; <= duration_s"),
+                "down_s": Key(float, 1.0, Number(0.0, 600.0, above=True),
+                              "started again after")},
+    "device_fault": {"robot": Key(str, REQUIRED, ROBOT_NAME, "a robot's name"),
+                     "device": Key(str, REQUIRED, OneOf(DEVICES), "a device the robot has"),
+                     "kind": Key(str, REQUIRED, OneOf(KINDS), "garbage bytes, or no answers"),
+                     "t_s": Key(float, REQUIRED, TIME, "when; <= duration_s"),
+                     "bytes": Key(int, 64, Number(1, 65_536), "garbage: this many", "bytes"),
+                     "duration_s": Key(float, 2.0, Number(0.0, 3600.0, above=True),
+                                       "freeze: for this long")},
+}
+TABLES = ("site", "radio", "noise", "drone", "ground_station", "operator", "attacker")
+ARRAYS = ("robot", "formation_change", "blackout", "restart", "device_fault")
+
+
+# -- reading ----------------------------------------------------------------------------------
+def _at(where: str, key: str) -> str:
+    return f"{where}.{bare(key)}" if where else bare(key)
+
+
 class _Reader:
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def get(self, table: dict, key: str, kind, where: str, default=None):
+    def fail(self, where: str, detail: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {where}: {detail}")
+
+    def known(self, table: dict, where: str, schema: str) -> None:
+        known = list(SCHEMA[schema]) + (list(TABLES + ARRAYS) if schema == "" else [])
+        for key, value in table.items():
+            if key not in known:
+                what = "table" if isinstance(value, dict | list) and not schema else "key"
+                raise self.fail(_at(where, key), unknown(known, key, what))
+
+    def table(self, data: dict, name: str) -> dict:
+        t = data.get(name, {})
+        if not isinstance(t, dict):
+            raise self.fail(name, f"expected a table [{name}], got {shown(t)}")
+        self.known(t, name, name)
+        return t
+
+    def array(self, data: dict, name: str) -> list[tuple[str, dict]]:
+        ts = data.get(name, [])
+        if not isinstance(ts, list) or not all(isinstance(t, dict) for t in ts):
+            raise self.fail(name, f"expected tables [[{name}]], got {shown(ts)}")
+        out = [(f"{name}[{i}]", t) for i, t in enumerate(ts)]
+        for where, t in out:
+            self.known({k: v for k, v in t.items() if name != "robot" or
+                        not isinstance(v, dict)}, where, name)
+        return out
+
+    def get(self, table: dict, where: str, schema: str, key: str):
+        spec = SCHEMA[schema][key]
         if key not in table:
-            if default is None:
-                raise ScenarioError(f"{self.source}: {where}: missing key {key!r}")
-            return default
+            if spec.default is REQUIRED:
+                raise self.fail(_at(where, key), f"missing; expected {spec.allowed.text(key)}")
+            return spec.default
         value = table[key]
-        kinds = (int, float) if kind is float else kind
-        if isinstance(value, bool) and kind is not bool or not isinstance(value, kinds):
-            raise ScenarioError(f"{self.source}: {where}.{key}: expected {kind.__name__}, "
-                                f"got {value!r}")
-        return value
+        kinds = (int, float) if spec.kind is float else spec.kind
+        if isinstance(value, bool) and spec.kind is not bool or not isinstance(value, kinds):
+            raise self.fail(_at(where, key), f"expected {spec.kind.__name__}, got {shown(value)}")
+        if not spec.allowed.allows(value):
+            raise self.fail(_at(where, key), f"expected {spec.allowed.text(key)}, got "
+                                             f"{shown(value)}")
+        return float(value) if spec.kind is float else value
+
+    def values(self, table: dict, where: str, schema: str) -> dict:
+        return {k: self.get(table, where, schema, k) for k in SCHEMA[schema]}
 
 
-def _robot(r: _Reader, i: int, t: dict) -> RobotSpec:
-    where = f"robot[{i}]"
-    role = r.get(t, "role", str, where)
-    if role not in ("leader", "follower"):
-        raise ScenarioError(f"{r.source}: {where}.role: expected leader or follower")
-    config = {k: v for k, v in t.items() if isinstance(v, dict)}
-    return RobotSpec(r.get(t, "name", str, where), role, r.get(t, "robot_id", int, where, 0),
-                     r.get(t, "x_m", float, where), r.get(t, "y_m", float, where),
-                     math.radians(r.get(t, "heading_deg", float, where, 0.0)),
-                     r.get(t, "addr16", int, where), config)
+# -- the site and points on it ----------------------------------------------------------------
+@dataclass(frozen=True)
+class _Site:
+    extent_m: tuple[float, float, float, float]
+    obstacles: tuple[Obstacle, ...]
+    stop_on_collision: bool
+
+    def check_point(self, r: _Reader, where: str, x: float, y: float,
+                    clearance: tuple[float, str] | None = None) -> None:
+        """On the site; with ``clearance`` (metres, why), at least that far from obstacles."""
+        x0, y0, x1, y1 = self.extent_m
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise r.fail(where, f"expected a point on the site ({x0:g} <= x <= {x1:g}, "
+                                f"{y0:g} <= y <= {y1:g}: site.extent_m), got ({x:g}, {y:g})")
+        for i, ob in enumerate(self.obstacles if clearance else ()):
+            gap_m = ob.distance_m(x, y)
+            if gap_m == 0.0:
+                raise r.fail(where, f"expected a point outside the obstacles, got ({x:g}, "
+                                    f"{y:g}), inside site.obstacles[{i}]")
+            if gap_m < clearance[0]:
+                raise r.fail(where, f"expected a point {clearance[0]:g} m or more from every "
+                                    f"obstacle ({clearance[1]}), got ({x:g}, {y:g}), "
+                                    f"{gap_m:.3g} m from site.obstacles[{i}]")
 
 
-def _choice(r: _Reader, table: dict, key: str, options: tuple[str, ...], default: str) -> str:
-    value = r.get(table, key, str, "noise", default)
-    if value not in options:
-        raise ScenarioError(f"{r.source}: noise.{key}: expected one of {', '.join(options)}, "
-                            f"got {value!r}")
-    return value
+def _rect(r: _Reader, where: str, value: object) -> tuple[float, float, float, float]:
+    coord = Number(-COORD_M, COORD_M)
+    if not (isinstance(value, list) and len(value) == 4 and all(coord.allows(v) for v in value)
+            and value[0] < value[2] and value[1] < value[3]):
+        raise r.fail(where, f"expected {RECT}, four numbers within +-{COORD_M:g} m, got "
+                            f"{shown(value)}")
+    return tuple(float(v) for v in value)
 
 
-def parse(text: str, source: str) -> Scenario:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
-    r = _Reader(source)
-    robots = tuple(_robot(r, i, t) for i, t in enumerate(data.get("robot", [])))
-    if sum(x.role == "leader" for x in robots) != 1:
-        raise ScenarioError(f"{source}: robot: expected exactly one leader")
-    names = [x.name for x in robots]
-    if len(set(names)) != len(names):
-        raise ScenarioError(f"{source}: robot: names must be unique")
-    op = data.get("operator", {})
-    wps = r.get(op, "waypoints", list, "operator")
-    if not wps or not all(isinstance(w, list) and len(w) == 2 for w in wps):
-        raise ScenarioError(f"{source}: operator.waypoints: expected [[x_m, y_m], ...]")
-    site, radio, noise = data.get("site", {}), data.get("radio", {}), data.get("noise", {})
-    drone, gs = data.get("drone", {}), data.get("ground_station", {})
-    obstacles = tuple(Obstacle(*map(float, o)) for o in r.get(site, "obstacles", list, "site", []))
-    changes = tuple(FormationChange(r.get(c, "t_s", float, "formation_change"),
-                                    r.get(c, "robot", str, "formation_change"),
-                                    r.get(c, "z0_m", float, "formation_change"),
-                                    math.radians(r.get(c, "theta0_deg", float,
-                                                       "formation_change")))
-                    for c in data.get("formation_change", []))
-    for c in changes:
-        if c.robot not in names:
-            raise ScenarioError(f"{source}: formation_change.robot: no robot {c.robot!r}")
-    return Scenario(
-        name=r.get(data, "name", str, "top level", Path(source).stem), source=source, text=text,
-        seed=r.get(data, "seed", int, "top level", 1),
-        duration_s=r.get(data, "duration_s", float, "top level", 600.0), robots=robots,
-        waypoints=tuple((float(x), float(y)) for x, y in wps), obstacles=obstacles,
-        site_extent_m=tuple(map(float, r.get(site, "extent_m", list, "site",
-                                             [-6.0, -6.0, 16.0, 10.0]))),
-        formation_changes=changes, radio_loss=r.get(radio, "loss", float, "radio", 0.0),
-        radio_range_full_m=r.get(radio, "range_full_m", float, "radio", 30.0),
-        radio_range_max_m=r.get(radio, "range_max_m", float, "radio", 100.0),
-        range_noise_m=r.get(noise, "range_m", float, "noise", 0.01),
-        bearing_noise_rad=math.radians(r.get(noise, "bearing_deg", float, "noise", 0.5)),
-        camera_fps=r.get(noise, "camera_fps", float, "noise", 60.0),
-        camera_render=_choice(r, noise, "camera_render", ("opencv", "geometric"), "opencv"),
-        pixel_noise_dn=r.get(noise, "pixel_noise_dn", float, "noise", 4.0),
-        lighting=r.get(noise, "lighting", float, "noise", 1.0),
-        settle_s=r.get(op, "settle_s", float, "operator", 5.0),
-        stop_on_collision=r.get(site, "stop_on_collision", bool, "site", False),
-        drone=r.get(drone, "enabled", bool, "drone", False),
-        drone_x_m=r.get(drone, "x_m", float, "drone", 0.0),
-        drone_y_m=r.get(drone, "y_m", float, "drone", 0.0),
-        drone_calibration=r.get(drone, "calibration", str, "drone", ""),
-        drone_fps=r.get(drone, "fps", float, "drone", 30.0),
-        ground_station=r.get(gs, "enabled", bool, "ground_station", False),
-        gs_altitude_m=r.get(gs, "altitude_m", float, "ground_station", 8.0),
-        attacker=_attacker(r, data.get("attacker"), names, source),
-        blackouts_s=tuple((r.get(b, "t_s", float, "blackout"),
-                           r.get(b, "t_s", float, "blackout") +
-                           r.get(b, "duration_s", float, "blackout"))
-                          for b in data.get("blackout", [])),
-        restarts=_restarts(r, data.get("restart", []), names, source),
-        device_faults=_device_faults(r, data.get("device_fault", []), robots, source),
-        mavlink_loss=r.get(drone, "mavlink_loss", float, "drone", 0.0))
+def _site(r: _Reader, data: dict) -> _Site:
+    t = r.table(data, "site")
+    extent = _rect(r, "site.extent_m", r.get(t, "site", "site", "extent_m"))
+    lo, hi = SITE_SIDE_M
+    if not (lo <= extent[2] - extent[0] <= hi and lo <= extent[3] - extent[1] <= hi):
+        raise r.fail("site.extent_m", f"expected sides of {lo:g}-{hi:g} m, got "
+                                      f"{extent[2] - extent[0]:g} x {extent[3] - extent[1]:g} m")
+    listed = r.get(t, "site", "site", "obstacles")
+    if len(listed) > 100:
+        raise r.fail("site.obstacles", f"expected at most 100 rectangles, got {len(listed)}")
+    obstacles = []
+    for i, o in enumerate(listed):
+        x0, y0, x1, y1 = _rect(r, f"site.obstacles[{i}]", o)
+        if not (extent[0] <= x0 and extent[1] <= y0 and x1 <= extent[2] and y1 <= extent[3]):
+            raise r.fail(f"site.obstacles[{i}]", f"expected a rectangle inside site.extent_m "
+                                                 f"{list(extent)}, got {shown(o)}")
+        obstacles.append(Obstacle(x0, y0, x1, y1))
+    return _Site(extent, tuple(obstacles), r.get(t, "site", "site", "stop_on_collision"))
 
 
-def _device_faults(r, tables: list, robots, source: str) -> tuple[DeviceFault, ...]:
-    roles = {x.name: x.role for x in robots}
-    out = []
-    for t in tables:
-        f = DeviceFault(r.get(t, "robot", str, "device_fault"),
-                        r.get(t, "device", str, "device_fault"),
-                        r.get(t, "kind", str, "device_fault"),
-                        r.get(t, "t_s", float, "device_fault"),
-                        r.get(t, "bytes", int, "device_fault", 64),
-                        r.get(t, "duration_s", float, "device_fault", 2.0))
-        if f.robot not in roles:
-            raise ScenarioError(f"{source}: device_fault.robot: no robot {f.robot!r}")
-        if f.device not in DEVICES or f.kind not in KINDS:
-            raise ScenarioError(f"{source}: device_fault: device one of {DEVICES}, kind one "
-                                f"of {KINDS}")
-        if f.device == "camera" and roles[f.robot] != "follower":
-            raise ScenarioError(f"{source}: device_fault: {f.robot} has no camera")
-        if f.kind == "freeze" and f.device == "radio":
-            raise ScenarioError(f"{source}: device_fault: a radio cannot freeze here")
-        out.append(f)
+def _waypoints(r: _Reader, op: dict, site: _Site) -> tuple[tuple[float, float], ...]:
+    wps = r.get(op, "operator", "operator", "waypoints")
+    if not 1 <= len(wps) <= 1000:
+        raise r.fail("operator.waypoints", f"expected 1-1000 points [x_m, y_m], got {len(wps)}")
+    coord, out = Number(-COORD_M, COORD_M), []
+    for i, w in enumerate(wps):
+        where = f"operator.waypoints[{i}]"
+        if not (isinstance(w, list) and len(w) == 2 and all(coord.allows(v) for v in w)):
+            raise r.fail(where, f"expected [x_m, y_m], two finite numbers, got {shown(w)}")
+        site.check_point(r, where, float(w[0]), float(w[1]), WAYPOINT_CLEARANCE)
+        out.append((float(w[0]), float(w[1])))
     return tuple(out)
 
 
-def _restarts(r, tables: list, names: list[str], source: str) -> tuple[Restart, ...]:
-    out = tuple(Restart(r.get(t, "robot", str, "restart"), r.get(t, "t_s", float, "restart"),
-                        r.get(t, "down_s", float, "restart", 1.0)) for t in tables)
-    for x in out:
-        if x.robot not in names:
-            raise ScenarioError(f"{source}: restart.robot: no robot {x.robot!r}")
-        if x.down_s <= 0 or x.t_s <= 0:
-            raise ScenarioError(f"{source}: restart: expected t_s > 0 and down_s > 0")
-    return out
+# -- robots -----------------------------------------------------------------------------------
+def _robot(r: _Reader, where: str, t: dict, site: _Site) -> RobotSpec:
+    v = r.values(t, where, "robot")
+    if v["name"] in RESERVED_NAMES:
+        raise r.fail(f"{where}.name", f"expected a name the harness does not use "
+                                      f"({', '.join(RESERVED_NAMES)}), got {v['name']!r}")
+    leader = v["role"] == "leader"
+    if leader and v["robot_id"] != 0 or not leader and v["robot_id"] == 0:
+        expected = "0 for the leader" if leader else "1-255 for a follower"
+        raise r.fail(f"{where}.robot_id", f"expected {expected}, got {v['robot_id']}")
+    if v["addr16"] in RESERVED_ADDR16:
+        raise r.fail(f"{where}.addr16", f"expected an address no harness radio uses, got "
+                                        f"0x{v['addr16']:04X} ({RESERVED_ADDR16[v['addr16']]})")
+    site.check_point(r, f"{where}.x_m, y_m", v["x_m"], v["y_m"], ROBOT_CLEARANCE)
+    config = {k: x for k, x in t.items() if isinstance(x, dict)}
+    _overrides(r, where, v, config)
+    return RobotSpec(v["name"], v["role"], v["robot_id"], v["x_m"], v["y_m"],
+                     math.radians(v["heading_deg"]), v["addr16"], config)
 
 
-def _attacker(r, table, names: list[str], source: str) -> AttackerSpec | None:
-    if table is None:
+def _overrides(r: _Reader, where: str, v: dict, config: dict) -> None:
+    """The robot's config as the harness writes it (``hil/run.py`` robot_config), checked
+    by ``firmware/params.py``: [robot] and [security] are the harness's own."""
+    allowed = ["radio", "motors", v["role"], "scheduler"]
+    for table in config:
+        if table in ("robot", "security"):
+            raise r.fail(_at(where, table), "set by the harness, not by the scenario")
+        if table not in allowed:
+            other = table in ("leader", "follower")
+            raise r.fail(_at(where, table), f"a {v['role']} has no [{table}] parameters; "
+                         f"expected one of {', '.join(allowed)}" if other else
+                         unknown(allowed, table, "table"))
+    if "addr16" in config.get("radio", {}):
+        raise r.fail(f"{where}.radio.addr16", f"set by {where}.addr16; remove it here")
+    tables = {**config, "robot": {k: v[k] for k in ("role", "robot_id", "name")},
+              "radio": {**config.get("radio", {}), "addr16": v["addr16"]}}
+    try:
+        from_tables(tables, r.source)
+    except ConfigError as exc:
+        raise r.fail(_at(_at(where, exc.table), exc.key) if exc.key else _at(where, exc.table),
+                     exc.detail) from None
+
+
+def _team(r: _Reader, data: dict, site: _Site) -> tuple[RobotSpec, ...]:
+    robots = tuple(_robot(r, where, t, site) for where, t in r.array(data, "robot"))
+    if sum(x.role == "leader" for x in robots) != 1:
+        raise r.fail("robot", f"expected exactly one leader, got "
+                              f"{sum(x.role == 'leader' for x in robots)}")
+    if len(robots) - 1 > MAX_FOLLOWERS:
+        raise r.fail("robot", f"expected at most {MAX_FOLLOWERS} followers, got "
+                              f"{len(robots) - 1}")
+    for j, b in enumerate(robots):
+        for i, a in enumerate(robots[:j]):
+            gap_m = math.hypot(a.x_m - b.x_m, a.y_m - b.y_m)
+            if gap_m < 2 * Robot.radius_m:
+                raise r.fail(f"robot[{j}].x_m, y_m", f"expected a point {2 * Robot.radius_m:g} m "
+                             f"or more from every other robot (two robots' radius), got "
+                             f"({b.x_m:g}, {b.y_m:g}), {gap_m:.3g} m from robot[{i}]")
+    for key in ("name", "robot_id", "addr16"):
+        seen: dict = {}
+        for i, x in enumerate(robots):
+            value = getattr(x, key)
+            if value in seen:
+                text = f"0x{value:04X}" if key == "addr16" else shown(value)
+                raise r.fail(f"robot[{i}].{key}", f"expected a value no other robot has, got "
+                                                  f"{text} (as robot[{seen[value]}])")
+            seen[value] = i
+    return robots
+
+
+def _named(r: _Reader, where: str, name: str, robots, role: str | None = None) -> None:
+    names = [x.name for x in robots if role is None or x.role == role]
+    if name not in names:
+        raise r.fail(where, f"expected {'a robot' if role is None else 'a ' + role}'s name "
+                            f"({', '.join(names) or 'none'}), got {name!r}")
+
+
+def _in_run(r: _Reader, where: str, t_s: float, duration_s: float) -> None:
+    if t_s > duration_s:
+        raise r.fail(where, f"expected a time within the run (<= duration_s = "
+                            f"{duration_s:g}), got {t_s:g}")
+
+
+# -- events -----------------------------------------------------------------------------------
+def _formation_changes(r: _Reader, data: dict, robots, duration_s: float):
+    out = []
+    for where, t in r.array(data, "formation_change"):
+        v = r.values(t, where, "formation_change")
+        _in_run(r, f"{where}.t_s", v["t_s"], duration_s)
+        _named(r, f"{where}.robot", v["robot"], robots, "follower")
+        out.append(FormationChange(v["t_s"], v["robot"], v["z0_m"], math.radians(v["theta0_deg"])))
+    return tuple(out)
+
+
+def _blackouts(r: _Reader, data: dict, duration_s: float):
+    out = []
+    for where, t in r.array(data, "blackout"):
+        v = r.values(t, where, "blackout")
+        _in_run(r, f"{where}.t_s", v["t_s"], duration_s)
+        out.append((v["t_s"], v["t_s"] + v["duration_s"]))
+    return tuple(out)
+
+
+def _restarts(r: _Reader, data: dict, robots, duration_s: float) -> tuple[Restart, ...]:
+    out = []
+    for where, t in r.array(data, "restart"):
+        v = r.values(t, where, "restart")
+        _named(r, f"{where}.robot", v["robot"], robots)
+        _in_run(r, f"{where}.t_s", v["t_s"], duration_s)
+        out.append(Restart(v["robot"], v["t_s"], v["down_s"]))
+    return tuple(out)
+
+
+def _device_faults(r: _Reader, data: dict, robots, duration_s: float):
+    roles = {x.name: x.role for x in robots}
+    out = []
+    for where, t in r.array(data, "device_fault"):
+        v = r.values(t, where, "device_fault")
+        _named(r, f"{where}.robot", v["robot"], robots)
+        _in_run(r, f"{where}.t_s", v["t_s"], duration_s)
+        if v["device"] == "camera" and roles[v["robot"]] != "follower":
+            raise r.fail(f"{where}.device", f"expected a device {v['robot']} has (motors, "
+                                            f"radio: a leader has no camera), got 'camera'")
+        if v["kind"] == "freeze" and v["device"] == "radio":
+            raise r.fail(f"{where}.kind", "expected 'garbage' for a radio (a radio cannot "
+                                          "freeze here), got 'freeze'")
+        out.append(DeviceFault(v["robot"], v["device"], v["kind"], v["t_s"], v["bytes"],
+                               v["duration_s"]))
+    return tuple(out)
+
+
+def _attacker(r: _Reader, data: dict, robots, duration_s: float) -> AttackerSpec | None:
+    if "attacker" not in data:
         return None
-    spec = AttackerSpec(start_s=r.get(table, "start_s", float, "attacker", 5.0),
-                        rate_hz=r.get(table, "rate_hz", float, "attacker", 10.0),
-                        replay_delay_s=r.get(table, "replay_delay_s", float, "attacker", 2.0),
-                        target=r.get(table, "target", str, "attacker", "leader"))
-    if spec.target not in names:
-        raise ScenarioError(f"{source}: attacker.target: no robot {spec.target!r}")
-    if spec.rate_hz <= 0:
-        raise ScenarioError(f"{source}: attacker.rate_hz: expected > 0")
-    return spec
+    v = r.values(r.table(data, "attacker"), "attacker", "attacker")
+    _named(r, "attacker.target", v["target"], robots)
+    _in_run(r, "attacker.start_s", v["start_s"], duration_s)
+    return AttackerSpec(v["start_s"], v["rate_hz"], v["replay_delay_s"], v["target"])
+
+
+# -- the rest, and the whole ------------------------------------------------------------------
+def _settings(r: _Reader, data: dict, site: _Site, base_dir: Path | None) -> dict:
+    """The plain keys of [radio], [noise], [drone], [ground_station], as Scenario fields."""
+    radio, noise = r.values(r.table(data, "radio"), "radio", "radio"), \
+        r.values(r.table(data, "noise"), "noise", "noise")
+    drone = r.values(r.table(data, "drone"), "drone", "drone")
+    gs = r.values(r.table(data, "ground_station"), "ground_station", "ground_station")
+    if radio["range_full_m"] > radio["range_max_m"]:
+        raise r.fail("radio.range_full_m", f"expected <= range_max_m "
+                                           f"({radio['range_max_m']:g}), got "
+                                           f"{radio['range_full_m']:g}")
+    site.check_point(r, "drone.x_m, y_m", drone["x_m"], drone["y_m"])
+    if gs["enabled"] and not drone["enabled"]:
+        raise r.fail("ground_station.enabled", "needs [drone] enabled = true, got true")
+    return dict(radio_loss=radio["loss"], radio_range_full_m=radio["range_full_m"],
+                radio_range_max_m=radio["range_max_m"], range_noise_m=noise["range_m"],
+                bearing_noise_rad=math.radians(noise["bearing_deg"]),
+                camera_fps=noise["camera_fps"], camera_render=noise["camera_render"],
+                pixel_noise_dn=noise["pixel_noise_dn"], lighting=noise["lighting"],
+                drone=drone["enabled"], drone_x_m=drone["x_m"], drone_y_m=drone["y_m"],
+                drone_calibration=_calibration(r, drone["calibration"], base_dir),
+                drone_fps=drone["fps"], mavlink_loss=drone["mavlink_loss"],
+                ground_station=gs["enabled"], gs_altitude_m=gs["altitude_m"])
+
+
+def _calibration(r: _Reader, name: str, base_dir: Path | None) -> str:
+    if not name:
+        return ""
+    path = Path(name)
+    if not path.is_absolute():
+        path = (base_dir or Path.cwd()) / path
+    if not path.is_file():
+        raise r.fail("drone.calibration", f"expected an existing file, got {name!r} "
+                                          f"(no file {str(path)!r})")
+    return str(path.resolve())
+
+
+def parse(text: str, source: str, base_dir: Path | None = None) -> Scenario:
+    """Check and build a scenario. ``base_dir``: where relative paths in it start (default:
+    the current directory). Raises ``ScenarioError`` with one line."""
+    data = toml_tables(text, source, ScenarioError)
+    r = _Reader(source)
+    r.known(data, "", "")
+    top = r.values(data, "", "")
+    site = _site(r, data)
+    op = r.table(data, "operator")
+    robots = _team(r, data, site)
+    duration_s = top["duration_s"]
+    return Scenario(
+        name=top["name"] or Path(source).stem, source=source, text=text, seed=top["seed"],
+        duration_s=duration_s, robots=robots, waypoints=_waypoints(r, op, site),
+        obstacles=site.obstacles, site_extent_m=site.extent_m,
+        stop_on_collision=site.stop_on_collision,
+        settle_s=r.get(op, "operator", "operator", "settle_s"),
+        formation_changes=_formation_changes(r, data, robots, duration_s),
+        attacker=_attacker(r, data, robots, duration_s),
+        blackouts_s=_blackouts(r, data, duration_s),
+        restarts=_restarts(r, data, robots, duration_s),
+        device_faults=_device_faults(r, data, robots, duration_s),
+        **_settings(r, data, site, base_dir))
 
 
 def with_ground_station(scenario: Scenario, on: bool) -> Scenario:
@@ -264,7 +591,32 @@ def load(name_or_path: str) -> Scenario:
     if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
         return parse(builtin.read_text(), f"{name_or_path} (built-in)")
     try:
-        text = Path(name_or_path).read_text()
+        raw = Path(name_or_path).read_bytes()
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario {name_or_path}: {exc.strerror}") from None
-    return parse(text, name_or_path)
+    text = decode(raw, name_or_path, ScenarioError)
+    return parse(text, name_or_path, Path(name_or_path).parent)
+
+
+def markdown() -> str:
+    """Every table's keys, as in ``docs/inputs.md``."""
+    out = []
+    for table, keys in SCHEMA.items():
+        title = "top level" if not table else f"`[[{table}]]`" if table in ARRAYS else \
+            f"`[{table}]`"
+        out.append(f"### {title}\n\n| key | type | unit | allowed | default | meaning |\n"
+                   "| --- | --- | --- | --- | --- | --- |")
+        for key, k in keys.items():
+            default = REQUIRED if k.default is REQUIRED else \
+                ("true" if k.default else "false") if k.kind is bool else \
+                f'"{k.default}"' if k.kind is str else \
+                f"{k.default:g}" if k.kind is float else \
+                f"0x{k.default:04X}" if key == "addr16" else str(k.default)
+            out.append(f"| `{key}` | {k.kind.__name__} | {k.unit or unit_of(key) or '-'} | "
+                       f"{k.allowed.text(key)} | {default} | {k.doc} |")
+        out[-1] += "\n"
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(markdown(), end="")

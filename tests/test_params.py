@@ -87,7 +87,7 @@ def test_errors_name_file_key_and_expectation(text, message):
     (FOLLOWER + "[follower]\ngain_k_min_per_s = 20.0\n",
      "follower.gain_k_max_per_s: expected gain_k_max_per_s >= gain_k_min_per_s (20)"),
     (FOLLOWER + "[follower]\npan_limit_rad = 0.3\n",
-     "follower.theta0_rad: expected |theta0_rad| <= pan_limit_rad (0.3), got 0.5235987"),
+     "follower.theta0_rad: expected abs(theta0_rad) <= pan_limit_rad (0.3), got 0.5235987"),
     (LEADER + "[security]\nsenders = []\n", "security.senders: expected 1-16 distinct addresses"),
     (LEADER + "[security]\nsenders = [1, 1]\n", "security.senders: expected 1-16 distinct"),
     (LEADER + '[security]\nkey_file = "a\\u0000b"\n', "security.key_file: expected a path"),
@@ -231,7 +231,7 @@ WRONG_TYPE = {
 }
 
 
-def _bad(allowed, kind: str) -> st.SearchStrategy:
+def bad_value(allowed, kind: str) -> st.SearchStrategy:
     """Values ``allowed`` refuses: of the key's type but out of range, or of another type."""
     out = WRONG_TYPE[kind]
     if isinstance(allowed, P.Number):
@@ -246,7 +246,8 @@ def _bad(allowed, kind: str) -> st.SearchStrategy:
     elif isinstance(allowed, P.OneOf):
         out |= st.integers(-10**6, 10**6) if kind == "int" else st.text(max_size=10)
     elif isinstance(allowed, P.Text):
-        out |= st.text(min_size=1, max_size=40)
+        out |= st.text(max_size=40) | st.text(max_size=9).map(lambda t: t + "/\x00") \
+            | st.text(min_size=4097, max_size=4100)
     elif isinstance(allowed, P.Addresses):
         out |= st.just([]) | st.integers(0, 9).map(lambda a: [a, a]) \
             | st.lists(st.integers(0xFFFE, 2**40) | st.integers(-2**40, -1), min_size=1,
@@ -260,7 +261,7 @@ KEYS = [(name, f) for name, cls in P.SECTIONS.items() for f in P.dataclasses.fie
 @st.composite
 def bad_config(draw):
     section, f = draw(st.sampled_from(KEYS))
-    return section, f.name, draw(_bad(f.metadata["allowed"], f.type))
+    return section, f.name, draw(bad_value(f.metadata["allowed"], f.type))
 
 
 def _toml(v) -> str:

@@ -1,0 +1,426 @@
+"""Scenario files: the built-in one parses; every mistake a trial found is one line naming the
+file, the key and what was expected, found by ``parse`` before any process starts; a robot's
+config overrides are checked against ``firmware/params.py``."""
+
+import copy
+import dataclasses
+import json
+import math
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from agc.firmware import params as P
+from agc.hil import scenario as S
+from agc.hil.scenario import ScenarioError, load, parse
+from tests.test_params import bad_value
+
+PAPER = resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text()
+DATA = Path(__file__).parent.parent / "hil" / "data"
+
+
+def _fails(text: str) -> str:
+    with pytest.raises(ScenarioError) as err:
+        parse(text, "x.toml")
+    message = str(err.value)
+    assert "\n" not in message and message.startswith("x.toml: ")
+    return message[len("x.toml: "):]
+
+
+def _paper(old: str, new: str) -> str:
+    assert old in PAPER, old
+    return PAPER.replace(old, new, 1)
+
+
+def test_the_paper_scenario_parses_as_before():
+    s = load("paper")
+    assert (s.name, s.seed, s.duration_s, s.drone, s.ground_station) == ("paper", 1, 400.0,
+                                                                        True, True)
+    assert [r.name for r in s.robots] == ["leader", "follower1", "follower2"]
+    assert [f.robot_id for f in s.followers] == [1, 2] and s.leader.addr16 == 0x0010
+    assert s.robots[2].config == {"follower": {"theta0_rad": -0.5235987755982988}}
+    assert s.waypoints[0] == (3.5, 0.0) and len(s.obstacles) == 3
+    assert s.bearing_noise_rad == pytest.approx(math.radians(0.5))
+
+
+@pytest.mark.parametrize("old,new,message", [
+    # misspelt keys and tables were silently ignored
+    ("duration_s = 400.0", "duraton_s = 400.0",
+     "duraton_s: unknown key; did you mean 'duration_s'?"),
+    ("[noise]", "[noize]", "noize: unknown table; did you mean 'noise'?"),
+    ("heading_deg = 0.0\naddr16 = 0x0011", "heding_deg = 0.0\naddr16 = 0x0011",
+     "robot[1].heding_deg: unknown key; did you mean 'heading_deg'?"),
+    ("loss = 0.0", "los = 0.0", "radio.los: unknown key; did you mean 'loss'?"),
+    ("altitude_m = 8.0", "altitude = 8.0",
+     "ground_station.altitude: unknown key; did you mean 'altitude_m'?"),
+    # nan and inf ran
+    ("x_m = -0.873\ny_m = -0.4", "x_m = nan\ny_m = -0.4",
+     "robot[1].x_m: expected -1000 <= x_m <= 1000, got nan"),
+    ("[3.5, 0.0]", "[inf, 0.0]",
+     "operator.waypoints[0]: expected [x_m, y_m], two finite numbers, got [inf, 0.0]"),
+    ("duration_s = 400.0", "duration_s = inf", "duration_s: expected 1 <= duration_s <= 86400"),
+    # out of range ran
+    ("camera_fps = 60.0", "camera_fps = 0", "noise.camera_fps: expected 1 <= camera_fps <= "
+                                            "120, got 0"),
+    ("camera_fps = 60.0", "camera_fps = -5", "noise.camera_fps: expected 1 <= camera_fps"),
+    ("range_m = 0.01", "range_m = -0.01", "noise.range_m: expected 0 <= range_m <= 1, got "
+                                          "-0.01"),
+    ("pixel_noise_dn = 4.0", "pixel_noise_dn = -4.0", "noise.pixel_noise_dn: expected 0 <="),
+    ("bearing_deg = 0.5", "bearing_deg = -1", "noise.bearing_deg: expected 0 <= bearing_deg"),
+    ("extent_m = [-6.0, -6.0, 16.0, 10.0]", "extent_m = [16.0, -6.0, -6.0, 10.0]",
+     "site.extent_m: expected [x_min_m, y_min_m, x_max_m, y_max_m], min < max, four numbers "
+     "within +-1000 m, got [16.0, -6.0, -6.0, 10.0]"),
+    ("extent_m = [-6.0, -6.0, 16.0, 10.0]", "extent_m = [-6.0, -6.0, 16.0]",
+     "site.extent_m: expected [x_min_m, y_min_m, x_max_m, y_max_m]"),
+    ("extent_m = [-6.0, -6.0, 16.0, 10.0]", "extent_m = [-6.0, -6.0, 600.0, 10.0]",
+     "site.extent_m: expected sides of 1-100 m, got 606 x 16 m"),
+    ("[3.5, 0.0]", "[30.5, 0.0]", "operator.waypoints[0]: expected a point on the site (-6 <= "
+                                  "x <= 16, -6 <= y <= 10: site.extent_m), got (30.5, 0)"),
+    ("[3.5, 3.5]", "[1.5, 1.5]", "operator.waypoints[1]: expected a point outside the "
+                                 "obstacles, got (1.5, 1.5), inside site.obstacles[0]"),
+    ("[3.5, 3.5]", "[2.5, 1.5]", "operator.waypoints[1]: expected a point 0.3 m or more from "
+                                 "every obstacle (the ground station refuses nearer ones), got "
+                                 "(2.5, 1.5), 0.2 m from site.obstacles[0]"),
+    ("waypoints = [[3.5, 0.0]", "waypoints = [[3.5, 0.0, 1.0]",
+     "operator.waypoints[0]: expected [x_m, y_m], two finite numbers, got [3.5, 0.0, 1.0]"),
+    ("x_m = -0.873\ny_m = -0.4", "x_m = -0.873\ny_m = -40.0",
+     "robot[1].x_m, y_m: expected a point on the site"),
+    ("x_m = -0.873\ny_m = -0.4", "x_m = 1.5\ny_m = 1.5",
+     "robot[1].x_m, y_m: expected a point outside the obstacles, got (1.5, 1.5), inside "
+     "site.obstacles[0]"),
+    ("x_m = -0.873\ny_m = -0.4", "x_m = 0.9\ny_m = 1.5",
+     "robot[1].x_m, y_m: expected a point 0.22 m or more from every obstacle (a robot's radius: "
+     "else it starts in contact), got (0.9, 1.5), 0.1 m from site.obstacles[0]"),
+    ("x_m = -0.873\ny_m = -0.4", "x_m = -0.1\ny_m = 0.3",
+     "robot[1].x_m, y_m: expected a point 0.44 m or more from every other robot (two robots' "
+     "radius), got (-0.1, 0.3), 0.316 m from robot[0]"),
+    ("addr16 = 0x0012", "addr16 = 0x0011",
+     "robot[2].addr16: expected a value no other robot has, got 0x0011 (as robot[1])"),
+    ("robot_id = 2", "robot_id = 1", "robot[2].robot_id: expected a value no other robot has, "
+                                     "got 1 (as robot[1])"),
+    ('name = "follower2"', 'name = "follower1"', "robot[2].name: expected a value no other "
+                                                 "robot has, got 'follower1' (as robot[1])"),
+    ("robot_id = 2", "robot_id = 0", "robot[2].robot_id: expected 1-255 for a follower, got 0"),
+    ("addr16 = 0x0012", "addr16 = 0x0002", "robot[2].addr16: expected an address no harness "
+                                           "radio uses, got 0x0002 (the scripted operator)"),
+    # tracebacks
+    ("[1.0, 1.2, 2.3, 2.4]", "[1.0, 1.2, 2.3]", "site.obstacles[0]: expected [x_min_m, y_min_m, "
+                                                "x_max_m, y_max_m]"),
+    ("[1.0, 1.2, 2.3, 2.4]", "[1.0, 1.2, 2.3, 40.0]",
+     "site.obstacles[0]: expected a rectangle inside site.extent_m"),
+    ("x_m = 0.0\ny_m = 0.0", "x_m = 1e300\ny_m = 0.0",
+     "robot[0].x_m: expected -1000 <= x_m <= 1000, got 1e+300"),
+    ("[[3.5, 0.0]", "[[1e300, 0.0]", "operator.waypoints[0]: expected [x_m, y_m], two finite"),
+    ("seed = 1", "seed = " + "9" * 5000, "not valid TOML: Exceeds the limit (4300 digits)"),
+    # names that are not safe as file names, or that the run directory already uses
+    ('name = "follower2"', 'name = "../escape"', "robot[2].name: expected 1-32 letters, "
+                                                 "digits, '_' or '-' (safe as a file name), "
+                                                 "got '../escape'"),
+    ('name = "follower2"', 'name = "scenario"', "robot[2].name: expected a name the harness "
+                                                "does not use"),
+    ('name = "paper"', 'name = "a b"', "name: expected 1-64 letters"),
+    # the robot's config overrides, checked by firmware/params.py
+    ("theta0_rad = -0.5235987755982988", "theta_rad = -0.5",
+     "robot[2].follower.theta_rad: unknown key; did you mean 'theta0_rad'?"),
+    ("theta0_rad = -0.5235987755982988", "theta0_rad = 3.0",
+     "robot[2].follower.theta0_rad: expected -1.5708 <= theta0_rad <= 1.5708, got 3.0"),
+    ("[robot.follower]\ntheta0_rad = -0.5235987755982988", "[robot.folower]\ntheta0_rad = -0.52",
+     "robot[2].folower: unknown table; did you mean 'follower'?"),
+    ("[robot.follower]\ntheta0_rad = -0.5235987755982988", "[robot.leader]\nwatchdog_s = 0.5",
+     "robot[2].leader: a follower has no [leader] parameters; expected one of radio, motors, "
+     "follower, scheduler"),
+    ("[robot.follower]\ntheta0_rad = -0.5235987755982988", "[robot.security]\nauthenticate = false",
+     "robot[2].security: set by the harness, not by the scenario"),
+    ("[robot.follower]\ntheta0_rad = -0.5235987755982988", "[robot.radio]\naddr16 = 0x0013",
+     "robot[2].radio.addr16: set by robot[2].addr16; remove it here"),
+    ("[robot.follower]\ntheta0_rad = -0.5235987755982988", "[robot.scheduler]\nrate_hz = 30.5",
+     "robot[2].radio.telemetry_rate_hz: expected a rate that divides scheduler.rate_hz (30.5 "
+     "Hz), got 10.0"),
+    ("[robot.follower]\ntheta0_rad = -0.5235987755982988", "[robot.follower]\ncamera_hfov_rad = 0",
+     "robot[2].follower.camera_hfov_rad: expected 0.1 <= camera_hfov_rad <= 3, got 0"),
+    # rules between tables
+    ("[radio]\n", "[radio]\nrange_full_m = 50.0\nrange_max_m = 40.0\n",
+     "radio.range_full_m: expected <= range_max_m (40), got 50"),
+    ("[drone]\nenabled = true", "[drone]\nenabled = false",
+     "ground_station.enabled: needs [drone] enabled = true, got true"),
+    ("[drone]\n", "[drone]\nx_m = 50.0\n", "drone.x_m, y_m: expected a point on the site"),
+])
+def test_a_mistake_is_one_line_naming_the_key(old, new, message):
+    found = _fails(_paper(old, new))
+    assert found.startswith(message), found
+
+
+EVENTS = {
+    "restart_late": ('[[restart]]\nrobot = "leader"\nt_s = 800.0\n',
+                     "restart[0].t_s: expected a time within the run (<= duration_s = 400), "
+                     "got 800"),
+    "restart_at_0": ('[[restart]]\nrobot = "leader"\nt_s = 0.0\n',
+                     "restart[0].t_s: expected 0 < t_s <= 86400, got 0.0"),
+    "restart_nobody": ('[[restart]]\nrobot = "leadr"\nt_s = 8.0\n',
+                       "restart[0].robot: expected a robot's name (leader, follower1, "
+                       "follower2), got 'leadr'"),
+    "formation_leader": ('[[formation_change]]\nt_s = 2.0\nrobot = "leader"\nz0_m = 0.7\n'
+                         'theta0_deg = 20.0\n', "formation_change[0].robot: expected a "
+                         "follower's name (follower1, follower2), got 'leader'"),
+    "formation_missing": ('[[formation_change]]\nt_s = 2.0\nrobot = "follower1"\n',
+                          "formation_change[0].z0_m: missing; expected 0.1 <= z0_m <= 10"),
+    "blackout_negative": ("[[blackout]]\nt_s = 40.0\nduration_s = -2.0\n",
+                          "blackout[0].duration_s: expected 0 < duration_s <= 86400, got -2.0"),
+    "blackout_table": ("blackout = 5\n", "blackout: expected tables [[blackout]], got 5"),
+    "fault_camera": ('[[device_fault]]\nrobot = "leader"\ndevice = "camera"\nkind = '
+                     '"garbage"\nt_s = 3.0\n', "device_fault[0].device: expected a device "
+                     "leader has (motors, radio: a leader has no camera), got 'camera'"),
+    "fault_kind": ('[[device_fault]]\nrobot = "leader"\ndevice = "motors"\nkind = "melt"\n'
+                   't_s = 3.0\n', "device_fault[0].kind: expected one of \"garbage\", "
+                   "\"freeze\", got 'melt'"),
+    "fault_radio_freeze": ('[[device_fault]]\nrobot = "leader"\ndevice = "radio"\nkind = '
+                           '"freeze"\nt_s = 3.0\n', "device_fault[0].kind: expected "
+                           "'garbage' for a radio"),
+    "fault_bytes": ('[[device_fault]]\nrobot = "leader"\ndevice = "motors"\nkind = "garbage"\n'
+                    't_s = 3.0\nbytes = 0\n', "device_fault[0].bytes: expected 1 <= bytes <= "
+                    "65536, got 0"),
+    "attacker_target": ('[attacker]\ntarget = "nobody"\n', "attacker.target: expected a "
+                        "robot's name (leader, follower1, follower2), got 'nobody'"),
+    "attacker_rate": ("[attacker]\nrate_hz = 0\n", "attacker.rate_hz: expected 0.1 <= rate_hz"),
+    "attacker_typo": ("[attacker]\nstart = 3.0\n", "attacker.start: unknown key; did you mean "
+                      "'start_s'?"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(EVENTS))
+def test_events_name_robots_that_exist_and_times_within_the_run(name):
+    extra, message = EVENTS[name]
+    # tables before the robots (else they would be read as part of the last [robot.follower]),
+    # plain keys at the top
+    text = PAPER.replace("[[robot]]", extra + "\n[[robot]]", 1) if extra.startswith("[") \
+        else extra + PAPER
+    found = _fails(text)
+    assert found.startswith(message), found
+
+
+def test_robots_leader_count_and_followers():
+    one = PAPER[:PAPER.index("[[robot]]")]
+    assert _fails(one) == "robot: expected exactly one leader, got 0"
+    two = PAPER + '\n[[robot]]\nname = "boss"\nrole = "leader"\nx_m = 5.0\ny_m = 5.0\n' \
+        'addr16 = 0x0020\n'
+    assert _fails(two) == "robot: expected exactly one leader, got 2"
+    many = PAPER + "".join(f'\n[[robot]]\nname = "f{i}"\nrole = "follower"\nrobot_id = {i}\n'
+                           f'x_m = {i - 5}.0\ny_m = -5.0\naddr16 = {0x20 + i}\n'
+                           for i in range(3, 10))
+    assert _fails(many) == "robot: expected at most 8 followers, got 9"
+
+
+def test_drone_calibration_is_a_file_found_from_the_scenario_folder(tmp_path):
+    (tmp_path / "cams").mkdir()
+    (tmp_path / "cams" / "nadir.yaml").write_text((DATA / "drone_camera.yaml").read_text())
+    path = tmp_path / "site.toml"
+    path.write_text(_paper("[drone]\n", '[drone]\ncalibration = "cams/nadir.yaml"\n'))
+    s = load(str(path))
+    # absolute, so the ground station (started in the run directory) finds it too
+    assert s.drone_calibration == str(tmp_path / "cams" / "nadir.yaml")
+    path.write_text(_paper("[drone]\n", '[drone]\ncalibration = "cams/none.yaml"\n'))
+    with pytest.raises(ScenarioError, match=r"site.toml: drone.calibration: expected an "
+                                            r"existing file, got 'cams/none.yaml'"):
+        load(str(path))
+
+
+def test_load_reports_unreadable_and_non_utf8_files_in_one_line(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read scenario .*none.toml: No such file"):
+        load(str(tmp_path / "none.toml"))
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'name = "caf\xe9"\n')
+    with pytest.raises(ScenarioError) as err:
+        load(str(path))
+    assert str(err.value) == f"{path}: line 1: expected UTF-8 text, got byte 0xE9 (invalid " \
+                             f"continuation byte)"
+
+
+def test_docs_inputs_holds_every_scenario_and_robot_config_table():
+    docs = (Path(__file__).parent.parent / "docs" / "inputs.md").read_text()
+    assert S.markdown() in docs
+    assert P.markdown() in docs
+
+
+# -- item 5: generated bad values always give one ScenarioError line naming the key -----------
+BASE = tomllib.loads(PAPER)
+BASE["formation_change"] = [{"t_s": 2.0, "robot": "follower1", "z0_m": 0.7, "theta0_deg": 20.0}]
+BASE["blackout"] = [{"t_s": 40.0, "duration_s": 2.0}]
+BASE["restart"] = [{"robot": "leader", "t_s": 30.0, "down_s": 2.5}]
+BASE["device_fault"] = [{"robot": "follower1", "device": "camera", "kind": "garbage",
+                         "t_s": 20.0, "bytes": 64, "duration_s": 2.0}]
+BASE["attacker"] = {"start_s": 3.0, "rate_hz": 10.0, "replay_delay_s": 2.0, "target": "leader"}
+BASE["robot"][0]["leader"] = {"watchdog_s": 0.2}
+
+
+def toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
+def toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + "".join(c if c.isprintable() and c not in '"\\' else f"\\U{ord(c):08x}"
+                             for c in v) + '"'
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if v != v else "inf" if v > 0 else "-inf"
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
+    return repr(v)
+
+
+def dump(data: dict) -> str:
+    """TOML for ``data``: top-level dicts as [tables], lists of dicts as [[arrays]], anything
+    deeper inline (the same tables to tomllib)."""
+    def is_array(v):
+        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
+
+    out = [f"{toml_key(k)} = {toml_value(v)}" for k, v in data.items()
+           if not isinstance(v, dict) and not is_array(v)]
+    for k, v in data.items():
+        for table in [v] if isinstance(v, dict) else v if is_array(v) else []:
+            out.append(f"[{toml_key(k)}]" if isinstance(v, dict) else f"[[{toml_key(k)}]]")
+            out += [f"{toml_key(kk)} = {toml_value(x)}" for kk, x in table.items()]
+    return "\n".join(out) + "\n"
+
+
+def test_the_dump_used_below_gives_back_the_tables_it_was_given():
+    assert tomllib.loads(dump(BASE)) == BASE
+    s = parse(dump(BASE), "x.toml")
+    assert s.blackouts_s == ((40.0, 42.0),) and s.restarts[0].robot == "leader"
+    assert s.attacker.target == "leader" and s.robots[0].config == {"leader": {"watchdog_s": 0.2}}
+
+
+WRONG_TYPE = {
+    int: st.text(max_size=8) | st.booleans() | st.floats() | st.just({"x": 1}),
+    float: st.text(max_size=8) | st.booleans() | st.just([1.0]) | st.just({"x": 1}),
+    str: st.integers(-5, 5) | st.floats(allow_nan=False) | st.booleans() | st.just([]),
+    bool: st.integers(-5, 5) | st.text(max_size=8) | st.just([True]),
+    list: st.integers(-5, 5) | st.text(max_size=8) | st.booleans() | st.just({"x": 1}),
+}
+FINITE = st.floats(-50, 50, allow_nan=False)
+NOT_A_COORD = st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, "1", True])
+
+
+def _bad_rect() -> st.SearchStrategy:
+    return st.lists(FINITE, max_size=3) | st.lists(FINITE, min_size=5, max_size=6) \
+        | st.tuples(FINITE, FINITE, FINITE, FINITE, NOT_A_COORD, st.integers(0, 3)).map(
+            lambda t: [t[4] if i == t[5] else t[i] for i in range(4)]) \
+        | st.tuples(FINITE, FINITE, FINITE, FINITE).map(
+            lambda t: [max(t[0], t[2]), t[1], min(t[0], t[2]), t[3]])
+
+
+SHAPES = {
+    ("site", "extent_m"): _bad_rect() | st.just([-6.0, -6.0, 200.0, 10.0]),
+    ("site", "obstacles"): _bad_rect().map(lambda r: [r]) | st.just([[10.0, 5.0, 20.0, 6.0]])
+    | st.just([[0.0, 0.0, 1.0, 1.0]] * 101) | st.just([5, 6]),
+    ("operator", "waypoints"): st.just([])
+    | st.tuples(FINITE, NOT_A_COORD).map(lambda t: [[3.5, 0.0], list(t)])
+    | st.lists(FINITE, min_size=3, max_size=4).map(lambda p: [p])
+    | st.tuples(st.floats(16.01, 999), FINITE).map(lambda t: [list(t)])
+    | st.tuples(st.floats(1.0, 2.3), st.floats(1.2, 2.4)).map(lambda t: [list(t)]),
+}
+
+
+def _bad(key, spec) -> st.SearchStrategy:
+    out = WRONG_TYPE[spec.kind]
+    allowed = spec.allowed
+    if isinstance(allowed, S.Shape):
+        return out | SHAPES[key]
+    if isinstance(allowed, P.Number):
+        if allowed.lo > -2**63:
+            out |= st.integers(-2**63, math.ceil(allowed.lo) - 1)
+        if allowed.hi < 2**63 - 1:
+            out |= st.integers(math.floor(allowed.hi) + 1, 2**63 - 1)
+        if allowed.above:
+            out |= st.just(allowed.lo)
+        if spec.kind is float:
+            out |= st.sampled_from([math.nan, math.inf, -math.inf])
+            out |= st.floats(max_value=allowed.lo, exclude_max=not allowed.above)
+            out |= st.floats(min_value=allowed.hi, exclude_min=True)
+    elif isinstance(allowed, P.OneOf | P.Text):
+        out |= st.text(max_size=40) | st.text(max_size=9).map(lambda t: t + "/\x00") \
+            | st.text(min_size=4097, max_size=4100)
+    return out.filter(lambda v: not (isinstance(v, spec.kind) and allowed.allows(v)))
+
+
+def _place(data: dict, table: str) -> tuple[dict, str]:
+    """The table a key of ``table`` lives in, in ``data``, and its name in messages."""
+    if table == "":
+        return data, ""
+    if table in S.ARRAYS:
+        i = 1 if table == "robot" else 0
+        return data[table][i], f"{table}[{i}]"
+    return data.setdefault(table, {}), table
+
+
+SCENARIO_KEYS = [(t, k) for t, keys in S.SCHEMA.items() for k in keys]
+OVERRIDE_KEYS = [(i, section, f) for i, role in ((0, "leader"), (1, "follower"))
+                 for section in ("radio", "motors", role, "scheduler")
+                 for f in dataclasses.fields(P.SECTIONS[section]) if f.name != "addr16"]
+
+
+@given(st.sampled_from(SCENARIO_KEYS).flatmap(
+    lambda tk: st.tuples(st.just(tk), _bad(tk, S.SCHEMA[tk[0]][tk[1]]))))
+def test_a_bad_value_for_any_scenario_key_is_one_scenario_error_naming_it(bad):
+    (table, key), value = bad
+    data = copy.deepcopy(BASE)
+    where, name = _place(data, table)
+    where[key] = value
+    message = _fails(dump(data))
+    assert message.startswith(S._at(name, key)), message
+
+
+@given(st.sampled_from(OVERRIDE_KEYS).flatmap(
+    lambda k: st.tuples(st.just(k), bad_value(k[2].metadata["allowed"], k[2].type))))
+def test_a_bad_value_for_any_robot_override_is_one_scenario_error_naming_it(bad):
+    (i, section, f), value = bad
+    data = copy.deepcopy(BASE)
+    data["robot"][i].setdefault(section, {})[f.name] = value
+    message = _fails(dump(data))
+    assert message.startswith(f"robot[{i}].{section}.{f.name}: expected"), message
+
+
+@given(st.sampled_from(SCENARIO_KEYS), st.integers(0, 40), st.sampled_from("aeiou_x"))
+def test_a_misspelt_key_is_named_with_the_nearest_known_one(table_key, at, letter):
+    table, key = table_key
+    misspelt = key[:at % (len(key) + 1)] + letter + key[at % (len(key) + 1) + 1:]
+    assume(misspelt not in S.SCHEMA[table] and misspelt not in S.TABLES + S.ARRAYS)
+    data = copy.deepcopy(BASE)
+    where, name = _place(data, table)
+    where[misspelt] = where.pop(key, 1.0)
+    message = _fails(dump(data))
+    assert message.startswith(f"{S._at(name, misspelt)}: unknown "), message
+
+
+ANY = st.recursive(st.booleans() | st.integers(-2**63, 2**63 - 1)
+                   | st.floats() | st.text(max_size=8),
+                   lambda inner: st.lists(inner, max_size=4) |
+                   st.dictionaries(st.text(max_size=4), inner, max_size=3), max_leaves=8)
+
+
+@given(st.sampled_from(SCENARIO_KEYS), ANY)
+def test_any_value_for_any_key_is_a_scenario_or_one_scenario_error_line(table_key, value):
+    table, key = table_key
+    data = copy.deepcopy(BASE)
+    where, _ = _place(data, table)
+    where[key] = value
+    try:
+        parse(dump(data), "x.toml")
+    except ScenarioError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("x.toml: ")
+
+
+@given(st.text(max_size=300))
+def test_any_text_is_a_scenario_or_one_scenario_error_line(text):
+    try:
+        parse(text, "x.toml")
+    except ScenarioError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("x.toml: ")
