@@ -103,13 +103,12 @@ class ApiUnderTest:
     def __init__(self) -> None:
         from agc.groundstation.console import Console
         from agc.groundstation.desk import Desk
-        from agc.groundstation.site_map import SiteMap
         from agc.groundstation.web import WebUi
         from tests.test_ui_api import FakeStation
 
         self.station = FakeStation()
         desk = Desk()
-        self.console = Console(self.station, desk, SiteMap((-6, -6, 16, 10)), {1: 0x0011})
+        self.console = Console(self.station, desk, {1: 0x0011})
         self.server = WebUi(desk, self.station.cal.width_px, self.station.cal.height_px)
         self.url = self.server.start("127.0.0.1", 0).rstrip("/")
         self._stop = threading.Event()

@@ -133,4 +133,5 @@ def expand(data: dict) -> dict:
                              " for the followers to start in their slots")
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (x, y)):
         raise FormationError("formation: the leader's x_m and y_m must be numbers")
-    return {**data, "robot": robots + robot_tables(table, float(x), float(y))}
+    rest = {k: v for k, v in data.items() if k != "formation"}
+    return {**rest, "robot": robots + robot_tables(table, float(x), float(y))}
