@@ -26,6 +26,7 @@ from agc.firmware.params import (
     Flag,
     Number,
     OneOf,
+    Params,
     Text,
     bare,
     decode,
@@ -67,6 +68,13 @@ class RobotSpec:
     config: dict = field(default_factory=dict)
     """Extra robot-config tables (e.g. {"follower": {"theta0_rad": -0.52}}), checked against
     ``firmware/params.py`` with the robot's role, robot_id, name and addr16."""
+
+    def params(self) -> Params:
+        """The robot's effective parameters: the defaults with its overrides (what its
+        firmware runs with, and what the world builds its body and devices from)."""
+        return from_tables({"robot": {"role": self.role, "robot_id": self.robot_id,
+                                      "name": self.name}, **self.config},
+                           f"robot {self.name}")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,6 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from agc.firmware.params import MotorsSection
 from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
 from agc.hil.events import EventQueue
 from agc.hil.master import Participant, TimeMaster
@@ -31,7 +30,6 @@ from agc.hil.radio.pcap import PcapWriter
 from agc.hil.scenario import Scenario
 
 MARKER_DIAMETER_M = 0.10
-CAMERA_OFFSET_M = 0.18
 SELECT_WAIT_S = 1.0
 PENDING_WAIT_S = 0.0005
 
@@ -109,7 +107,11 @@ class World:
 
     # -- building ---------------------------------------------------------------------------
     def _add_robot(self, spec) -> None:
-        m = MotorsSection()
+        """The robot's body and devices, from its own parameters (the scenario's overrides
+        included): its wheels, track and speed limit; a follower's camera offset and field of
+        view."""
+        params = spec.params()
+        m = params.motors
         robot = Robot(spec.name, spec.x_m, spec.y_m, spec.heading_rad, m.track_m,
                       m.metres_per_count, m.max_wheel_speed_mps)
         motors = EmulatedRoboClaw(robot, m.address)
@@ -130,9 +132,10 @@ class World:
                 renderer = PixyRenderer(316, 208, zlib.crc32(f"render:{self.seed}:{spec.name}"
                                                              .encode()),
                                         noise_dn=s.pixel_noise_dn, lighting=s.lighting)
-            camera = EmulatedPixy(robot, CAMERA_OFFSET_M,
+            f = params.follower
+            camera = EmulatedPixy(robot, f.camera_offset_l_m,
                                   random.Random(f"camera:{self.seed}:{spec.name}"),
-                                  fps=s.camera_fps, range_noise_m=s.range_noise_m,
+                                  hfov_rad=f.camera_hfov_rad, fps=s.camera_fps, range_noise_m=s.range_noise_m,
                                   bearing_noise_rad=s.bearing_noise_rad, renderer=renderer)
             ports["camera"] = DevicePort(spec.name, "camera", PtyPort(), camera.handle)
         self.rigs[spec.name] = RobotRig(spec.name, robot, motors, radio, camera, ports)
