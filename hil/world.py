@@ -135,7 +135,8 @@ class World:
             f = params.follower
             camera = EmulatedPixy(robot, f.camera_offset_l_m,
                                   random.Random(f"camera:{self.seed}:{spec.name}"),
-                                  hfov_rad=f.camera_hfov_rad, fps=s.camera_fps, range_noise_m=s.range_noise_m,
+                                  hfov_rad=f.camera_hfov_rad, fps=s.camera_fps,
+                                  range_noise_m=s.range_noise_m,
                                   bearing_noise_rad=s.bearing_noise_rad, renderer=renderer)
             ports["camera"] = DevicePort(spec.name, "camera", PtyPort(), camera.handle)
         self.rigs[spec.name] = RobotRig(spec.name, robot, motors, radio, camera, ports)
