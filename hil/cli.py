@@ -1,20 +1,23 @@
 """``agc-hil``: run the simulated team with the real firmware processes in the loop, and plot.
 
-    agc-hil run [SCENARIO] [--out DIR] [--seed N] [--duration S] [--realtime] [--images]
-                [--ground-station]
+    agc-hil run [SCENARIO] [--out DIR [--force]] [--seed N] [--duration S] [--realtime]
+                [--images] [--ground-station]
     agc-hil plot RUN_DIR
+    agc-hil summarize RUN_DIR
     agc-hil copter [--mavlink udpout:HOST:PORT | pty]
 
 ``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep (``--realtime``: paced
-to the wall clock, the firmware on wall clocks); a progress bar shows
-simulated time, the real-time factor and the mission's state. Ctrl-C stops the run and keeps
-everything recorded so far. Errors in the command line or the scenario are one line, exit 2.
+to the wall clock, the firmware on wall clocks); a progress bar shows simulated time, the
+real-time factor and the mission's state. Ctrl-C or SIGTERM stops the run and keeps
+everything recorded so far (exit 130 or 143); a process that dies makes the run fail (exit
+1). Errors in the command line or the scenario are one line, exit 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -30,7 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", nargs="?", default="paper",
                    help="built-in scenario name or a TOML file (default: paper)")
     r.add_argument("--out", type=Path, metavar="DIR",
-                   help="run directory (default: runs/SCENARIO-DATE-TIME)")
+                   help="run directory, new or empty (default: a new runs/SCENARIO-DATE-TIME)")
+    r.add_argument("--force", action="store_true",
+                   help="empty an existing --out directory first")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--duration", type=float, metavar="S",
                    help="stop after S simulated seconds (default: the scenario's)")
@@ -55,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
     pl.add_argument("run_dir", type=Path)
+    sm = sub.add_parser("summarize", help="rebuild summary.json from a run directory's "
+                                          "records (a run that was killed), marked incomplete")
+    sm.add_argument("run_dir", type=Path)
     c = sub.add_parser("copter", help="the emulated ArduCopter alone, on the wall clock, for "
                                       "MAVProxy, QGroundControl or pymavlink")
     c.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
@@ -105,15 +113,13 @@ def _free_port(host: str) -> int:
 
 
 def _run(args) -> int:
-    from agc.hil.run import run
+    from agc.hil.run import check, run
+    from agc.hil.rundir import new_run_dir, prepare
 
     scenario = load(args.scenario)
     if args.ground_station is not None:
         scenario = with_ground_station(scenario, args.ground_station)
-    duration = args.duration if args.duration is not None else scenario.duration_s
-    if duration <= 0:
-        raise ScenarioError(f"--duration must be > 0, got {duration}")
-    out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    duration, _keys = check(scenario, args.duration, args.realtime, args.ui, args.key)
     ui = None
     if args.ui is not None:
         from agc.groundstation.web import parse_listen
@@ -123,6 +129,7 @@ def _run(args) -> int:
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
         ui = f"{host}:{port or _free_port(host)}"
+    out = prepare(args.out, args.force) if args.out else new_run_dir(Path("runs"), scenario.name)
     print(f"agc-hil: scenario {scenario.name}, seed "
           f"{scenario.seed if args.seed is None else args.seed}, run directory {out}",
           file=sys.stderr)
@@ -138,23 +145,48 @@ def _run(args) -> int:
     finally:
         bar.close()
     _report(summary, out)
-    if not args.no_plots:
-        from agc.hil.plots import plot_run
+    if not args.no_plots and summary["signal"] is None:
+        from agc.hil.plots import PlotError, plot_run
 
-        plots = plot_run(out)
-        print(f"plots: {', '.join(str(p) for p in plots)}")
-    if summary["died"]:
-        for name, info in summary["died"].items():
-            print(f"agc-hil: {name} exited with status {info['exit_status']}; its last lines:\n"
-                  f"{info['log_tail']}", file=sys.stderr)
-        return 1
-    return 130 if summary["stop_reason"] == "interrupted" else 0
+        try:
+            plots = plot_run(out)
+            print(f"plots: {', '.join(str(p) for p in plots)}")
+        except PlotError as exc:
+            print(f"agc-hil: no plots: {exc}", file=sys.stderr)
+    for name, info in summary["died"].items():
+        print(f"agc-hil: {name} exited with status {info['exit_status']} before the run "
+              f"ended; its last lines:\n{info['log_tail']}", file=sys.stderr)
+    return _exit_status(summary)
+
+
+def _exit_status(summary: dict) -> int:
+    """130 / 143 when interrupted by SIGINT / SIGTERM, 1 when a process died, else 0."""
+    if summary["signal"] is not None:
+        return 128 + signal.Signals[summary["signal"]].value
+    return 1 if summary["died"] else 0
+
+
+def _summarize(run_dir: Path) -> int:
+    from agc.hil.summary import from_run_dir
+
+    try:
+        summary = from_run_dir(run_dir)
+    except FileNotFoundError as exc:
+        print(f"agc-hil: error: {run_dir} is not a run directory (no {Path(exc.filename).name})",
+              file=sys.stderr)
+        return 2
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    _report(summary, run_dir)
+    return 0
 
 
 def _report(summary: dict, out: Path) -> None:
     wp = summary["waypoints"]
-    print(f"{summary['stop_reason']}: {summary['sim_time_s']:.1f} s simulated in "
-          f"{summary['wall_time_s']:.1f} s (x{summary['realtime_factor']:.2f}); waypoints "
+    took = "" if summary.get("wall_time_s") is None else (
+        f" in {summary['wall_time_s']:.1f} s (x{summary['realtime_factor']:.2f})")
+    reason = summary["stop_reason"] + (f" ({summary['signal']})" if summary.get("signal")
+                                       else "")
+    print(f"{reason}: {summary['sim_time_s']:.1f} s simulated{took}; waypoints "
           f"{wp['reached']}/{wp['total']}; collisions {summary['collisions']}")
     for pair, stats in summary["distances_m"].items():
         if stats["mean"] is not None:
@@ -173,10 +205,16 @@ def _report(summary: dict, out: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from agc.firmware.security import SecurityError
+    from agc.hil.plots import PlotError
+    from agc.hil.rundir import RunDirError
+
     args = build_parser().parse_args(argv)
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "summarize":
+            return _summarize(args.run_dir)
         if args.command == "copter":
             from agc.hil.drone.copter_main import serve_copter
 
@@ -195,11 +233,8 @@ def main(argv: list[str] | None = None) -> int:
         for path in plot_run(args.run_dir):
             print(path)
         return 0
-    except (ScenarioError, ValueError) as exc:
+    except (ScenarioError, SecurityError, RunDirError, PlotError, ValueError) as exc:
         print(f"agc-hil: error: {exc}", file=sys.stderr)
-        return 2
-    except json.JSONDecodeError as exc:
-        print(f"agc-hil: error: bad run directory file: {exc}", file=sys.stderr)
         return 2
 
 

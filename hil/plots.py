@@ -1,9 +1,11 @@
-"""The paper's figures from a run directory, with matplotlib (Agg, no screen needed).
+"""The paper's figures from a run directory, with matplotlib (its ``Figure`` objects drawn
+by the Agg canvas: no screen, no pyplot state, nothing set at import).
 
 fig6_trajectories.png (paths, waypoints, obstacles), fig7/fig8 leader-follower distances,
 fig9 follower-follower distance (centre to centre, over time, waypoint times marked), and
 followers_z_theta_K.png (each follower's smoothed range, bearing and gain from its
-telemetry).
+telemetry). Rows a kill cut short are left out; a run with no samples is refused
+(``PlotError``).
 """
 
 from __future__ import annotations
@@ -12,26 +14,41 @@ import csv
 import json
 from pathlib import Path
 
-import matplotlib
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from agc.hil.scenario import parse
 
-from agc.hil.scenario import parse  # noqa: E402
+
+class PlotError(ValueError):
+    """A run directory with nothing to plot; one clear line."""
 
 
 def _columns(path: Path) -> dict[str, list[float]]:
-    with path.open() as f:
+    """Columns of a CSV record; rows a kill cut short (too few fields, not numbers) end it."""
+    with path.open(newline="") as f:
         rows = list(csv.reader(f))
-    head, body = rows[0], rows[1:]
-    return {name: [float(r[i]) for r in body] for i, name in enumerate(head)}
+    if not rows:
+        return {}
+    head, body = rows[0], []
+    for r in rows[1:]:
+        try:
+            values = [float(v) for v in r]
+        except ValueError:
+            break
+        if len(values) != len(head):
+            break
+        body.append(values)
+    return {name: [r[i] for r in body] for i, name in enumerate(head)}
 
 
 def plot_run(run_dir: Path) -> list[Path]:
     scenario = parse((run_dir / "scenario.toml").read_text(), str(run_dir / "scenario.toml"))
     traj = _columns(run_dir / "trajectories.csv")
-    events = json.loads((run_dir / "events.json").read_text())
+    if not traj.get("t_s"):
+        raise PlotError(f"{run_dir}: no trajectory samples to plot (the run stopped at once)")
+    events_path = run_dir / "events.json"
+    events = json.loads(events_path.read_text()) if events_path.exists() else []
     reached = [e["t_s"] for e in events if e["event"] == "waypoint_reached"]
     out = [_trajectories(run_dir, scenario, traj)]
     followers = [f.name for f in scenario.followers]
@@ -40,13 +57,15 @@ def plot_run(run_dir: Path) -> list[Path]:
     for k, (a, b) in enumerate(pairs):
         out.append(_distance(run_dir, traj, a, b, reached, f"fig{7 + k}_{a}_{b}.png"))
     tel = run_dir / "telemetry.csv"
-    if tel.exists():
-        out.append(_followers(run_dir, _columns(tel), scenario, reached))
+    columns = _columns(tel) if tel.exists() else {}
+    if columns.get("t_s"):
+        out.append(_followers(run_dir, columns, scenario, reached))
     return out
 
 
 def _trajectories(run_dir, scenario, traj) -> Path:
-    fig, ax = plt.subplots(figsize=(8, 6))
+    fig = Figure(figsize=(8, 6))
+    ax = fig.subplots()
     for ob in scenario.obstacles:
         ax.add_patch(Rectangle((ob.x_min_m, ob.y_min_m), ob.x_max_m - ob.x_min_m,
                                ob.y_max_m - ob.y_min_m, color="0.6", label=None))
@@ -71,7 +90,8 @@ def _distance(run_dir, traj, a, b, reached, name) -> Path:
     d = [((xa - xb) ** 2 + (ya - yb) ** 2) ** 0.5 for xa, ya, xb, yb in zip(
         traj[f"{a}_x_m"], traj[f"{a}_y_m"], traj[f"{b}_x_m"], traj[f"{b}_y_m"], strict=True)]
     mean = sum(d) / len(d)
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig = Figure(figsize=(8, 3.5))
+    ax = fig.subplots()
     ax.plot(t, d, lw=1)
     ax.axhline(mean, color="k", ls="--", lw=0.8, label=f"mean {mean:.3f} m")
     for r in reached:
@@ -85,7 +105,8 @@ def _distance(run_dir, traj, a, b, reached, name) -> Path:
 
 
 def _followers(run_dir, tel, scenario, reached) -> Path:
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig = Figure(figsize=(8, 8))
+    axes = fig.subplots(3, 1, sharex=True)
     for f in scenario.followers:
         idx = [i for i, r in enumerate(tel["robot_id"]) if int(r) == f.robot_id]
         t = [tel["t_s"][i] for i in idx]
@@ -106,5 +127,4 @@ def _followers(run_dir, tel, scenario, reached) -> Path:
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

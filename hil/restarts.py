@@ -13,39 +13,26 @@ seed: same run.
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-from collections.abc import Callable
-from pathlib import Path
-
 from agc.hil.scenario import Restart
+from agc.hil.team import Team
 from agc.hil.world import World
 
 
 class Restarter:
-    def __init__(self, world: World, restarts: tuple[Restart, ...], run_dir: Path,
-                 procs: dict[str, subprocess.Popen], command_of: Callable[[str], list[str]],
-                 pid_of: Callable[[str], int | None]) -> None:
-        self.world, self.run_dir, self.procs = world, run_dir, procs
-        self.command_of, self.pid_of = command_of, pid_of
+    def __init__(self, world: World, restarts: tuple[Restart, ...], team: Team) -> None:
+        self.world, self.team = world, team
         self.pending = sorted(restarts, key=lambda r: r.t_s)
         self.down: dict[str, float] = {}
         """Robots without their firmware now -> when it starts again."""
         self.record: list[dict] = []
 
-    def is_down(self, name: str) -> bool:
-        return name in self.down
-
     def __call__(self, now_s: float) -> None:
         while self.pending and self.pending[0].t_s <= now_s:
             r = self.pending.pop(0)
-            pid = self.pid_of(r.robot)
-            if pid is None or r.robot in self.down:
+            if r.robot in self.down or r.robot not in self.team.procs:
                 continue
             self.world.expected_deaths.add(r.robot)
-            os.kill(pid, signal.SIGKILL)
-            self.procs[r.robot].wait()
+            self.team.kill(r.robot)
             for p in self.world.master.participants:
                 if p.name == r.robot:
                     p.closed = True  # gone now, not whenever its socket's end is noticed
@@ -62,13 +49,11 @@ class Restarter:
             port.pty.drop_pending()
             port.inbox.clear()
         self._log(name, now_s, "started again by the harness")
-        log = (self.run_dir / f"{name}.log").open("a")
-        self.procs[name] = subprocess.Popen(self.command_of(name), cwd=self.run_dir,
-                                            stdout=log, stderr=subprocess.STDOUT)
+        self.team.start(name, self.team.commands[name], append=True)
         self.world.expected += 1
         del self.down[name]
         next(r for r in reversed(self.record) if r["robot"] == name)["restarted_s"] = now_s
 
     def _log(self, name: str, now_s: float, text: str) -> None:
-        with (self.run_dir / f"{name}.log").open("a") as f:
+        with self.team.log_path(name).open("a") as f:
             f.write(f"[{now_s:10.3f}] harness: {text}\n")

@@ -92,6 +92,8 @@ class World:
         self.stop_reason: str | None = None
         self.expected = 0
         """How many participants time waits for."""
+        self.disconnected: list[str] = []
+        """Participants that went away unasked (the run stopped for it)."""
         self.expected_deaths: set[str] = set()
         """Participants the harness killed on purpose (``hil/restarts.py``)."""
         self.before_advance: Callable[[float], None] | None = None
@@ -248,6 +250,7 @@ class World:
             return bool(self.master.participants)
         died = [p for p in gone if p.name not in self.expected_deaths]
         if died:
+            self.disconnected += [p.name for p in died]
             self.stop_reason = f"process {', '.join(p.name for p in died)} disconnected"
             return False
         for p in gone:

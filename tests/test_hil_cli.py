@@ -38,11 +38,19 @@ def test_run_writes_summary_and_plots(tmp_path):
 
 @pytest.mark.parametrize("args,expected", [
     (["run", "no-such-scenario"], "cannot read scenario"),
-    (["run", "--duration", "-1"], "--duration must be > 0"),
+    (["run", "--duration", "-1"], "--duration: expected 0 < S"),
+    (["run", "--duration", "inf"], "--duration: expected 0 < S"),
+    (["run", "--duration", "nan"], "--duration: expected 0 < S"),
+    (["run", "--out", "afile"], "exists and is not a directory"),
+    (["run", "--out", "full"], "is not empty"),
     (["plot", "."], "not a run directory"),
+    (["summarize", "."], "not a run directory"),
     (["fly"], "invalid choice"),
 ])
 def test_bad_input_is_one_line(tmp_path, args, expected):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "summary.json").write_text("{}")
     proc = _agc_hil(*args, cwd=tmp_path)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()

@@ -1,0 +1,101 @@
+"""What each process of a run is started with: its command line and config file, as the
+robot (or the operator's laptop) would have them, with stable names relative to the run
+directory (``dev/leader-radio`` is a link to the pty slave; ``clock.sock`` the time master).
+
+Also the harness's own radio addresses, in one place: the ground station, the scripted
+operator beside it, the attacker (``hil/scenario.py`` refuses them for robots).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+from agc.hil.scenario import RobotSpec, Scenario
+
+KEY_FILE = "team.key"
+MAVLINK_KEY_FILE = "mavlink.key"
+CLOCK = "lockstep:unix:clock.sock"
+GS = "groundstation"
+GS_ADDR16 = 0x0001
+OPERATOR_ADDR16_WITH_GS = 0x0002
+COMMAND_SENDERS = (GS_ADDR16, OPERATOR_ADDR16_WITH_GS)
+"""The ground station (or the scripted operator in its place) and the scripted operator
+beside a ground station: the senders whose commands the robots obey."""
+
+
+def toml_value(v) -> str:
+    """A TOML value: booleans as TOML's, text quoted and escaped, numbers exact."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ValueError(f"not a finite number: {v}")
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def robot_config(spec: RobotSpec) -> str:
+    """The robot's config file: who it is, its key and senders, its radio address, and the
+    scenario's overrides."""
+    tables: dict[str, dict] = {
+        "robot": {"role": spec.role, "robot_id": spec.robot_id, "name": spec.name},
+        "security": {"key_file": KEY_FILE, "senders": list(COMMAND_SENDERS),
+                     "replay_state_file": f"{spec.name}.replay.json"},
+        "radio": {"addr16": spec.addr16}}
+    for table, values in spec.config.items():
+        tables[table] = {**tables.get(table, {}), **values}
+    lines: list[str] = []
+    for table, values in tables.items():
+        lines += [f"[{table}]"] + [f"{k} = {toml_value(v)}" for k, v in values.items()] + [""]
+    return "\n".join(lines)
+
+
+def firmware_command(spec: RobotSpec, realtime: bool = False,
+                     image: Path | None = None) -> list[str]:
+    """The robot's own command line; from its built image (``python3 leader.pyz``) or the
+    installed package."""
+    start = [sys.executable, str(image)] if image else [sys.executable, "-m",
+                                                         f"agc.firmware.{spec.role}.main"]
+    args = [*start, "--motors", f"dev/{spec.name}-motors", "--radio", f"dev/{spec.name}-radio",
+            "--config", f"{spec.name}.toml"]
+    if not realtime:
+        args += ["--clock", CLOCK]
+    if spec.role == "follower":
+        args += ["--camera", f"dev/{spec.name}-camera"]
+    return args
+
+
+def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
+                           ui: str | None = None) -> list[str]:
+    """``agc-gs run`` as the harness starts it in the run directory; ``ui``: HOST:PORT of the
+    operator's page (else none)."""
+    args = [sys.executable, "-m", "agc.groundstation.station", "--radio", f"dev/{GS}-radio",
+            "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
+            "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
+            "--calib", calibration, "--leader", f"0x{scenario.leader.addr16:04X}",
+            "--site", "scenario.toml", "--key", KEY_FILE, "--mavlink-key", MAVLINK_KEY_FILE]
+    for f in scenario.followers:
+        args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
+    args += ["--ui", ui] if ui else ["--no-ui"]
+    return args if realtime else [*args, "--clock", CLOCK]
+
+
+FINAL_REPORT = re.compile(r"ticks (\d+), overruns (\d+), missed (\d+)")
+
+
+def final_report(log: Path) -> dict | None:
+    """The scheduler counters a process printed as it stopped, from its log."""
+    try:
+        found = FINAL_REPORT.findall(log.read_text(errors="replace"))
+    except OSError:
+        return None
+    if not found:
+        return None
+    ticks, overruns, missed = map(int, found[-1])
+    return {"ticks": ticks, "overruns": overruns, "missed": missed}

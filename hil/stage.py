@@ -1,0 +1,152 @@
+"""The world side of one run, built before any process starts: the world and its robots, the
+drone and the ground station's ports (when in the loop), the scripted operator, faults and
+attacker, the recorder, the keys, and ``dev/NAME`` links in the run directory to each pty a
+process will open. ``close`` releases all of it (ptys, sockets, the capture, the frame ring,
+the MJPEG server), whatever state the run ended in.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from agc.groundstation import mavlink_signing
+from agc.groundstation.signing import write_new_key
+from agc.hil import device_faults, sim_keys
+from agc.hil.attacker import Attacker
+from agc.hil.drone.mjpeg import start_mjpeg
+from agc.hil.drone.rig import DroneRig
+from agc.hil.launch import GS, GS_ADDR16, KEY_FILE, MAVLINK_KEY_FILE
+from agc.hil.operator import ScriptedOperator
+from agc.hil.pty import PtyPort
+from agc.hil.recorder import Recorder
+from agc.hil.scenario import Scenario
+from agc.hil.world import DevicePort, World
+from agc.link.auth import TeamKey, format_key
+
+
+class Stage:
+    def __init__(self, scenario: Scenario, run_dir: Path, seed: int | None, realtime: bool,
+                 ui: str | None, team_keys: list[TeamKey] | None, mjpeg_port: int = 0) -> None:
+        self.run_dir, self.realtime = run_dir, realtime
+        (run_dir / "dev").mkdir(exist_ok=True)
+        self._pcap = (run_dir / "air.pcap").open("wb")
+        self.world = world = World(scenario, str(run_dir / "clock.sock"), self._pcap, seed)
+        self.video = None
+        self.drone: DroneRig | None = None
+        self.clicks: DevicePort | None = None
+        try:
+            mavlink_key = None
+            if scenario.ground_station:  # the ground station and the drone sign their link
+                mavlink_key = self._key(MAVLINK_KEY_FILE, "mavlink", None).secret
+            # signing timestamps: the wall's in real time (the station's clock is), a fixed
+            # date in lockstep (so runs repeat)
+            epoch = time.time() if realtime else mavlink_signing.SIM_EPOCH_S
+            if scenario.drone:
+                self.drone = DroneRig(world, scenario, GS if scenario.ground_station else
+                                      "drone", mavlink_key, epoch)
+            if scenario.ground_station:
+                self.clicks = self._ground_station_ports()
+            self.key = self._key(KEY_FILE, "team", team_keys)
+            self.faults = device_faults.install(world, scenario.device_faults, world.seed)
+            self.operator = ScriptedOperator(world, scenario, self.clicks, self.drone,
+                                             scripted=ui is None, key=self.key)
+            self.attacker = None
+            if scenario.attacker is not None:
+                target = next(r for r in scenario.robots if r.name == scenario.attacker.target)
+                self.attacker = Attacker(world, scenario.attacker, target.addr16, world.seed,
+                                         lambda: self.operator.complete_s is not None)
+            self.recorder = Recorder(world, self.operator, run_dir)
+            self._link_all(mjpeg_port)
+        except BaseException:
+            self.close()
+            raise
+
+    def _key(self, file: str, purpose: str, given: list[TeamKey] | None) -> TeamKey:
+        """The run's key for ``purpose`` in ``file`` (owner-only): the keys given; in
+        lockstep one derived from the scenario and seed (simulation-only, so runs repeat
+        byte for byte); in real time a fresh random one (real-time runs do not repeat)."""
+        path = self.run_dir / file
+        path.unlink(missing_ok=True)
+        if given:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write("".join(format_key(k) for k in given))
+            return given[0]
+        if self.realtime:
+            return write_new_key(str(path), 1)
+        sc, seed = self.world.scenario, self.world.seed
+        return sim_keys.write_key(path, sim_keys.derived_key(purpose, sc.name, seed),
+                                  f"simulation-only {purpose} key of scenario {sc.name} seed "
+                                  f"{seed}: anyone can derive it; refused outside lockstep")
+
+    def _ground_station_ports(self) -> DevicePort:
+        """The ground station's radio (on the air, as the operator's was) and the port its
+        operator's clicks arrive on; returns the clicks port."""
+        radio_port = DevicePort(GS, "radio", PtyPort(), None)
+        radio = self.world.add_radio(GS, GS_ADDR16, radio_port.write)
+        radio_port.consumer = radio.from_host
+        self._gs_radio = radio_port
+        clicks = DevicePort(GS, "clicks", PtyPort(), None)
+        self.world.add_ports([radio_port, clicks])
+        return clicks
+
+    def _link_all(self, mjpeg_port: int) -> None:
+        if self.drone is not None:
+            for name, port in self.drone.ports.items():
+                self._link(f"{self.drone.owner}-{name}", port)
+            if self.realtime:
+                drone = self.drone
+                self.video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
+                self.world.video_url = f"http://127.0.0.1:{self.video.server_address[1]}/stream"
+        if self.clicks is not None:
+            self._link(f"{GS}-clicks", self.clicks)
+            self._link(f"{GS}-radio", self._gs_radio)
+        for spec in self.world.scenario.robots:
+            for name, port in self.world.rigs[spec.name].ports.items():
+                self._link(f"{spec.name}-{name}", port)
+
+    def _link(self, name: str, port: DevicePort) -> None:
+        """dev/NAME in the run directory -> the pty slave; the world knows it by that name."""
+        link_path = self.run_dir / "dev" / name
+        if link_path.is_symlink():
+            link_path.unlink()
+        os.symlink(port.pty.path, link_path)
+        self.world.alias(f"dev/{name}", port)
+
+    def rejected(self) -> dict:
+        """What each robot's radio rejected, by reason, as its last telemetry reported it."""
+        out = {}
+        for spec in self.world.scenario.robots:
+            t = self.operator.telemetry.get(spec.robot_id)
+            if t is not None:
+                out[spec.name] = {"bad_tag": t.rejected_bad_tag, "replay": t.rejected_replay,
+                                  "unknown_sender": t.rejected_unknown_sender,
+                                  "malformed": t.rejected_malformed}
+        return out
+
+    def drone_summary(self, feed_at_stop: int | None) -> dict | None:
+        d = self.drone
+        if d is None:
+            return None
+        return {"frames": d.frames, "dropped_frames": d.dropped_frames,
+                "feed_frames": d.feed_frames, "feed_frames_at_stop": feed_at_stop,
+                "leader_central_fraction": (d.centred_frames / d.flying_frames
+                                            if d.flying_frames else None),
+                "mode": d.autopilot.mode, "mavlink_lost_bursts": d.mavlink_lost,
+                "mavlink_signing": mavlink_signing.counters(d.autopilot.mav)
+                if self.world.scenario.ground_station else None,
+                "video_url": self.world.video_url}
+
+    def close(self) -> None:
+        if self.video is not None:
+            self.video.shutdown()
+            self.video = None
+        if self.drone is not None:
+            self.drone.close()
+        recorder = getattr(self, "recorder", None)
+        if recorder is not None:
+            recorder.close()
+        self.world.close()
+        self._pcap.close()

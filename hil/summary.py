@@ -1,0 +1,178 @@
+"""The figures of a run, from its records: trajectories (every body at the recorder's rate),
+the telemetry heard on the air, the events. Pure functions, so the live recorder and
+``agc-hil summarize RUN_DIR`` (which reads the records back from the run directory, after a
+crash or a kill: ``from_run_dir``) compute the same summary.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from types import SimpleNamespace
+
+from agc.hil.launch import final_report
+from agc.hil.scenario import Scenario, parse
+from agc.link.messages import RobotState
+
+FAILSAFES = {"watchdog_stop_s": RobotState.WATCHDOG_STOP,
+             "target_lost_s": RobotState.TARGET_LOST,
+             "emergency_stop_s": RobotState.EMERGENCY_STOP}
+TELEMETRY_KEYS = ("robot_id", "state", "waypoint_id", "x_m", "y_m", "heading_rad", "u_mps",
+                  "r_radps", "z_m", "theta_rad", "gain_k_per_s", "z0_m", "theta0_rad",
+                  "overruns", "missed_periods", "rejected_bad_tag", "rejected_replay",
+                  "rejected_unknown_sender", "rejected_malformed")
+GAP_S = 1.0
+"""A gap this long between two telemetry frames of a robot: it was down (a restart)."""
+
+
+def stats(values: Sequence[float]) -> dict:
+    if not values:
+        return {"mean": None, "min": None, "max": None, "p95": None}
+    s = sorted(values)
+    return {"mean": sum(s) / len(s), "min": s[0], "max": s[-1],
+            "p95": s[min(len(s) - 1, int(0.95 * len(s)))]}
+
+
+def distances(scenario: Scenario, names: list[str], rows: list[tuple]) -> dict[str, list]:
+    """Centre-to-centre distances, leader to each follower and between followers (the
+    paper's Figures 7-9), at every trajectory row."""
+    idx = {n: 1 + 3 * i for i, n in enumerate(names)}
+    fs = scenario.followers
+    pairs = [(scenario.leader.name, f.name, f"leader-{f.name}") for f in fs]
+    pairs += [(a.name, b.name, f"{a.name}-{b.name}") for i, a in enumerate(fs) for b in fs[i + 1:]]
+    return {key: [math.hypot(row[idx[a]] - row[idx[b]], row[idx[a] + 1] - row[idx[b] + 1])
+                  for row in rows] for a, b, key in pairs}
+
+
+def followers(scenario: Scenario, telemetry: list[tuple[float, object]]) -> dict:
+    out = {}
+    for f in scenario.followers:
+        tel = [t for _, t in telemetry if t.robot_id == f.robot_id]
+        seen = [t for t in tel if not t.state & RobotState.TARGET_LOST and math.isfinite(t.z_m)]
+        err = [(t.theta_rad - t.theta0_rad) ** 2 for t in seen]
+        out[f.name] = {
+            "z_mean_m": sum(t.z_m for t in seen) / len(seen) if seen else None,
+            "theta_rms_error_rad": math.sqrt(sum(err) / len(err)) if err else None,
+            "K_mean": sum(t.gain_k_per_s for t in seen) / len(seen) if seen else None,
+            "target_lost_samples": sum(1 for t in tel if t.state & RobotState.TARGET_LOST),
+            "telemetry_samples": len(tel)}
+    return out
+
+
+def failsafes(scenario: Scenario, telemetry: list[tuple[float, object]],
+              motor_timeouts: dict[str, int] | None) -> dict:
+    """Per robot: how long each failsafe held it stopped, from its telemetry (each frame
+    stands for the time until the next; a process down for a restart reports nothing), and
+    its motor board's serial timeouts (None when not known)."""
+    out = {}
+    for spec in scenario.robots:
+        tel = [(t, m) for t, m in telemetry if m.robot_id == spec.robot_id]
+        held = dict.fromkeys(FAILSAFES, 0.0)
+        for (t0, m), (t1, _) in zip(tel, tel[1:], strict=False):
+            for key, flag in FAILSAFES.items():
+                if m.state & flag and t1 - t0 < GAP_S:
+                    held[key] += t1 - t0
+        out[spec.name] = {k: round(v, 3) for k, v in held.items()}
+        out[spec.name]["motor_timeouts"] = (motor_timeouts or {}).get(spec.name)
+    return out
+
+
+def deadlines(scenario: Scenario, final: dict[str, dict],
+              telemetry: list[tuple[float, object]]) -> dict:
+    """Per process: its own final report (ticks, overruns, missed) when it stopped cleanly,
+    else its last telemetry's counters (ticks unknown)."""
+    last = {m.robot_id: m for _, m in telemetry}
+    out = {}
+    for spec in scenario.robots:
+        if spec.name in final:
+            out[spec.name] = final[spec.name]
+            continue
+        t = last.get(spec.robot_id)
+        out[spec.name] = {"ticks": None, "overruns": t.overruns if t else None,
+                          "missed": t.missed_periods if t else None}
+    return out
+
+
+def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
+          rows: list[tuple], telemetry: list[tuple[float, object]], events: list[dict],
+          final: dict[str, dict], trajectory_sha256: str,
+          motor_timeouts: dict[str, int] | None = None) -> dict:
+    reached = [e["t_s"] for e in events if e["event"] == "waypoint_reached"]
+    return {
+        "scenario": scenario.name, "seed": seed, "sim_time_s": sim_time_s,
+        "waypoints": {"total": len(scenario.waypoints), "reached": len(reached),
+                      "times_s": reached},
+        "distances_m": {k: stats(v) for k, v in distances(scenario, names, rows).items()},
+        "followers": followers(scenario, telemetry),
+        "deadlines": deadlines(scenario, final, telemetry),
+        "collisions": sum(1 for e in events if e["event"] == "collision"),
+        "motor_timeouts": motor_timeouts,
+        "failsafes": failsafes(scenario, telemetry, motor_timeouts),
+        "events": len(events),
+        "trajectory_sha256": trajectory_sha256,
+    }
+
+
+# -- reading a run directory back ------------------------------------------------------------
+def _telemetry_from_csv(path: Path) -> list[tuple[float, SimpleNamespace]]:
+    out = []
+    with path.open(newline="") as f:
+        for rec in csv.DictReader(f):
+            try:
+                values = {k: float(rec[k]) for k in TELEMETRY_KEYS}
+                t = float(rec["t_s"])
+            except (KeyError, TypeError, ValueError):
+                break  # a row cut short by the kill: the record ends here
+            for k in ("robot_id", "waypoint_id", "overruns", "missed_periods"):
+                values[k] = int(values[k])
+            values["state"] = RobotState(int(values["state"]))
+            out.append((t, SimpleNamespace(**values)))
+    return out
+
+
+def _rows_from_csv(path: Path) -> tuple[list[str], list[tuple], str]:
+    """(body names, rows, the text of the whole rows) from trajectories.csv."""
+    import hashlib
+
+    lines = path.read_text().splitlines(keepends=True)
+    if not lines:
+        return [], [], hashlib.sha256(b"").hexdigest()
+    head = lines[0].strip().split(",")
+    names = [c.removesuffix("_x_m") for c in head[1::3]]
+    rows, text = [], lines[0]
+    for line in lines[1:]:
+        try:
+            row = tuple(float(v) for v in line.strip().split(","))
+        except ValueError:
+            break
+        if len(row) != len(head) or not line.endswith("\n"):
+            break
+        rows.append(row)
+        text += line
+    return names, rows, hashlib.sha256(text.encode()).hexdigest()
+
+
+def from_run_dir(run_dir: Path) -> dict:
+    """The summary of a run from what its directory holds (a run killed mid-way included),
+    marked ``incomplete``: the figures only the live world knew (radio link counts, motor
+    board timeouts, CPU, drone) are None. Raises OSError or ValueError for a directory that
+    is no run's."""
+    scenario = parse((run_dir / "scenario.toml").read_text(), str(run_dir / "scenario.toml"))
+    started = json.loads((run_dir / "run.json").read_text()) \
+        if (run_dir / "run.json").exists() else {}
+    names, rows, digest = _rows_from_csv(run_dir / "trajectories.csv")
+    telemetry = _telemetry_from_csv(run_dir / "telemetry.csv") \
+        if (run_dir / "telemetry.csv").exists() else []
+    events = json.loads((run_dir / "events.json").read_text()) \
+        if (run_dir / "events.json").exists() else []
+    final = {s.name: r for s in scenario.robots
+             if (r := final_report(run_dir / f"{s.name}.log")) is not None}
+    sim_time_s = rows[-1][0] if rows else 0.0
+    summary = build(scenario, started.get("seed", scenario.seed), sim_time_s, names, rows,
+                    telemetry, events, final, digest)
+    summary.update({"incomplete": True, "stop_reason": "unknown (rebuilt from the records)",
+                    "link": None, "drone": None, "cpu_s": None})
+    return summary
