@@ -40,17 +40,31 @@ def raw_record(path: str, slot: int, width: int, height: int, seq: int) -> bytes
                                                                           seq)
 
 
+MAX_PATH_BYTES = 1024
+MAX_SIDE_PX = 8192
+
+
 def parse_raw_record(buf: bytes | bytearray, start: int) -> tuple[int, tuple] | None:
     """At ``buf[start]`` (an ``AGCR`` tag): (record length, (path, slot, width, height, seq)),
-    or None if the record is not all there yet."""
+    or None if the record is not all there yet. Raises ValueError for bytes that cannot be
+    a record (a reader then looks further: the tag was part of something else)."""
     if len(buf) < start + 6:
         return None
     (n,) = struct.unpack_from("<H", buf, start + 4)
+    if not 1 <= n <= MAX_PATH_BYTES:
+        raise ValueError("not a raw-frame record: path length")
     end = start + 6 + n + _RAW_TAIL.size
     if len(buf) < end:
         return None
-    path = bytes(buf[start + 6:start + 6 + n]).decode("utf-8", "replace")
-    return end - start, (path, *_RAW_TAIL.unpack_from(buf, start + 6 + n))
+    try:
+        path = bytes(buf[start + 6:start + 6 + n]).decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError("not a raw-frame record: path") from None
+    slot, width, height, seq = _RAW_TAIL.unpack_from(buf, start + 6 + n)
+    if not path.startswith("/") or slot >= RING_SLOTS or not (
+            1 <= width <= MAX_SIDE_PX and 1 <= height <= MAX_SIDE_PX):
+        raise ValueError("not a raw-frame record: fields")
+    return end - start, (path, slot, width, height, seq)
 
 
 class FrameRing:

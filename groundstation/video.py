@@ -109,7 +109,11 @@ class HarnessVideo:
             self.skipped_bytes += start
             del self.buffer[:start]
             if self.buffer.startswith(RAW_TAG):
-                parsed = parse_raw_record(self.buffer, 0)
+                try:
+                    parsed = parse_raw_record(self.buffer, 0)
+                except ValueError:
+                    del self.buffer[:1]  # not a record header: look further
+                    continue
                 if parsed is None:
                     break
                 size, newest = parsed
