@@ -368,9 +368,11 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         tlog.close()
         o.video.close()
+    report = scheduler.report()
     print(f"agc-gs: stopped; frames {o.video.frames} (received {o.video.received}), drone "
           f"{client.phase.value}, waypoints reached {len(station.queue.reached)}, refused "
-          f"{station.waypoints_refused}", file=sys.stderr)
+          f"{station.waypoints_refused}; ticks {report['ticks']}, overruns "
+          f"{report['overruns']}, missed {report['missed']}", file=sys.stderr)
     return 0
 
 

@@ -45,7 +45,9 @@ class Attacker:
         self.delivered: Counter[str] = Counter()
         self._kind_of: dict[int, str] = {}
         self._frame_id = 0
-        self._guess = TeamKey(1, bytes(self.rng.randrange(256) for _ in range(32)))
+        self._guess = bytes(self.rng.randrange(256) for _ in range(32))
+        self._key_id = 1
+        """The team key's id, as the captured commands show it (ids travel in clear)."""
         world.air.sniffers.append(self._sniff)
         world.every(1.0 / spec.rate_hz, self.tick)
 
@@ -55,6 +57,7 @@ class Attacker:
                 p[1] == messages.AUTHENTICATED_VERSION and frame.dest_addr == self.target:
             self.captured.append((self.world.events.now_s, frame.dest_addr, p))
             del self.captured[:-500]
+            self._key_id = p[2]
 
     def tick(self, now_s: float) -> None:
         if self.stopped() or now_s < self.spec.start_s:
@@ -73,7 +76,7 @@ class Attacker:
             forged = messages.WaypointCommand(self.rng.randrange(1 << 16), 0, 999,
                                               messages.WaypointFlags.NONE, 5.0, 1.0)
             payload = messages.encode(forged) if kind == "unauthenticated" else \
-                auth.seal(self._guess, 0x0001, 1 << 31, forged)
+                auth.seal(TeamKey(self._key_id, self._guess), 0x0001, 1 << 31, forged)
         self._frame_id = self._frame_id % 255 + 1
         self._kind_of[self._frame_id] = kind
         self.sent[kind] += 1

@@ -83,9 +83,11 @@ def failsafes(scenario: Scenario, telemetry: list[tuple[float, object]],
 def deadlines(scenario: Scenario, final: dict[str, dict],
               telemetry: list[tuple[float, object]]) -> dict:
     """Per process: its own final report (ticks, overruns, missed) when it stopped cleanly,
-    else its last telemetry's counters (ticks unknown)."""
+    else (a robot) its last telemetry's counters (ticks unknown). The ground station's, when
+    it ran, from its report."""
     last = {m.robot_id: m for _, m in telemetry}
-    out = {}
+    out = {name: r for name, r in final.items() if name not in {s.name for s in
+                                                                 scenario.robots}}
     for spec in scenario.robots:
         if spec.name in final:
             out[spec.name] = final[spec.name]
@@ -168,8 +170,8 @@ def from_run_dir(run_dir: Path) -> dict:
         if (run_dir / "telemetry.csv").exists() else []
     events = json.loads((run_dir / "events.json").read_text()) \
         if (run_dir / "events.json").exists() else []
-    final = {s.name: r for s in scenario.robots
-             if (r := final_report(run_dir / f"{s.name}.log")) is not None}
+    final = {n: r for n in [s.name for s in scenario.robots] + ["groundstation"]
+             if (r := final_report(run_dir / f"{n}.log")) is not None}
     sim_time_s = rows[-1][0] if rows else 0.0
     summary = build(scenario, started.get("seed", scenario.seed), sim_time_s, names, rows,
                     telemetry, events, final, digest)

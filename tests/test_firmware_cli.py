@@ -188,6 +188,12 @@ def test_bad_starts_give_one_line(tmp_path):
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
                       "--clock", "sundial"], 2, "unknown clock")
     _fails("leader", ["--motors", "loop://", "--config", str(cfg)], 2, "--radio")
+    from agc.hil.sim_keys import derived_key, write_key
+
+    write_key(tmp_path / "sim.key", derived_key("team", "paper", 1))
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
+                      "--key", str(tmp_path / "sim.key")], 2,
+           "key id 255 is a simulation-only key")
     nobody = PtyPort()  # a port with no motor board behind it
     try:
         _fails("leader", ["--radio", "loop://", "--motors", nobody.path, "--config", str(cfg)],

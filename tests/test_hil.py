@@ -39,22 +39,24 @@ def test_paper_mission_reproduces_figures_6_to_9(agc_team):
         assert (result.run_dir / name).stat().st_size > 0
 
 
-def test_same_seed_same_trajectories_and_logs_other_seed_differs(agc_team, team_key):
-    a = agc_team("paper", ground_station=False, duration_s=15, key_file=team_key)
-    b = agc_team("paper", ground_station=False, duration_s=15, key_file=team_key)
+def test_same_seed_same_bytes_with_no_key_given_other_seed_differs(agc_team):
+    """No --key: both runs derive the same simulation-only keys from the scenario and seed,
+    so their tags, the UART's escapes, the timing and so the whole run repeat."""
+    a = agc_team("paper", ground_station=False, duration_s=15)
+    b = agc_team("paper", ground_station=False, duration_s=15)
     c = agc_team("paper", ground_station=False, duration_s=15, seed=2)
     assert a.summary["trajectory_sha256"] == b.summary["trajectory_sha256"]
     assert a.summary["trajectory_sha256"] != c.summary["trajectory_sha256"]
     for log in ("leader.log", "follower1.log", "follower2.log"):
         assert (a.run_dir / log).read_text() == (b.run_dir / log).read_text()
     assert (a.run_dir / "air.pcap").read_bytes() == (b.run_dir / "air.pcap").read_bytes()
+    assert (a.run_dir / "air.pcap").read_bytes() != (c.run_dir / "air.pcap").read_bytes()
+    assert (a.run_dir / "team.key").read_text() != (c.run_dir / "team.key").read_text()
 
 
-def test_images_and_installed_firmware_run_the_same(agc_team, team_key):
-    # (the same key: a tag's bytes change the UART's escapes, so the timing, so the run)
-    installed = agc_team("paper", ground_station=False, duration_s=5, key_file=team_key)
-    images = agc_team("paper", ground_station=False, duration_s=5, images=True,
-                      key_file=team_key)
+def test_images_and_installed_firmware_run_the_same(agc_team):
+    installed = agc_team("paper", ground_station=False, duration_s=5)
+    images = agc_team("paper", ground_station=False, duration_s=5, images=True)
     assert images.summary["trajectory_sha256"] == installed.summary["trajectory_sha256"]
     assert (images.run_dir / "leader.pyz").exists()
 
