@@ -50,22 +50,33 @@ class LeaderSighting:
         return math.atan2(-(self.head_px[1] - self.body_px[1]), self.head_px[0] - self.body_px[0])
 
 
-def blobs(frame_bgr: np.ndarray, colour: str, x0: int = 0, y0: int = 0) -> list[Blob]:
-    hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
-    mask = np.zeros(frame_bgr.shape[:2], np.uint8)
-    for lo, hi in HSV_RANGES[colour]:
-        mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+def blobs(frame_bgr: np.ndarray, colour: str, x0: int = 0, y0: int = 0,
+          hsv: np.ndarray | None = None) -> list[Blob]:
+    """Blobs of ``colour`` in ``frame_bgr`` (a window at x0, y0 of the image), largest first;
+    ``hsv``: the frame already converted (to convert once for several colours)."""
+    if hsv is None:
+        hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
+    ranges = _BOUNDS[colour]
+    mask = cv2.inRange(hsv, *ranges[0])
+    for lo, hi in ranges[1:]:
+        mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi))
     n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    out = [Blob(float(c[0]) + x0, float(c[1]) + y0, float(s[cv2.CC_STAT_AREA]))
-           for s, c in zip(stats[1:n], centroids[1:n], strict=True)
+    out = [Blob(c[0] + x0, c[1] + y0, float(s[cv2.CC_STAT_AREA]))
+           for s, c in zip(stats[1:n].tolist(), centroids[1:n].tolist(), strict=True)
            if s[cv2.CC_STAT_AREA] >= MIN_AREA_PX]
     return sorted(out, key=lambda b: -b.area)
 
 
-class LeaderDetector:
-    """Stateful: remembers where it last saw the leader, for the search window."""
+_BOUNDS = {colour: [(np.array(lo, np.uint8), np.array(hi, np.uint8)) for lo, hi in ranges]
+           for colour, ranges in HSV_RANGES.items()}
 
-    def __init__(self, window_px: int = 90) -> None:
+
+class LeaderDetector:
+    """Stateful: remembers where it last saw the leader, for the search window (``window_px``
+    either side: at 8 m the leader moves under a pixel a frame, and a miss falls back to the
+    whole frame)."""
+
+    def __init__(self, window_px: int = 40) -> None:
         self.window_px = window_px
         self.last: LeaderSighting | None = None
         self.full_searches = 0
@@ -89,7 +100,8 @@ class LeaderDetector:
 
     @staticmethod
     def _find(frame, x0: int, y0: int) -> LeaderSighting | None:
-        reds, blues = blobs(frame, "red", x0, y0), blobs(frame, "blue", x0, y0)
+        hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
+        reds, blues = blobs(frame, "red", x0, y0, hsv), blobs(frame, "blue", x0, y0, hsv)
         for red in reds:
             r_red = math.sqrt(red.area / math.pi)
             best = None
@@ -108,7 +120,8 @@ class LeaderDetector:
 def follower_blobs(frame_bgr: np.ndarray, count: int) -> list[Blob | None]:
     """The largest blob of each follower's colour, or None where it is not seen."""
     out: list[Blob | None] = []
+    hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
     for colour in FOLLOWER_COLOURS[:count]:
-        found = blobs(frame_bgr, colour)
+        found = blobs(frame_bgr, colour, hsv=hsv)
         out.append(found[0] if found else None)
     return out

@@ -25,6 +25,8 @@ import time
 from dataclasses import dataclass
 from typing import Protocol
 
+import cv2
+
 from agc.firmware.cliutil import OneLineParser
 from agc.firmware.clock import CLOCKS, Clock, ClockError, make_clock
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
@@ -336,6 +338,7 @@ def _open(args) -> Opened:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    cv2.setNumThreads(1)  # frames of a few hundred pixels: a thread pool only adds waiting
     try:
         o = _open(args)
     except (CalibrationError, PortError, ClockError, RadioError, VideoError, InputError,
