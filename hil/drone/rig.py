@@ -5,9 +5,11 @@ The autopilot ticks every 10 ms of world time; MAVLink bytes from the ground sta
 the next advance like radio bytes (so lockstep stays exact). The camera renders at ``fps``
 (``groundstation/frame_feed.py`` has the feed's format): in lockstep each frame goes to a
 shared frame ring and its record on the feed (both ends are ours: no JPEG round trip); in
-real-time runs as a JPEG, kept as ``latest_jpeg`` for the MJPEG stream, and a frame already
-a period late is dropped, so rendering never holds up the answers the firmware is waiting
-for. In lockstep with no ground station nobody sees the frames, so none is rendered.
+real-time runs as a JPEG, kept as ``latest_jpeg`` for the MJPEG stream, rendered and
+compressed on the worker thread and handed over when done; a frame already a period late, or
+due while the last is still being drawn, is dropped, so rendering never holds up the answers
+the firmware is waiting for. In lockstep with no ground station nobody sees the frames, so
+none is rendered.
 In lockstep the frame is rendered on a worker thread from the poses at its instant, while the
 world goes on answering the firmware (time stands still meanwhile, so nothing it draws from
 changes), and handed to the feed just before the ground station is next woken: the station
@@ -17,6 +19,7 @@ sees the same frame at the same tick as if it had been drawn on the spot.
 from __future__ import annotations
 
 import random
+import sys
 import zlib
 from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import resources
@@ -37,6 +40,7 @@ from agc.hil.world import DevicePort, World
 OWNER = "drone"
 AUTOPILOT_PERIOD_S = 0.01
 JPEG_QUALITY = 85
+SWITCH_INTERVAL_S = 0.0005
 
 
 def default_calibration() -> str:
@@ -113,12 +117,17 @@ class DroneRig:
         out = self.autopilot.take_output()
         if out and not self._lost():
             self.mavlink.write(out)
+        if self.world.wall_now_s is not None:
+            self._deliver_ready()
 
     def _frame(self, now_s: float) -> None:
         realtime = self.world.wall_now_s is not None
-        if realtime and self.world.wall_now_s() - now_s > self._period_s:
-            self.dropped_frames += 1  # real time and already late: a real camera drops it too
-            return
+        if realtime:
+            self._deliver_ready()
+            late = self.world.wall_now_s() - now_s > self._period_s
+            if late or self._inflight is not None:  # a real camera drops a frame it is late for
+                self.dropped_frames += 1
+                return
         c = self.autopilot.copter
         robots = [RobotTop(r.x_m, r.y_m, r.heading_rad, True) for r in
                   [self.world.rigs[self._leader].robot]]
@@ -129,30 +138,19 @@ class DroneRig:
             self._count_centred(robots[0], c)
         if not realtime and self.owner == OWNER:
             return  # lockstep with no ground station: nobody sees the frames
-        if not realtime:  # lockstep: rendered on the worker, handed over at the next wake
+        if not realtime:  # handed over at the station's next wake
             self._deliver()
-            self._inflight = self._worker().submit(self._render_to_ring, c.east_m, c.north_m,
-                                                   max(c.altitude_m, 0.5), c.yaw_rad, robots)
-            return
-        image = self.renderer.render(c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad,
-                                     robots)
-        self.frames += 1
-        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        if not ok:
-            return
-        self.latest_jpeg = jpeg.tobytes()
-        if self.owner == OWNER:
-            return
-        if self.video.pty.has_pending:
-            self.dropped_frames += 1  # real time, the reader is behind: drop whole frames
-        else:  # a ground station takes the feed
-            self.video.write(jpeg_record(self.latest_jpeg))
-            self.feed_frames += 1
+        render = self._render_jpeg if realtime else self._render_to_ring
+        self._inflight = self._worker().submit(render, c.east_m, c.north_m,
+                                               max(c.altitude_m, 0.5), c.yaw_rad, robots)
 
     def _worker(self) -> ThreadPoolExecutor:
         if self._pool is None:
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="drone-camera")
             self.world.before_wake[self.owner] = self._deliver
+            # the world's thread answers the firmware at once: when it wants the GIL back
+            # from the worker's Python, let it wait half a millisecond at most, not 5 ms
+            sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
         return self._pool
 
     def _render_to_ring(self, east_m, north_m, altitude_m, yaw_rad, robots) -> bytes:
@@ -163,9 +161,34 @@ class DroneRig:
             self._ring = FrameRing(image.shape[1], image.shape[0])
         return self._ring.put(image)
 
+    def _render_jpeg(self, east_m, north_m, altitude_m, yaw_rad, robots) -> bytes:
+        """On the worker thread (real time): render and compress (b"" if that failed)."""
+        image = self.renderer.render(east_m, north_m, altitude_m, yaw_rad, robots)
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        return jpeg.tobytes() if ok else b""
+
+    def _deliver_ready(self) -> None:
+        """Real time, on the world's thread: a finished frame to the MJPEG stream and the
+        feed (whole frames are dropped while the station has not taken the last)."""
+        if self._inflight is None or not self._inflight.done():
+            return
+        jpeg, self._inflight = self._inflight.result(), None
+        if not jpeg:
+            return
+        self.latest_jpeg = jpeg
+        self.frames += 1
+        if self.owner == OWNER:
+            return
+        if self.video.pty.has_pending:
+            self.dropped_frames += 1  # the reader is behind: drop whole frames
+        else:
+            self.video.write(jpeg_record(jpeg))
+            self.feed_frames += 1
+
     def _deliver(self) -> None:
-        """The frame in flight onto the feed: before the station is woken (so it sees the
-        frame at the same tick as if it had been rendered on the spot) or the next frame."""
+        """Lockstep: the frame in flight onto the feed, before the station is woken (so it
+        sees the frame at the same tick as if it had been rendered on the spot) or the next
+        frame is drawn."""
         if self._inflight is None:
             return
         record, self._inflight = self._inflight.result(), None
