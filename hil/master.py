@@ -82,6 +82,8 @@ class TimeMaster:
         self.server.listen(16)
         self.participants: list[Participant] = []
         self._by_sock: dict[socket.socket, Participant] = {}
+        self.any_closed = False
+        """A participant's socket has closed since the world last dropped the gone ones."""
 
     def fds(self) -> list:
         return [self.server] + [p.sock for p in self._by_sock.values() if not p.closed]
@@ -103,7 +105,7 @@ class TimeMaster:
         except ConnectionResetError:
             data = b""
         if not data:
-            p.closed = True
+            p.closed = self.any_closed = True
             return True
         p.buffer += data
         if p.name == "?":
@@ -139,9 +141,14 @@ class TimeMaster:
         self.participants.sort(key=lambda x: x.name)
         self._send(p, (json.dumps({"welcome": {"now_s": now_s}}) + "\n").encode())
 
+    def mark_gone(self, p: Participant) -> None:
+        """``p`` is gone now (killed by the harness), whenever its socket's end is noticed."""
+        p.closed = self.any_closed = True
+
     def drop(self, p: Participant) -> None:
         """Forget a participant that is gone."""
         self.participants.remove(p)
+        self.any_closed = any(x.closed for x in self.participants)
         self._by_sock.pop(p.sock, None)
         for wp in p.ports.values():
             if wp.participant is p:
@@ -157,7 +164,7 @@ class TimeMaster:
         try:
             p.sock.sendall(data)
         except OSError:
-            p.closed = True
+            p.closed = self.any_closed = True
 
     def close(self) -> None:
         for p in self._by_sock.values():

@@ -35,7 +35,7 @@ class Restarter:
             self.team.kill(r.robot)
             for p in self.world.master.participants:
                 if p.name == r.robot:
-                    p.closed = True  # gone now, not whenever its socket's end is noticed
+                    self.world.master.mark_gone(p)
             self.down[r.robot] = now_s + r.down_s
             self._log(r.robot, now_s, f"killed (SIGKILL) by the harness; restart in "
                                       f"{r.down_s:g} s")

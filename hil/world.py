@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import random
-import selectors
+import select
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -183,17 +183,20 @@ class World:
         self._loop(math.inf, should_stop, None, draining=True)
 
     def _loop(self, until_s, should_stop, on_advance, draining: bool) -> None:
-        sel = selectors.DefaultSelector()
+        poller = select.epoll()
+        handlers: dict[int, object] = {}
         for port in {id(p): p for p in self.by_path.values()}.values():
-            sel.register(port.pty.master_fd, selectors.EVENT_READ, port)
+            poller.register(port.pty.master_fd, select.EPOLLIN)
+            handlers[port.pty.master_fd] = port
         for sock in self.master.fds():
-            sel.register(sock, selectors.EVENT_READ, sock)
+            poller.register(sock.fileno(), select.EPOLLIN)
+            handlers[sock.fileno()] = sock
         try:
-            self._run_selector(sel, until_s, should_stop, on_advance, draining)
+            self._run_loop(poller, handlers, until_s, should_stop, on_advance, draining)
         finally:
-            sel.close()
+            poller.close()
 
-    def _run_selector(self, sel, until_s, should_stop, on_advance, draining) -> None:
+    def _run_loop(self, poller, handlers, until_s, should_stop, on_advance, draining) -> None:
         ptys = tuple({id(p.pty): p.pty for p in self.by_path.values()}.values())
         master = self.master
         while self.stop_reason is None:
@@ -202,18 +205,20 @@ class World:
                 if pty.has_pending:
                     pty.flush()
                     pending = pending or pty.has_pending
-            events = self.selector_wait(sel, PENDING_WAIT_S if pending else SELECT_WAIT_S)
+            events = self.selector_wait(poller, PENDING_WAIT_S if pending else SELECT_WAIT_S)
             if not events and should_stop():
                 return
-            for key, _ in events:
-                data = key.data
-                if type(data) is DevicePort:
-                    self.pty_input(data)
-                elif data is master.server:
-                    sel.register(master.accept(), selectors.EVENT_READ, None)
-                else:
-                    self._socket_input(sel, key)
-            if not self._remove_gone(draining):
+            for fd, _mask in events:
+                handler = handlers.get(fd)
+                if type(handler) is DevicePort:
+                    self.pty_input(handler)
+                elif handler is master.server:
+                    sock = master.accept()
+                    poller.register(sock.fileno(), select.EPOLLIN)
+                    handlers[sock.fileno()] = sock
+                elif handler is not None:
+                    self._socket_input(poller, handlers, handler)
+            if master.any_closed and not self._remove_gone(draining):
                 return
             if not self._wake_ready_now():
                 continue
@@ -233,9 +238,9 @@ class World:
                 on_advance(self.now_s)
 
     @staticmethod
-    def selector_wait(sel: selectors.BaseSelector, timeout_s: float) -> list:
+    def selector_wait(poller: select.epoll, timeout_s: float) -> list:
         """Wait for the processes (a method, so a profiler can time it)."""
-        return sel.select(timeout_s)
+        return poller.poll(timeout_s)
 
     def _remove_gone(self, draining: bool) -> bool:
         """Drop disconnected participants; False when the run must stop (one died, or all
@@ -259,14 +264,13 @@ class World:
             self.expected -= 1
         return True
 
-    def _socket_input(self, sel, key) -> None:
-        sock = key.fileobj
+    def _socket_input(self, poller, handlers: dict, sock) -> None:
         known = self.master.receive(sock, self._name_ports, self.now_s)
-        if not known:  # a participant already dropped (the harness killed it)
-            sel.unregister(sock)
-            sock.close()
-        elif any(p.sock is sock and p.closed for p in self.master.participants):
-            sel.unregister(sock)
+        if not known or any(p.sock is sock and p.closed for p in self.master.participants):
+            poller.unregister(sock.fileno())
+            handlers.pop(sock.fileno(), None)
+            if not known:  # a participant already dropped (the harness killed it)
+                sock.close()
 
     def pty_input(self, port: DevicePort) -> None:
         data = port.pty.read()
