@@ -66,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("copter", help="the emulated ArduCopter alone, on the wall clock, for "
                                       "MAVProxy, QGroundControl or pymavlink")
     c.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
-                   help="udpout:HOST:PORT (default udpout:127.0.0.1:14550) or pty")
+                   help="udpout:HOST:PORT (default udpout:127.0.0.1:14550), udpin:, tcpin: "
+                        "(listen, as ArduPilot SITL on 5760), tcp: (connect), or pty")
     c.add_argument("--rate", type=float, default=50.0, metavar="HZ",
                    help="physics and telemetry scheduling rate (default 50)")
     c.add_argument("--signing-key", metavar="FILE",

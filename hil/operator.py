@@ -13,12 +13,11 @@ mission itself moves only on what the operator's own radio hears.
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 
 import numpy as np
 
-from agc.groundstation.pinhole import ground_to_pixels
+from agc.groundstation.pinhole import bearing_in_robot_frame, ground_to_pixels
 from agc.hil.scenario import Scenario
 from agc.hil.world import World
 from agc.link import auth, messages, xbee
@@ -118,10 +117,9 @@ class ScriptedOperator:
 
     def _send_waypoint(self, now_s: float) -> None:
         last = len(self.scenario.waypoints) - 1
-        wx, wy = self.scenario.waypoints[min(self.current, last)]
-        dx, dy = wx - self.leader.x_m, wy - self.leader.y_m
-        d = math.hypot(dx, dy)
-        alpha = math.remainder(math.atan2(dy, dx) - self.leader.heading_rad, math.tau)
+        d, alpha = bearing_in_robot_frame((self.leader.x_m, self.leader.y_m),
+                                          self.leader.heading_rad,
+                                          self.scenario.waypoints[min(self.current, last)])
         flags = WaypointFlags.LAST if self.current >= last else WaypointFlags.NONE
         self._seq = (self._seq + 1) & 0xFFFF
         self._send(self.leader_addr, WaypointCommand(self._seq, int(now_s * 1000),
