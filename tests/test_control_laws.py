@@ -16,6 +16,7 @@ from agc.firmware.control.laws import (
 )
 from agc.firmware.control.odometry import Odometry, counts_delta, wheel_speeds, wrap_angle
 from agc.firmware.control.vision import CameraModel, PanTracker, servo_angle_rad, servo_position
+from agc.link.messages import RobotState
 
 WIDE = Limits(100.0, 100.0)
 
@@ -218,3 +219,26 @@ def test_follower_gain_integrates_over_the_time_between_frames():
     assert s.gain_k_per_s == k0
     ctl.step(s, FollowerInputs(0.02, 0.01, far))  # next frame 20 ms later
     assert s.gain_k_per_s == pytest.approx(k0 + 0.02 * p.beta_per_s2)
+
+
+@pytest.mark.parametrize("theta0", [math.pi / 6, -math.pi / 4, 0.0])
+def test_follower_looks_where_its_slot_is_and_sweeps_towards_where_it_lost_the_leader(theta0):
+    from agc.firmware.drivers.pixy2_codec import Block
+    from agc.firmware.follower.logic import FollowerController, FollowerInputs
+    from agc.firmware.params import parse
+
+    p = parse(f'[robot]\nrole = "follower"\n[follower]\ntheta0_rad = {theta0!r}\n').follower
+    ctl = FollowerController(p, 316, 208, 1)
+    s = ctl.new_state()
+    assert s.pan_rad == pytest.approx(theta0)  # at boot: where the leader is in the slot
+    ctl.step(s, FollowerInputs(0.0, 0.01, None))  # nothing seen yet: sweep theta0's side
+    assert (s.pan_rad - theta0) * (1 if theta0 >= 0 else -1) > 0
+    for side in (1, -1):  # seen off to one side of the pan, then lost
+        s = ctl.new_state()
+        x_px = 158 - side * 60  # left of centre (smaller x) is a larger bearing
+        ctl.step(s, FollowerInputs(0.0, 0.01, (Block(1, x_px, 104, 30, 30),)))
+        t = 0.0
+        while s.state != RobotState.TARGET_LOST:
+            t += 0.01
+            ctl.step(s, FollowerInputs(t, 0.01, ()))
+        assert s.sweep_direction == side

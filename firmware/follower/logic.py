@@ -6,6 +6,10 @@ theta (pinhole model and pan angle) -> pan servo steps towards it -> DES on z an
 exact-linearising variant), saturated. Without a new frame (camera busy) the last command
 holds. With no blob for ``target_lost_s``, or theta beyond the pan limits, the target is
 lost: the robot stops, the pan sweeps, and the DES restarts on reacquisition.
+
+Where to look: at boot the camera points where the leader is when the follower is in its
+slot (pan = theta0), and a sweep starts towards theta0's side; after a loss it starts
+towards the side where the leader was last seen (it left the field of view there).
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ class FollowerState:
     pan_rad: float = 0.0
     sweep_direction: int = 1
     last_seen_s: float | None = None
+    last_bearing_rad: float | None = None
+    """The leader's bearing when last seen (unsmoothed), for where to sweep after a loss."""
     z_m: float = math.nan
     theta_rad: float = math.nan
     u_mps: float = 0.0
@@ -69,7 +75,9 @@ class FollowerController:
         p = self.p
         return FollowerState(DoubleExponentialSmoother(p.des_gamma_z, p.des_lambda_z),
                              DoubleExponentialSmoother(p.des_gamma_theta, p.des_lambda_theta),
-                             p.gain_k_initial_per_s, p.z0_m, p.theta0_rad)
+                             p.gain_k_initial_per_s, p.z0_m, p.theta0_rad,
+                             pan_rad=self.tracker.clamp(p.theta0_rad),
+                             sweep_direction=-1 if p.theta0_rad < 0 else 1)
 
     def step(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
         for cmd in inputs.formation:
@@ -82,6 +90,9 @@ class FollowerController:
             self._measure(s, inputs)
         lost = s.last_seen_s is None or inputs.now_s - s.last_seen_s > self.p.target_lost_s
         if lost:
+            if s.state != RobotState.TARGET_LOST and s.last_bearing_rad is not None:
+                # just lost: it left the view on the side it was last seen on
+                s.sweep_direction = 1 if s.last_bearing_rad >= s.pan_rad else -1
             s.lost_samples += 1
             s.des_z.reset()
             s.des_theta.reset()
@@ -108,7 +119,7 @@ class FollowerController:
         # is longer than the control period when the camera's frame rate is lower
         te_s = inputs.dt_s if s.last_seen_s is None else max(inputs.dt_s,
                                                              inputs.now_s - s.last_seen_s)
-        s.last_seen_s = inputs.now_s
+        s.last_seen_s, s.last_bearing_rad = inputs.now_s, theta
         s.z_m, s.theta_rad = s.des_z.update(z), s.des_theta.update(theta)
         s.gain_k_per_s = self.tuning.step(s.gain_k_per_s,
                                           s.des_z.forecast(self.p.forecast_steps), te_s)
