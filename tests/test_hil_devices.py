@@ -10,19 +10,9 @@ from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.params import MotorsSection
 from agc.hil.camera import RED, DiscInView, PixyRenderer, Signature
-from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
+from agc.hil.devices import Marker
 from agc.hil.plant import Obstacle, Robot, collisions
-from tests.fakes import port_for
-
-
-class TimedDevice:
-    """Adapts a world device (handle(bytes, now_s)) to the fakes' handle(bytes)."""
-
-    def __init__(self, device, clock):
-        self.device, self.clock = device, clock
-
-    def handle(self, data):
-        return self.device.handle(data, self.clock["t"])
+from tests.bench import Bench
 
 
 def _robot(x=0.0, y=0.0, h=0.0):
@@ -31,18 +21,15 @@ def _robot(x=0.0, y=0.0, h=0.0):
 
 
 def test_roboclaw_drives_the_plant_and_stops_on_serial_timeout():
-    robot, clock = _robot(), {"t": 0.0}
-    board = EmulatedRoboClaw(robot)
-    motors = MotorBoard(port_for(TimedDevice(board, clock)))
+    bench = Bench()
+    robot, board = bench.robot, bench.motors
+    motors = MotorBoard(bench.port("motors"))
     assert motors.set_serial_timeout(0.5) and board.serial_timeout_s == 0.5
     cps = round(0.3 / robot.metres_per_count)
-    assert motors.set_speeds(cps, cps)
-    for step in range(2000):  # 2 s at 1 ms, commands applied at the first advance
-        board.advance(step * 0.001)
-        robot.step(0.001)
-        if step == 300:
-            clock["t"] = 0.3
-            assert motors.read_encoders()[0] > 0
+    assert motors.set_speeds(cps, cps)  # applied at the first advance
+    bench.advance_to(0.3)
+    assert motors.read_encoders()[0] > 0
+    bench.advance_to(2.0)
     assert board.timeouts == 1 and board.timed_out
     assert robot.left_ref_mps == robot.right_ref_mps == 0.0
     assert 0.1 < robot.x_m < 0.3  # moved, then stopped after the 0.5 s silence
@@ -98,18 +85,16 @@ def test_same_seed_same_frames():
 
 
 def test_pixy_busy_between_frames_servo_slews_and_fov():
-    robot, clock = _robot(), {"t": 0.0}
-    cam = EmulatedPixy(robot, 0.18, random.Random(1), fps=60.0, range_noise_m=0.0,
-                       bearing_noise_rad=0.0, renderer=PixyRenderer(316, 208, seed=1))
+    bench = Bench(renderer=PixyRenderer(316, 208, seed=1))  # 60 fps, no noise
+    cam = bench.camera
     cam.markers = [Marker(1, 1.0, 0.0, 0.1)]
-    pixy = PixyCamera(port_for(TimedDevice(cam, clock)))
+    pixy = PixyCamera(bench.port("camera"))
     blocks = pixy.get_blocks(1)
     assert len(blocks) == 1 and abs(blocks[0].x - 158) <= 1
     assert pixy.get_blocks(1) is None and pixy.errors["busy"] == 1  # same frame period
-    clock["t"] = 1 / 60
+    bench.advance_to(1 / 60)
     assert pixy.set_servos(1000, 500)  # full left: +90 degrees
-    for _ in range(100):
-        cam.advance(0.001)
+    bench.advance_to(1 / 60 + 0.1)
     assert cam.pan_rad == pytest.approx(0.6)  # 6 rad/s for 0.1 s
     assert pixy.get_blocks(1) == []  # the marker is now outside the 60 degree view
 
