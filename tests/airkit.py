@@ -1,4 +1,5 @@
-"""In-process radios on one air, with hosts that record what their radio sent them."""
+"""In-process radios on one air, with hosts that record what their radio sent them, and a
+radio as the serial port a firmware driver opens (``EmulatorSerial``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from agc.hil.events import EventQueue
 from agc.hil.radio.air import Air, LossModel
 from agc.hil.radio.emulated_xbee import EmulatedXBee
 from agc.link import xbee
+from tests.bench import DeviceSerial
 
 
 class Host:
@@ -47,3 +49,29 @@ class Team:
 
     def run(self, seconds: float) -> None:
         self.events.run_until(self.events.now_s + seconds)
+
+
+class EmulatorSerial(DeviceSerial):
+    """The emulated XBee as a serial port: reads advance the air's event clock."""
+
+    def __init__(self, team: Team, name: str) -> None:
+        super().__init__(lambda _data: b"", name)
+        self.team, self.name = team, name
+        self.port = f"emulated://{name}"
+        team.radios[name]._to_host = self.rx.extend
+
+    def write(self, data: bytes) -> int:
+        self.team.radios[self.name].from_host(bytes(data))
+        return len(data)
+
+    def read(self, n: int) -> bytes:
+        """Like a port with a timeout: returns as soon as n bytes are there, on air time."""
+        events = self.team.events
+        deadline = events.now_s + self.timeout
+        while len(self.rx) < n:
+            nxt = events.next_time_s()
+            if nxt is None or nxt > deadline:
+                events.run_until(deadline)
+                break
+            events.run_until(nxt)
+        return super().read(n)

@@ -1,19 +1,45 @@
-"""Device drivers against in-process fakes that use the same codecs from the device's side,
-plus golden bytes from each protocol's documentation."""
+"""Device drivers against the world's emulated devices (``tests/bench.py``), in process and over
+a pty pair, plus golden bytes from each protocol's documentation."""
 
 import math
 
 import pytest
 
+from agc.firmware.control.vision import servo_angle_rad
 from agc.firmware.drivers import pixy2_codec as px
 from agc.firmware.drivers import roboclaw_codec as rc
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
+from agc.hil.devices import ROBOCLAW_VERSION, Marker
 from agc.link import messages, xbee
-from tests.airkit import Team
-from tests.fakes import FakePixy, FakeRoboClaw, FakeSerial, port_for
+from tests.airkit import EmulatorSerial, Team
+from tests.bench import Bench
+from tests.ptydevices import PtyDeviceServer
+
+REPLY_S = 0.2  # a driver's reply timeout: generous, the pty's server thread shares a busy machine
+
+
+@pytest.fixture(params=["in-process", "pty"])
+def connect(request):
+    """``connect(bench, name) -> Port``: a driver's port on one of a bench's emulated devices,
+    in process or through a pty pair; every driver test below runs on both."""
+    opened = []
+
+    def connect_(bench: Bench, name: str) -> Port:
+        if request.param == "in-process":
+            return bench.port(name)
+        server = PtyDeviceServer(bench)
+        port = open_port(name, server.path(name), 115200)
+        opened.append((port, server))
+        return port
+
+    yield connect_
+    for port, server in opened:
+        port.close()
+        server.close()
+
 
 # -- RoboClaw --------------------------------------------------------------------------------
 
@@ -41,29 +67,54 @@ def test_roboclaw_request_layout_from_the_manual():
     assert rc.set_serial_timeout(0x80, 0.5)[:3] == bytes((0x80, 14, 5))
 
 
-def test_motor_board_driver_against_fake():
-    board = FakeRoboClaw()
-    motors = MotorBoard(port_for(board), 0x80)
-    assert motors.set_speeds(1200, -300) and board.speeds == (1200, -300)
-    board.encoders = (123456, -2**31)
-    assert motors.read_encoders() == (123456, -2**31)
-    assert motors.read_speeds() == (1200, -300)
-    assert motors.set_serial_timeout(0.5) and board.serial_timeout_tenths == 5
-    assert motors.read_version() == "USB Roboclaw 2x7a v4.1.34"
+def test_motor_board_driver_against_the_emulated_board(connect):
+    bench = Bench()
+    motors = MotorBoard(connect(bench, "motors"), 0x80, REPLY_S)
+    assert motors.set_speeds(1200, -300)
+    bench.advance_to(0.01)  # a command takes effect as time advances, as in the world
+    assert bench.speeds == (1200, -300)
+    m = bench.robot.metres_per_count
+    bench.robot.left_travel_m, bench.robot.right_travel_m = 123456.5 * m, (2**31 + 0.5) * m
+    assert motors.read_encoders() == (123456, -2**31)  # the right counter has wrapped
+    bench.advance_to(2.0)
+    left, right = motors.read_speeds()  # what the wheels do, not what they were told
+    assert (left, right) == bench.robot.wheel_speed_counts() and left > 0 > right
+    assert motors.set_serial_timeout(0.5) and bench.motors.serial_timeout_s == 0.5
+    assert motors.read_version() == ROBOCLAW_VERSION
     assert motors.reset_encoders() and motors.read_encoders() == (0, 0)
-    assert motors.stop() and board.speeds == (0, 0)
+    assert motors.stop()
+    bench.advance_to(2.01)
+    assert bench.speeds == (0, 0)
     assert not motors.errors
 
 
-def test_motor_board_counts_bad_replies_and_timeouts():
-    board = FakeRoboClaw()
-    motors = MotorBoard(port_for(board), 0x80)
-    board.corrupt_next = True
+def test_motor_board_counts_bad_replies_and_timeouts(connect):
+    bench = Bench()
+    motors = MotorBoard(connect(bench, "motors"), 0x80, REPLY_S)
+    bench.lines["motors"].corrupt_replies = 1
     assert motors.read_encoders() is None
-    other = MotorBoard(port_for(FakeRoboClaw(address=0x81)), 0x80)  # nobody answers 0x80
+    other = MotorBoard(connect(Bench(), "motors"), 0x81, REPLY_S)  # nobody answers 0x81
     assert other.read_encoders() is None and not other.set_speeds(1, 1)
     assert motors.errors == {"bad_reply": 1} and other.errors == {"timeout": 2}
 
+
+def test_a_posted_speed_command_is_acknowledged_before_the_next_request(connect):
+    bench = Bench()
+    motors = MotorBoard(connect(bench, "motors"), 0x80, REPLY_S)
+    motors.post_set_speeds(600, 600)
+    assert motors.posted_ok is None  # its ack is read with the next request
+    assert motors.read_encoders() == (0, 0) and motors.posted_ok
+    bench.advance_to(0.01)
+    assert bench.speeds == (600, 600)
+    bench.lines["motors"].drop_replies = 1
+    motors.post_set_speeds(0, 0)
+    assert motors.read_encoders() is not None and motors.posted_ok is False
+    bench.lines["motors"].corrupt_replies = 1
+    motors.post_set_speeds(0, 0)
+    assert motors.read_encoders() is not None and motors.posted_ok is False
+    assert motors.errors == {"timeout": 1, "bad_reply": 1}
+    bench.advance_to(0.02)
+    assert bench.speeds == (0, 0)  # the board took the command; only its ack was lost
 
 def test_roboclaw_request_decoder_resyncs():
     dec = rc.RequestDecoder(0x80)
@@ -93,19 +144,35 @@ def test_pixy2_blocks_response_layout():
     assert px.parse_blocks(raw[6:]) == [block]
 
 
-def test_pixy_driver_against_fake():
-    cam = FakePixy()
-    pixy = PixyCamera(port_for(cam))
+def test_pixy_driver_against_the_emulated_camera(connect):
+    bench = Bench()
+    pixy = PixyCamera(connect(bench, "camera"), REPLY_S)
     assert pixy.get_version() == px.Version(0x2201, 3, 0, 18, "general")
     assert pixy.get_resolution() == (316, 208)
-    assert pixy.get_blocks(1) == []
-    cam.blocks = [px.Block(1, 100, 90, 20, 20), px.Block(2, 10, 10, 5, 5)]
-    assert pixy.get_blocks(0b01) == [cam.blocks[0]]
-    assert pixy.get_blocks(0b11, 1) == [cam.blocks[0]]
-    assert pixy.set_servos(600, 500) and cam.servos == (600, 500)
-    cam.busy = True
-    assert pixy.get_blocks(1) is None and pixy.errors == {"busy": 1}
+    assert pixy.get_blocks(1) == []  # frame 0: nothing in view
+    bench.camera.markers = [Marker(1, 1.0, 0.0, 0.1), Marker(1, 2.0, 0.3, 0.1)]
+    bench.advance_to(1 / 60)
+    seen = [(b.signature, b.x, b.y, b.width, b.height) for b in pixy.get_blocks(0b01)]
+    assert seen == [(1, 158, 104, 33, 33), (1, 113, 104, 15, 15)]  # the nearest first
+    bench.advance_to(2 / 60)
+    assert [b.x for b in pixy.get_blocks(0b11, 1)] == [158]
+    bench.advance_to(3 / 60)
+    assert pixy.get_blocks(0b10) == []  # no marker of signature 2
+    assert pixy.set_servos(600, 500) and bench.camera.pan_target_rad == servo_angle_rad(600)
+    assert pixy.get_blocks(1) is None and pixy.errors == {"busy": 1}  # frame 3 was served
 
+
+def test_a_posted_servo_command_is_read_before_the_next_request(connect):
+    bench = Bench()
+    pixy = PixyCamera(connect(bench, "camera"), REPLY_S)
+    pixy.post_set_servos(700, 500)
+    assert pixy.posted_ok is None
+    assert pixy.get_blocks(1) == [] and pixy.posted_ok
+    bench.lines["camera"].drop_replies = 1
+    pixy.post_set_servos(300, 500)
+    assert pixy.get_resolution() == (316, 208) and pixy.posted_ok is False
+    assert pixy.errors == {"timeout": 1}
+    assert bench.camera.pan_target_rad == servo_angle_rad(300)  # taken; its result was lost
 
 def test_pixy_decoder_counts_garbage_and_bad_checksum():
     dec = px.PacketDecoder()
@@ -117,32 +184,6 @@ def test_pixy_decoder_counts_garbage_and_bad_checksum():
 
 
 # -- XBee radio, against the emulated module on its event clock -------------------------------
-
-class EmulatorSerial(FakeSerial):
-    """The emulated XBee as a serial port: reads advance the air's event clock."""
-
-    def __init__(self, team: Team, name: str) -> None:
-        super().__init__(team.radios[name])
-        self.team, self.name = team, name
-        self.port = f"emulated://{name}"
-        team.radios[name]._to_host = self.rx.extend
-
-    def write(self, data: bytes) -> int:
-        self.team.radios[self.name].from_host(bytes(data))
-        return len(data)
-
-    def read(self, n: int) -> bytes:
-        """Like a port with a timeout: returns as soon as n bytes are there, on air time."""
-        events = self.team.events
-        deadline = events.now_s + self.timeout
-        while len(self.rx) < n:
-            nxt = events.next_time_s()
-            if nxt is None or nxt > deadline:
-                events.run_until(deadline)
-                break
-            events.run_until(nxt)
-        return super().read(n)
-
 
 def test_radio_configures_sends_and_polls():
     team = Team({"gs": 0x0001, "leader": 0x0010})

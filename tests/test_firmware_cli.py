@@ -12,10 +12,11 @@ import time
 import pytest
 import serial
 
+from agc.firmware.params import parse
 from agc.groundstation.signing import write_new_key
 from agc.hil.pty import PtyPort
 from agc.link import auth, messages, xbee
-from tests.fakes import FakePixy, FakeRoboClaw
+from tests.bench import Bench
 from tests.ptydevices import PtyDeviceServer
 
 pytestmark = pytest.mark.slow
@@ -32,21 +33,6 @@ def _keyed(tmp_path, toml: str = LEADER_TOML):
                    f'replay_state_file = "{tmp_path / "leader.replay.json"}"\n')
     return cfg, key
 FOLLOWER_TOML = '[robot]\nrole = "follower"\nrobot_id = 1\nname = "follower1"\n'
-
-
-class WatchedRoboClaw(FakeRoboClaw):
-    def __init__(self):
-        super().__init__()
-        self.moved = threading.Event()
-        self.history = []
-
-    def _answer(self, req):
-        out = super()._answer(req)
-        if req.command == 37:
-            self.history.append(self.speeds)
-            if self.speeds != (0, 0):
-                self.moved.set()
-        return out
 
 
 def _read_until(proc, text, timeout_s=WAIT_S):
@@ -87,8 +73,7 @@ def _attach_reader(proc):
 
 def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path):
     air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
-    board = WatchedRoboClaw()
-    devices = PtyDeviceServer(motors=board)
+    devices = PtyDeviceServer(Bench(parse(LEADER_TOML)), wall_clock=True)
     cfg, key = _keyed(tmp_path)
     proc = _firmware("leader", "--radio", air.port("leader"), "--motors",
                      devices.path("motors"), "--config", str(cfg))
@@ -101,17 +86,17 @@ def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path
         gs = serial.serial_for_url(air.port("gs"), baudrate=115200, timeout=1)
         wp = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 2.0, 0.0)
         deadline, counter = time.monotonic() + WAIT_S, 0
-        while not board.moved.is_set() and time.monotonic() < deadline:
+        while not devices.moved.is_set() and time.monotonic() < deadline:
             counter += 1
             gs.write(xbee.encode(xbee.TxRequest16(0, 0x0010, 0,
                                                   auth.seal(key, 0x0001, counter, wp))))
-            board.moved.wait(0.02)  # the ground station's 50 Hz
-        assert board.moved.is_set(), "the motors never moved"
+            devices.moved.wait(0.02)  # the ground station's 50 Hz
+        assert devices.moved.is_set(), "the motors never moved"
         proc.send_signal(signal.SIGTERM)
         rest = _read_until(proc, "stopped")
         assert proc.wait(WAIT_S) == 0
         assert "motors commanded to zero" in rest[-1]
-        assert board.history[-1] == (0, 0)
+        assert devices.speeds[-1] == (0, 0)
         assert '"0x0001": ' in (tmp_path / "leader.replay.json").read_text()  # kept
         gs.close()
     finally:
@@ -120,8 +105,7 @@ def test_leader_boots_drives_on_waypoints_and_stops_on_sigterm(agc_air, tmp_path
 
 
 def test_follower_boots_with_camera_and_stops_on_sigint(tmp_path):
-    board = WatchedRoboClaw()
-    devices = PtyDeviceServer(motors=board, camera=FakePixy())
+    devices = PtyDeviceServer(Bench(parse(FOLLOWER_TOML)), wall_clock=True)
     cfg = tmp_path / "follower.toml"
     cfg.write_text(FOLLOWER_TOML)
     proc = _firmware("follower", "--camera", devices.path("camera"), "--motors",
@@ -133,7 +117,7 @@ def test_follower_boots_with_camera_and_stops_on_sigint(tmp_path):
         proc.send_signal(signal.SIGINT)
         assert "motors commanded to zero" in _read_until(proc, "stopped")[-1]
         assert proc.wait(WAIT_S) == 0
-        assert board.history[-1] == (0, 0)
+        assert devices.speeds[-1] == (0, 0)
     finally:
         proc.kill()
         devices.close()

@@ -7,9 +7,10 @@ import sys
 import pytest
 
 from agc.firmware.build import build
-from tests.fakes import FakePixy
+from agc.firmware.params import parse
+from tests.bench import Bench
 from tests.ptydevices import PtyDeviceServer
-from tests.test_firmware_cli import FOLLOWER_TOML, WatchedRoboClaw, _attach_reader, _read_until
+from tests.test_firmware_cli import FOLLOWER_TOML, _attach_reader, _read_until
 
 pytestmark = pytest.mark.slow
 BARE = [sys.executable, "-I", "-S"]  # no site-packages, no user site, no PYTHONPATH
@@ -36,8 +37,7 @@ def test_follower_image_boots_its_banner_on_ptys(tmp_path):
     build("follower", image)
     cfg = tmp_path / "follower.toml"
     cfg.write_text(FOLLOWER_TOML)
-    board = WatchedRoboClaw()
-    devices = PtyDeviceServer(motors=board, camera=FakePixy())
+    devices = PtyDeviceServer(Bench(parse(FOLLOWER_TOML)), wall_clock=True)
     proc = subprocess.Popen([*BARE, str(image), "--camera", devices.path("camera"), "--motors",
                              devices.path("motors"), "--config", str(cfg)], cwd=tmp_path,
                             stderr=subprocess.PIPE, text=True)

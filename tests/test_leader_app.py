@@ -14,9 +14,8 @@ from agc.firmware.robot import Log, RobotIO
 from agc.firmware.scheduler import Scheduler
 from agc.link import auth, messages, xbee
 from agc.link.messages import RobotState, WaypointFlags
-from tests.airkit import Team
+from tests.airkit import EmulatorSerial, Team
 from tests.fakes import FakeRoboClaw, port_for
-from tests.test_drivers import EmulatorSerial
 
 CONFIG = """
 [robot]
