@@ -1,5 +1,6 @@
-"""The leader app in one process: its real task table, drivers and logic, against a fake
-motor board that integrates a kinematic robot and the emulated radio, on one fake clock."""
+"""The leader app in one process: its real task table, drivers and logic, against the world's
+emulated motor board driving the robot's plant (``tests/bench.py``) and the emulated radio, on
+one fake clock."""
 
 import math
 
@@ -15,7 +16,7 @@ from agc.firmware.scheduler import Scheduler
 from agc.link import auth, messages, xbee
 from agc.link.messages import RobotState, WaypointFlags
 from tests.airkit import EmulatorSerial, Team
-from tests.fakes import FakeRoboClaw, port_for
+from tests.bench import Bench
 
 CONFIG = """
 [robot]
@@ -23,28 +24,17 @@ role = "leader"
 """
 
 
-class RollingRoboClaw(FakeRoboClaw):
-    """Encoders advance with the commanded speeds, as wheels on the ground would."""
-
-    def roll(self, dt_s: float) -> None:
-        self.exact = getattr(self, "exact", [0.0, 0.0])
-        for i in (0, 1):
-            self.exact[i] += self.speeds[i] * dt_s
-        self.encoders = (round(self.exact[0]), round(self.exact[1]))
-
-
 class TeamClock:
-    """Fake time shared by the scheduler, the air and the motor board."""
+    """Fake time shared by the scheduler, the air and the bench."""
 
-    def __init__(self, team: Team, board: RollingRoboClaw) -> None:
+    def __init__(self, team: Team, board: Bench) -> None:
         self.team, self.board, self.t = team, board, team.events.now_s
 
     def now_s(self) -> float:
         return self.t
 
     def sleep_until(self, deadline_s: float) -> None:
-        dt = max(0.0, deadline_s - self.t)
-        self.board.roll(dt)
+        self.board.advance_to(deadline_s)
         self.team.events.run_until(deadline_s)
         self.t = max(self.t, deadline_s)
 
@@ -57,9 +47,9 @@ def rig(tmp_path):
     params = parse(CONFIG)
     team = Team({"gs": 0x0001, "leader": 0x0010})
     team.radios["gs"].params.values["RN"] = 3  # as the ground station sets it
-    board = RollingRoboClaw()
+    board = Bench(params)
     radio = XBeeRadio(Port("radio", EmulatorSerial(team, "leader")))
-    io = RobotIO(params, MotorBoard(port_for(board)), radio)
+    io = RobotIO(params, MotorBoard(board.port("motors")), radio)
     io.boot()
     log_path = tmp_path / "leader.log"
     app = LeaderApp(params, io, Log("leader", log_path.open("w")))
