@@ -1,22 +1,23 @@
-"""The follower app in one process: real task table, drivers and logic; a fake Pixy2 that
-sees the leader's marker from the follower's true pose and pan angle, a fake motor board that
-moves the follower as a kinematic unicycle, all on one fake clock."""
+"""The follower app in one process: real task table, drivers and logic, against the world's
+emulated Pixy2 (60 frames a second, a slewing pan servo) that sees the leader's marker from the
+follower's true pose, and its emulated motor board driving the follower's plant
+(``tests/bench.py``), all on one fake clock."""
 
 import math
 
 import pytest
 
-from agc.firmware.control.vision import CameraModel, servo_angle_rad
 from agc.firmware.drivers.pixy2 import PixyCamera
-from agc.firmware.drivers.pixy2_codec import Block
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.follower.app import FollowerApp
 from agc.firmware.follower.logic import FollowerInputs
 from agc.firmware.params import parse
 from agc.firmware.robot import Log, RobotIO
 from agc.firmware.scheduler import Scheduler
+from agc.hil.devices import Marker
+from agc.hil.plant import PIONEER_3DX
 from agc.link.messages import FormationCommand, RobotState, StopCommand
-from tests.fakes import FakePixy, FakeRoboClaw, port_for
+from tests.bench import NEAR_KINEMATIC, Bench
 
 CONFIG = """
 [robot]
@@ -26,19 +27,17 @@ robot_id = 1
 
 
 class World:
-    """A leader point moving straight and a unicycle follower driven by the motor board."""
+    """A leader's marker moving straight, seen by the follower on the bench (its emulated camera
+    and motor board, its plant), all on one fake clock."""
 
-    def __init__(self, params, board: FakeRoboClaw, pixy: FakePixy, leader_speed_mps: float):
-        self.p, self.board, self.pixy = params, board, pixy
-        f = params.follower
-        self.cam = CameraModel(316, 208, f.camera_hfov_rad, f.marker_diameter_m)
+    def __init__(self, params, bench: Bench, leader_speed_mps: float):
+        self.p, self.board, self.pixy = params, bench, bench.camera
         self.leader = [1.0, 0.0]
         self.v = leader_speed_mps
-        self.pose = [0.0, -0.5, 0.0]
-        self.counts = [0.0, 0.0]
         self.t = 0.0
         self.visible = True
         self.distances = []
+        self._place_marker()
 
     def now_s(self):
         return self.t
@@ -47,33 +46,16 @@ class World:
         pass
 
     def sleep_until(self, deadline_s):
-        dt = max(0.0, deadline_s - self.t)
-        m = self.p.motors
-        vl, vr = (c * m.metres_per_count for c in self.board.speeds)
-        u, r = (vl + vr) / 2, (vr - vl) / m.track_m
-        x, y, h = self.pose
-        self.pose = [x + u * math.cos(h) * dt, y + u * math.sin(h) * dt, h + r * dt]
-        self.counts = [self.counts[0] + self.board.speeds[0] * dt,
-                       self.counts[1] + self.board.speeds[1] * dt]
-        self.board.encoders = tuple(round(c) for c in self.counts)
-        self.leader[0] += self.v * dt
+        self.leader[0] += self.v * max(0.0, deadline_s - self.t)
+        self.board.advance_to(deadline_s)
         self.t = max(self.t, deadline_s)
-        self.distances.append(math.dist(self.leader, self.pose[:2]))
-        self._render()
+        robot = self.board.robot
+        self.distances.append(math.dist(self.leader, (robot.x_m, robot.y_m)))
+        self._place_marker()
 
-    def _render(self):
-        x, y, h = self.pose
-        ell = self.p.follower.camera_offset_l_m
-        cx, cy = x + ell * math.cos(h), y + ell * math.sin(h)
-        z = math.dist((cx, cy), self.leader)
-        pan = servo_angle_rad(self.pixy.servos[0])
-        off = math.atan2(self.leader[1] - cy, self.leader[0] - cx) - h - pan
-        f = self.cam.focal_px
-        x_px = 158 - f * math.tan(off)
-        width = f * self.cam.marker_diameter_m / z
-        seen = self.visible and abs(off) < self.cam.hfov_rad / 2
-        self.pixy.blocks = [Block(1, round(x_px), 104, max(1, round(width)),
-                                  max(1, round(width)))] if seen else []
+    def _place_marker(self):
+        diameter = self.p.follower.marker_diameter_m
+        self.pixy.markers = [Marker(1, *self.leader, diameter)] if self.visible else []
 
 
 def io_sink():
@@ -82,22 +64,37 @@ def io_sink():
     return io.StringIO()
 
 
-@pytest.fixture
-def rig():
+def _rig(plant):
     params = parse(CONFIG)
-    board, pixy = FakeRoboClaw(), FakePixy()
-    io = RobotIO(params, MotorBoard(port_for(board)), None)
+    bench = Bench(params, y_m=-0.5, plant=plant)
+    io = RobotIO(params, MotorBoard(bench.port("motors")), None)
     io.boot()
-    app = FollowerApp(params, io, PixyCamera(port_for(pixy)), Log("follower", io_sink()))
+    app = FollowerApp(params, io, PixyCamera(bench.port("camera")), Log("follower", io_sink()))
     app.boot()
-    world = World(params, board, pixy, leader_speed_mps=0.2)
+    world = World(params, bench, leader_speed_mps=0.2)
     sched = Scheduler(world, app.tasks(), params.scheduler.rate_hz)
     app.scheduler = sched
     return params, world, app, sched
 
 
+@pytest.fixture
+def rig():
+    """The follower's wheels do what they are told (``NEAR_KINEMATIC``), as a unicycle."""
+    return _rig(NEAR_KINEMATIC)
+
+
 def test_follower_keeps_the_formation_behind_a_straight_leader(rig):
-    params, world, app, sched = rig
+    _keeps_the_formation(*rig)
+
+
+@pytest.mark.xfail(strict=True, reason="on the world's Pioneer 3-DX plant the gain law (19) "
+                   "drives K to its 10 1/s clamp behind a 0.2 m/s leader, and at that gain the "
+                   "loop limit-cycles: u -0.3..0.6 m/s, z sin(theta) 0.23..0.54 m")
+def test_follower_keeps_the_formation_behind_a_straight_leader_on_the_worlds_plant():
+    _keeps_the_formation(*_rig(PIONEER_3DX))
+
+
+def _keeps_the_formation(params, world, app, sched):
     for _ in range(6000):  # 60 s
         sched.run_tick()
     s = app.state
@@ -120,7 +117,7 @@ def test_target_lost_stops_and_sweeps_then_reacquires(rig):
     servo_positions = set()
     for _ in range(300):
         sched.run_tick()
-        servo_positions.add(world.pixy.servos[0])
+        servo_positions.add(world.pixy.pan_target_rad)
     assert app.state.state == RobotState.TARGET_LOST
     assert world.board.speeds == (0, 0)
     assert len(servo_positions) > 50  # the pan sweeps
