@@ -26,7 +26,7 @@ def run_one(name: str) -> None:
     with atheris.instrument_imports(include=["agc", "fuzz"]):
         from agc.link import auth, mac, messages, xbee
         from fuzz import targets
-        from tests.fakes import port_for
+        from tests.bench import port_for
         from tests.test_fuzz import GarbageDevice
 
     key = auth.TeamKey(1, bytes(range(32)))
@@ -35,7 +35,7 @@ def run_one(name: str) -> None:
         fdp = atheris.FuzzedDataProvider(data)
         if name in ("motor_board", "camera"):
             chunks = [fdp.ConsumeBytes(fdp.ConsumeIntInRange(0, 60)) for _ in range(8)]
-            getattr(targets, name)(port_for(GarbageDevice(chunks)))
+            getattr(targets, name)(port_for(GarbageDevice(chunks).handle))
         elif name == "video_feed":
             targets.video_feed(fdp.ConsumeBytes(400), fdp.ConsumeIntInRange(1, 64))
         elif name in ("operator_line", "config_text"):

@@ -5,18 +5,12 @@ import numpy as np
 
 from agc.groundstation.frame_feed import RING_SLOTS, FrameRing, jpeg_record
 from agc.groundstation.video import HarnessVideo
-from tests.fakes import port_for
-
-
-class Feed:
-    """A device that only talks: the test appends to the line what the port reads next."""
-
-    def handle(self, _data: bytes) -> bytes:
-        return b""
+from tests.bench import port_for
 
 
 def _video() -> tuple[HarnessVideo, bytearray]:
-    port = port_for(Feed(), "video")
+    """A line that only talks: the test appends to it what the port reads next."""
+    port = port_for(lambda _data: b"", "video")
     return HarnessVideo(port), port.serial.rx
 
 

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fuzz import targets
-from tests.fakes import port_for
+from tests.bench import port_for
 
 
 class GarbageDevice:
@@ -31,12 +31,12 @@ class GarbageDevice:
 
 @given(st.lists(st.binary(max_size=40), max_size=12))
 def test_motor_board_driver_survives_any_reply(chunks):
-    targets.motor_board(port_for(GarbageDevice(chunks)))
+    targets.motor_board(port_for(GarbageDevice(chunks).handle))
 
 
 @given(st.lists(st.binary(max_size=80), max_size=12))
 def test_camera_driver_survives_any_reply(chunks):
-    targets.camera(port_for(GarbageDevice(chunks)))
+    targets.camera(port_for(GarbageDevice(chunks).handle))
 
 
 @given(st.binary(max_size=300))
