@@ -210,6 +210,7 @@ def test_pymavlink_flies_the_copter(copter):
 @pytest.mark.slow
 @pytest.mark.peer
 def test_mavproxy_sees_a_copter_and_flies_it(copter, tmp_path):
+    pytest.importorskip("MAVProxy", reason="MAVProxy is not installed (pip install '.[test]')")
     proc = subprocess.Popen(["mavproxy.py", f"--master=udpin:127.0.0.1:{copter}",
                              "--cmd=set param_ftp false"], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

@@ -1,10 +1,6 @@
 """Digi's own host library (digi-xbee 1.5.0) against radios started by ``agc-air``."""
 
 import pytest
-from digi.xbee.devices import Raw802Device, RemoteRaw802Device, XBeeNetwork
-from digi.xbee.exception import TransmitException
-from digi.xbee.models.address import XBee16BitAddress, XBee64BitAddress
-from digi.xbee.models.protocol import XBeeProtocol
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
 READ_TIMEOUT_S = 5
@@ -12,6 +8,11 @@ READ_TIMEOUT_S = 5
 
 @pytest.fixture
 def open_devices():
+    """Opens digi-xbee devices on ports; skips the test without digi-xbee (a test extra),
+    so each test may then import it."""
+    pytest.importorskip("digi.xbee", reason="digi-xbee is not installed (pip install '.[test]')")
+    from digi.xbee.devices import Raw802Device
+
     opened = []
 
     def open_(*ports):
@@ -29,6 +30,10 @@ def open_devices():
 
 def test_identified_read_and_set_parameter_64bit_exchange(agc_air, open_devices):
     """MY=FFFE on both: data arrives as RX64 frames, avoiding the library's RX16 stall."""
+    from digi.xbee.devices import RemoteRaw802Device
+    from digi.xbee.models.address import XBee64BitAddress
+    from digi.xbee.models.protocol import XBeeProtocol
+
     air = agc_air("--radio", "gs=0xFFFE", "--radio", "leader=0xFFFE")
     gs, leader = open_devices(air.port("gs"), air.port("leader"))
     for device, name in ((gs, "gs"), (leader, "leader")):
@@ -61,6 +66,9 @@ def test_identified_read_and_set_parameter_64bit_exchange(agc_air, open_devices)
 def test_16bit_unicast_both_ways(agc_air, open_devices, monkeypatch):
     """16-bit addressing with the library's remote lookup switched off (upstream issue #296:
     every RX16 frame otherwise costs its reader thread a 4 s stall)."""
+    from digi.xbee.devices import XBeeNetwork
+    from digi.xbee.models.address import XBee16BitAddress
+
     monkeypatch.setattr(XBeeNetwork, "_add_remote_from_attr", lambda self, *a, **k: None)
     air = agc_air("--radio", "gs=0x0001", "--radio", "leader=0x0010")
     gs, leader = open_devices(air.port("gs"), air.port("leader"))
@@ -75,6 +83,10 @@ def test_16bit_unicast_both_ways(agc_air, open_devices, monkeypatch):
 
 
 def test_send_to_absent_radio_raises_transmit_exception(agc_air, open_devices):
+    from digi.xbee.devices import RemoteRaw802Device
+    from digi.xbee.exception import TransmitException
+    from digi.xbee.models.address import XBee64BitAddress
+
     air = agc_air("--radio", "gs=0xFFFE")
     (gs,) = open_devices(air.port("gs"))
     nobody = RemoteRaw802Device(gs, XBee64BitAddress.from_hex_string("0013A20000000BAD"))

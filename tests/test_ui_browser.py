@@ -65,6 +65,8 @@ def _wait_for_page(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
 
 @pytest.fixture
 def team_with_a_person(tmp_path):
+    pytest.importorskip("playwright.sync_api",
+                        reason="playwright is not installed (pip install '.[test]')")
     port = _free_port()
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "agc.hil.cli", "run", "--realtime", "--ui",
