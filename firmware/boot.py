@@ -109,6 +109,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
     prog = f"agc-{kind}"
     ports: dict[str, Port] = {}
     app = None
+    stop = _catch_stop_signals()
     try:
         params = load(args.config)
         if params.robot.role != kind:
@@ -135,7 +136,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         _close(ports)
         return 1
-    return _loop(prog, app, clock, params, ports, log)
+    return _loop(prog, app, clock, params, ports, log, stop)
 
 
 def _security(args, params: Params) -> tuple[list, ReplayState]:
@@ -173,14 +174,20 @@ def _make_app(kind, params, io, ports, log):
     return FollowerApp(params, io, PixyCamera(ports["camera"]), log)
 
 
-def _loop(prog, app, clock, params, ports, log) -> int:
-    stop = {"signal": None}
+def _catch_stop_signals() -> dict:
+    """SIGINT and SIGTERM ask the loop to stop (its last act: the motors to zero); installed
+    before the devices boot, so a signal at any moment after start ends in that order."""
+    stop: dict = {"signal": None}
 
     def on_signal(signum, _frame):
         stop["signal"] = signum
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    return stop
+
+
+def _loop(prog, app, clock, params, ports, log, stop: dict) -> int:
     scheduler = Scheduler(clock, app.tasks(), params.scheduler.rate_hz)
     app.scheduler = scheduler
     code = 0

@@ -40,6 +40,8 @@ RED = Signature(1, (40, 40, 200), (((0, 130, 60), (10, 255, 255)),
                                    ((170, 130, 60), (180, 255, 255))))
 """The leader's ball. The saturation floor (130) sits at the half-blend of ball and floor, so a
 blob's edge is where the ball's edge is and its width gives an unbiased range."""
+SIGNATURES = {RED.number: RED}
+"""The colour signatures the camera is taught, by number (markers of others are not seen)."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from agc.firmware.control.vision import servo_angle_rad
 from agc.firmware.drivers import pixy2_codec as px
 from agc.firmware.drivers import roboclaw_codec as rc
-from agc.hil.camera import RED, DiscInView, PixyRenderer
+from agc.hil.camera import SIGNATURES, DiscInView, PixyRenderer
 from agc.hil.plant import Robot
 
 ROBOCLAW_VERSION = "USB Roboclaw 2x7a v4.1.34 (agc emulated)"
@@ -160,6 +160,9 @@ class EmulatedPixy:
         cx, cy, axis = self.camera_pose()
         out = []
         for m in self.markers:
+            signature = SIGNATURES.get(m.signature)
+            if signature is None:
+                continue  # a colour this camera was not taught
             z = math.hypot(m.x_m - cx, m.y_m - cy)
             off = math.remainder(math.atan2(m.y_m - cy, m.x_m - cx) - axis, math.tau)
             if z < 0.05 or abs(off) >= self.hfov_rad / 2:
@@ -167,7 +170,7 @@ class EmulatedPixy:
             z = max(0.05, z + self.rng.gauss(0.0, self.range_noise_m))
             off += self.rng.gauss(0.0, self.bearing_noise_rad)
             x_px = self.width_px / 2 - self.focal_px * math.tan(off)
-            out.append(DiscInView(RED, x_px, self.height_px / 2,
+            out.append(DiscInView(signature, x_px, self.height_px / 2,
                                   self.focal_px * m.diameter_m / 2 / z))
         return out
 
