@@ -4,6 +4,7 @@
                 [--images] [--ground-station]
     agc-hil plot RUN_DIR
     agc-hil summarize RUN_DIR
+    agc-hil sweep SWEEP [--out DIR] [--workers N | --scheduler ADDRESS]   (docs/sweeps.md)
     agc-hil copter [--mavlink udpout:HOST:PORT | pty]
 
 ``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep (``--realtime``: paced
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from agc.firmware.cliutil import OneLineParser
 from agc.hil.scenario import ScenarioError, load, with_ground_station
+from agc.hil.sweep.cli import add_parser as add_sweep_parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    add_sweep_parser(sub)
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
     pl.add_argument("run_dir", type=Path)
     sm = sub.add_parser("summarize", help="rebuild summary.json from a run directory's "
@@ -213,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "sweep":
+            from agc.hil.sweep.cli import main as sweep
+
+            return sweep(args)
         if args.command == "summarize":
             return _summarize(args.run_dir)
         if args.command == "copter":

@@ -57,6 +57,7 @@ class Outcome:
     """The signal's name when the sweep was stopped."""
     killed: dict = field(default_factory=dict)
     """Processes that were still running in the sweep's directory at the end."""
+    report: Path | None = None
 
 
 class _Signals:
@@ -131,14 +132,27 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
             _on_cluster(sweep, out, todo, outcome, signals, workers, scheduler, client,
                         progress, on_event)
     outcome.killed = procs.end(out)
-    save(sweep, out, outcome)
+    if save(sweep, out, outcome):
+        outcome.report = _report(out)
     return outcome
 
 
-def save(sweep: Sweep, out: Path, outcome: Outcome) -> None:
+def _report(out: Path) -> Path | None:
+    from agc.hil.sweep.report import write_report
+
+    try:
+        return write_report(out)
+    except (SweepError, ValueError, OSError) as exc:  # the table is kept whatever happens
+        _say(f"no report: {exc}")
+        return None
+
+
+def save(sweep: Sweep, out: Path, outcome: Outcome) -> bool:
+    """The table of every kept row (none: no table); whether there was one."""
     kept = [r for r in outcome.rows.values() if r["status"] in table.KEPT]
     if kept:
         table.write(out, table.frame(kept, sweep.axes, sweep.metrics))
+    return bool(kept)
 
 
 def _say(line: str) -> None:

@@ -94,25 +94,24 @@ def mission_seed(sweep_seed: int, scenario_sha256: str, replicate: int) -> int:
     return int.from_bytes(digest.digest()[:8], "big") & (2**63 - 1)
 
 
-def load_sweep(name_or_path: str, *, seeds: int | None = None,
-               duration_s: float | None = None) -> Sweep:
-    """A built-in study by name, or a sweep file; ``seeds`` and ``duration_s`` override the
-    file's (a quick check of a long study). Raises ``SweepError``."""
+def load_sweep(name_or_path: str, **override) -> Sweep:
+    """A built-in study by name, or a sweep file; ``seeds``, ``duration_s`` and
+    ``timeout_s`` override the file's (a quick check of a long study). Raises
+    ``SweepError``."""
     builtin = resources.files("agc.hil.studies").joinpath(f"{name_or_path}.toml")
     if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
         return parse_sweep(builtin.read_text(), f"{name_or_path} (built-in study)", None,
-                           seeds=seeds, duration_s=duration_s)
+                           **override)
     try:
         raw = Path(name_or_path).read_bytes()
     except OSError as exc:
         raise SweepError(f"cannot read sweep {name_or_path}: {exc.strerror}") from None
     text = decode(raw, name_or_path, SweepError)
-    return parse_sweep(text, name_or_path, Path(name_or_path).resolve().parent, seeds=seeds,
-                       duration_s=duration_s)
+    return parse_sweep(text, name_or_path, Path(name_or_path).resolve().parent, **override)
 
 
 def parse_sweep(text: str, source: str, base_dir: Path | None, *, seeds: int | None = None,
-                duration_s: float | None = None) -> Sweep:
+                duration_s: float | None = None, timeout_s: float | None = None) -> Sweep:
     """Check a sweep file's text and build its missions. ``base_dir``: where a relative base
     scenario path starts (default: the current directory)."""
     data = toml_tables(text, source, SweepError)
@@ -139,7 +138,8 @@ def parse_sweep(text: str, source: str, base_dir: Path | None, *, seeds: int | N
         if sha in seen:
             raise SweepError(f"{where}: the same scenario as point {seen[sha]}")
         seen[sha] = i
-        timeout = head["timeout_s"] or TIMEOUT_BASE_S + TIMEOUT_PER_SIM_S * scenario.duration_s
+        timeout = timeout_s or head["timeout_s"] or \
+            TIMEOUT_BASE_S + TIMEOUT_PER_SIM_S * scenario.duration_s
         for r in range(head["seeds"]):
             seed = mission_seed(head["seed"], sha, r)
             text = f"# agc-hil sweep {head['name']}, point {i} ({_describe(point) or 'base'})" \
