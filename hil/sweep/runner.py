@@ -1,6 +1,7 @@
 """``python -m agc.hil.sweep.runner``: one mission of a sweep, as its task starts it (in the
 mission's directory, in a session of its own): reads one JSON line from standard input
-(``text``: the scenario, ``source``: its name in messages, ``base_dir``, ``run_dir``), runs it
+(``text``: the scenario, ``source``: its name in messages, ``base_dir``, ``run_dir``: best
+relative, as its task gives it, so the clock socket's path stays short), runs it
 with ``agc.hil.run.run`` (no plots) and exits 0 when it ran to its end, 1 when a process died,
 2 for a scenario it refuses, 130/143 when stopped by SIGINT/SIGTERM, 70 when the harness
 itself failed (the traceback is in its log).

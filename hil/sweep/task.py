@@ -72,8 +72,11 @@ def run_mission(mission: Mission, ctx: Context) -> dict:
     if _stopped(_event(ctx.stop_event)):  # queued when the sweep was stopped
         return {"point": mission.point, "status": "interrupted", "reason": "not started"}
     mission_dir = rundir.new_run_dir(Path(ctx.out) / "missions", mission.label)
+    # The run directory relative to the runner's (the mission directory): the harness binds
+    # its clock socket at RUN_DIR/clock.sock, and a Unix socket's path is at most 107 bytes,
+    # which a sweep's directory on a cluster's shared file system can leave far behind.
     job = {"text": mission.text, "source": f"{ctx.sweep} {mission.label}",
-           "base_dir": ctx.base_dir, "run_dir": str(mission_dir / "run")}
+           "base_dir": ctx.base_dir, "run_dir": "run"}
     start = time.monotonic()
     with (mission_dir / "harness.log").open("wb") as log:
         proc = subprocess.Popen([sys.executable, "-m", "agc.hil.sweep.runner"],
