@@ -48,7 +48,7 @@ def client():
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as c:
+                      dashboard_address=":0") as cluster, Client(cluster) as c:
         yield c
 
 
@@ -134,7 +134,7 @@ def test_a_worker_killed_mid_mission_has_it_run_again_and_leaves_nothing(tmp_pat
             threading.Thread(target=kill_its_worker, args=(msg,), daemon=True).start()
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as c:
+                      dashboard_address=":0") as cluster, Client(cluster) as c:
         outcome = run_sweep(sweep, tmp_path / "out", client=c, progress=False,
                             on_event=on_event)
     assert done.is_set()
@@ -218,3 +218,36 @@ def test_ctrl_c_stops_the_sweep_keeps_what_finished_and_leaves_nothing(tmp_path)
     assert not (long_dir / "row.json").exists()  # it runs again on resume
     assert procs.under(tmp_path) == {}
     assert "1 ok, 0 failed, 0 timeout" in stdout
+
+
+def test_a_built_in_study_runs_from_the_command_line_with_its_progress(tmp_path):
+    out = tmp_path / "distances"
+    proc = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", "distances",
+                           "--seeds", "2", "--duration", "2", "--out", str(out)],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "distances: 2 missions (1 point x 2 seeds); 2 to run" in proc.stderr
+    assert "2/2" in proc.stderr and "ok 2, failed 0, timeout 0" in proc.stderr  # the bar
+    assert "distances: 2 missions: 2 ok, 0 failed, 0 timeout" in proc.stdout
+    df = table.read(out)
+    assert df["distances_m.leader-follower1.mean"].between(0.7, 1.4).all()
+    assert (out / "report" / "distances_m_leader-follower1_mean--seeds.png").exists()
+    again = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", "distances",
+                            "--seeds", "2", "--duration", "2", "--out", str(out)],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "0 to run, 2 in the results already (2 ok)" in again.stderr
+    assert procs.under(tmp_path) == {}
+
+
+def test_two_sweeps_in_one_directory_at_once_are_refused(client, tmp_path):
+    import fcntl
+
+    from agc.hil.sweep import SweepError
+
+    tmp_path.joinpath(".lock").touch()
+    with tmp_path.joinpath(".lock").open("w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)  # as a sweep running there holds it
+        with pytest.raises(SweepError, match="another agc-hil sweep is running there"):
+            run_sweep(parse_sweep(GRID, "grid.toml", None), tmp_path, client=client,
+                      progress=False)
+    assert list((tmp_path / "missions").iterdir()) == []

@@ -19,6 +19,8 @@ mission's ``row.json`` is not run again (with ``rerun_failed``, only an ``ok`` o
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import logging
 import os
@@ -39,6 +41,7 @@ SAVE_PERIOD_S = 5.0
 STOP_WAIT_S = 60.0
 """How long a stopped sweep waits for its running missions to stop their processes."""
 TICK_S = 1.0
+CONNECT_TIMEOUT_S = 30
 
 
 def default_workers() -> int:
@@ -108,11 +111,39 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
     """Run every mission of ``sweep`` not yet done in ``out``; the rows of all of them (the
     table and ``report.md`` are written too). ``client``: a ``distributed.Client`` to use
     (else one of ``scheduler``'s, else a new local cluster of ``workers``). ``on_event``:
-    called with each mission's start and end (a dict; on the client's event loop)."""
-    out = prepare(sweep, out)
+    called with each mission's start and end (a dict; on the client's event loop). Raises
+    ``SweepError`` (nothing made) when the scheduler cannot be reached."""
+    out = out.resolve()
+    outcome, todo = _resume(sweep, out, rerun_failed)
+    with contextlib.ExitStack() as stack:
+        if todo:
+            signals = stack.enter_context(_Signals())
+            c = stack.enter_context(_connected(workers, scheduler, client))
+        stack.enter_context(_alone(prepare(sweep, out)))
+        if todo:
+            _Run(sweep, out, todo, outcome, signals, c, progress, on_event).go()
+        outcome.killed = procs.end(out)
+        if save(sweep, out, outcome):
+            outcome.report = _report(out)
+    return outcome
+
+
+@contextlib.contextmanager
+def _alone(out: Path):
+    """The sweep's directory locked for this sweep (two at once would run its missions
+    twice and write one table over the other)."""
+    with (out / ".lock").open("w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SweepError(f"{out}: another agc-hil sweep is running there") from None
+        yield
+
+
+def _resume(sweep: Sweep, out: Path, rerun_failed: bool) -> tuple[Outcome, list[Mission]]:
+    """The rows already in ``out`` for this sweep's missions, and the missions to run."""
     done = table.known(out)
-    outcome = Outcome()
-    todo = []
+    outcome, todo = Outcome(), []
     for m in sweep.missions:
         row = done.get(key(m))
         if row is not None and (row["status"] == "ok" or not rerun_failed):
@@ -123,18 +154,16 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
     outcome.skipped = len(sweep.missions) - len(todo)
     kept = [r["status"] for r in outcome.rows.values()]
     already = ", ".join(f"{kept.count(s)} {s}" for s in table.KEPT if kept.count(s))
-    _say(f"{sweep.name}: {len(sweep.missions)} missions ({len(sweep.missions) // sweep.seeds} "
-         f"points x {sweep.seeds} seeds); {len(todo)} to run"
+    points = len(sweep.missions) // sweep.seeds
+    _say(f"{sweep.name}: {_n(len(sweep.missions), 'mission')} ({_n(points, 'point')} x "
+         f"{_n(sweep.seeds, 'seed')}); {len(todo)} to run"
          + (f", {outcome.skipped} in the results already ({already})" if already else "")
          + f"; {out}")
-    if todo:
-        with _Signals() as signals:
-            _on_cluster(sweep, out, todo, outcome, signals, workers, scheduler, client,
-                        progress, on_event)
-    outcome.killed = procs.end(out)
-    if save(sweep, out, outcome):
-        outcome.report = _report(out)
-    return outcome
+    return outcome, todo
+
+
+def _n(count: int, thing: str) -> str:
+    return f"{count} {thing}{'' if count == 1 else 's'}"
 
 
 def _report(out: Path) -> Path | None:
@@ -159,32 +188,31 @@ def _say(line: str) -> None:
     print(f"agc-hil sweep: {line}", file=sys.stderr, flush=True)
 
 
-def _on_cluster(sweep, out, todo, outcome, signals, workers, scheduler, client, progress,
-                on_event) -> None:
+@contextlib.contextmanager
+def _connected(workers: int | None, scheduler: str | None, client):
+    """``client``, else a client of ``scheduler``'s cluster, else of a new local one (closed
+    on the way out)."""
+    if client is not None:
+        yield client
+        return
     from distributed import Client, LocalCluster
 
-    cluster = None
-    if client is None and scheduler is None:
-        n = workers or default_workers()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the workers inherit it:
-        try:  # a terminal's Ctrl-C reaches this process only, which stops them in order
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
-        finally:
-            signal.signal(signal.SIGINT, previous)
-    own = client is None
-    if own:
+    with contextlib.ExitStack() as stack:
+        if scheduler is None:
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the workers inherit it:
+            try:  # a terminal's Ctrl-C reaches this process only, which stops them in order
+                target = stack.enter_context(LocalCluster(
+                    n_workers=workers or default_workers(), threads_per_worker=1,
+                    processes=True, dashboard_address=":0", silence_logs=logging.ERROR))
+            finally:
+                signal.signal(signal.SIGINT, previous)
+        else:
+            target = scheduler
         try:
-            client = Client(cluster if cluster is not None else scheduler, timeout="30s")
+            c = stack.enter_context(Client(target, timeout=CONNECT_TIMEOUT_S))
         except OSError as exc:
             raise SweepError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
-    try:
-        _Run(sweep, out, todo, outcome, signals, client, progress, on_event).go()
-    finally:
-        if own:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        yield c
 
 
 class _Run:
@@ -265,6 +293,9 @@ class _Run:
         self.outcome.interrupted = self.signals.caught[0].name
         count = len(self.signals.caught)
         self.stop.set()
+        for f in [f for f in pending if f.done()]:  # ended before the signal: kept
+            self._take(f)
+            pending.discard(f)
         on_workers = {k for keys in self.client.processing().values() for k in keys}
         queued = {f for f in pending if f.key not in on_workers}
         self.client.cancel(list(queued))

@@ -137,9 +137,9 @@ def markdown(info: dict, df: pd.DataFrame, pictures: list) -> str:
     statuses = ", ".join(f"{counts.get(s, 0)} {s}" for s in table.KEPT)
     versions = ", ".join(sorted(df["agc_version"].unique()))
     lines = [f"# Sweep {info['name']}", "",
-             f"{len(df)} missions of {info['missions']} ({statuses}); base scenario "
-             f"`{info['scenario']}`, sweep seed {info['seed']}, {info['seeds']} seeds per "
-             f"point; agc {versions}.",
+             f"Missions in the table: {len(df)} of {info['missions']} ({statuses}); base "
+             f"scenario `{info['scenario']}`, sweep seed {info['seed']}, seeds per point: "
+             f"{info['seeds']}; agc {versions}.",
              "", "Each figure is the mean over the seeds that ran to their end (`ok`) ± the "
              "half-width of its 95 % interval (Student's t); n is how many.", ""]
     lines += _point_table(df, axes, metrics)
