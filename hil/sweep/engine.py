@@ -116,12 +116,11 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
     out = out.resolve()
     outcome, todo = _resume(sweep, out, rerun_failed)
     with contextlib.ExitStack() as stack:
-        if todo:
-            signals = stack.enter_context(_Signals())
-            c = stack.enter_context(_connected(workers, scheduler, client))
+        signals = stack.enter_context(_Signals()) if todo else None
+        client = stack.enter_context(_connected(workers, scheduler, client)) if todo else None
         stack.enter_context(_alone(prepare(sweep, out)))
         if todo:
-            _Run(sweep, out, todo, outcome, signals, c, progress, on_event).go()
+            _Run(sweep, out, todo, outcome, signals, client, progress, on_event).go()
         outcome.killed = procs.end(out)
         if save(sweep, out, outcome):
             outcome.report = _report(out)
