@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import socket
 import struct
+import tempfile
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -72,13 +74,26 @@ class Participant:
         return self.ports[name].delivered - self.base_delivered[i]
 
 
+MAX_SOCKET_PATH_BYTES = 100
+"""A Unix socket's path must fit in sockaddr_un (108 bytes on Linux, with its NUL)."""
+
+
 class TimeMaster:
     def __init__(self, path: str) -> None:
+        """Listen at ``path``; a path too long for a Unix socket (a deep run directory)
+        becomes a link there to a socket in a short temporary directory (connecting
+        follows it)."""
         self.path = path
-        if os.path.exists(path):
+        self._short_dir: str | None = None
+        if os.path.lexists(path):
             os.unlink(path)
+        bind_path = path
+        if len(os.fsencode(path)) > MAX_SOCKET_PATH_BYTES:
+            self._short_dir = tempfile.mkdtemp(prefix="agc-clock-")
+            bind_path = os.path.join(self._short_dir, "clock.sock")
+            os.symlink(bind_path, path)
         self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self.server.bind(path)
+        self.server.bind(bind_path)
         self.server.listen(16)
         self.participants: list[Participant] = []
         self._by_sock: dict[socket.socket, Participant] = {}
@@ -170,5 +185,7 @@ class TimeMaster:
         for p in self._by_sock.values():
             p.sock.close()
         self.server.close()
-        if os.path.exists(self.path):
+        if os.path.lexists(self.path):
             os.unlink(self.path)
+        if self._short_dir is not None:
+            shutil.rmtree(self._short_dir, ignore_errors=True)

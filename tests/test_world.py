@@ -42,3 +42,23 @@ def test_camera_overrides_change_the_camera(tmp_path):
         assert world.rigs["follower1"].camera.offset_m == 0.18
     finally:
         world.close()
+
+
+def test_a_deep_run_directory_still_gets_its_clock_socket(tmp_path, monkeypatch):
+    """A run directory deeper than a Unix socket's path allows: the firmware, started in it,
+    connects to ``clock.sock`` there as always."""
+    import socket
+
+    from agc.hil.master import TimeMaster
+
+    deep = tmp_path / ("d" * 60) / ("e" * 60)
+    deep.mkdir(parents=True)
+    master = TimeMaster(str(deep / "clock.sock"))
+    try:
+        monkeypatch.chdir(deep)
+        client = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        client.connect("clock.sock")
+        client.close()
+    finally:
+        master.close()
+    assert not (deep / "clock.sock").exists()
