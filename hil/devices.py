@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import random
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from agc.firmware.control.vision import servo_angle_rad
@@ -122,6 +123,11 @@ class EmulatedPixy:
         self.pan_target_rad = 0.0
         self._servos = (500, 500)
         self._last_frame = -1
+        self.observers: list[Callable[[float, int, list[DiscInView], list[px.Block]],
+                                      None]] = []
+        """Called with (now_s, frame, discs, blocks) for each frame served: the discs it
+        was drawn from and the blocks it answered (the MCAP recording watches here)."""
+        self._discs: list[DiscInView] = []
 
     def handle(self, data: bytes, now_s: float) -> bytes:
         out = b""
@@ -147,6 +153,8 @@ class EmulatedPixy:
             self._last_frame = frame
             sigmap, max_blocks = p.payload
             blocks = [b for b in self.blocks() if sigmap & (1 << (b.signature - 1))]
+            for fn in self.observers:
+                fn(now_s, frame, self._discs, blocks[:max_blocks])
             return px.encode_response(px.RESP_BLOCKS, px.encode_blocks(blocks[:max_blocks]))
         return px.encode_response(px.RESP_ERROR, struct.pack("<b", -1))
 
@@ -172,7 +180,7 @@ class EmulatedPixy:
         return out
 
     def blocks(self) -> list[px.Block]:
-        discs = self.discs()
+        discs = self._discs = self.discs()
         if self.renderer is not None:
             return self.renderer.observe(discs, self._last_frame)
         out = []

@@ -31,6 +31,7 @@ from agc.hil.launch import (
     ground_station_command,
     robot_config,
 )
+from agc.hil.mcap.record import McapOptions
 from agc.hil.operator import ScriptedOperator
 from agc.hil.realtime import serve_realtime
 from agc.hil.restarts import Restarter
@@ -42,6 +43,7 @@ from agc.hil.world import World
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 MAX_DURATION_S = 30 * 24 * 3600.0
+DEFAULT_MCAP = McapOptions()
 
 
 class _Signals:
@@ -84,19 +86,22 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         duration_s: float | None = None, realtime: bool = False, images: bool = False,
         mjpeg_port: int = 0, ui: str | None = None, key_file: Path | None = None,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None,
-        profile: TickProfile | None = None, force: bool = False) -> dict:
+        profile: TickProfile | None = None, force: bool = False,
+        mcap: McapOptions | None = DEFAULT_MCAP) -> dict:
     """Run ``scenario`` in lockstep (or paced to the wall clock with ``realtime``) in
     ``run_dir`` (new or empty; ``force`` empties it); returns the summary (also
     ``run_dir/summary.json``). With a drone, real-time runs serve its camera as MJPEG on
     ``mjpeg_port`` (0: any free port). ``ui``: HOST:PORT for the ground station's page; a
     person there is then the operator. ``key_file``: the team key (copied into the run
     directory); by default a simulation-only key derived from the scenario and seed, or a
-    fresh one in real time. ``profile``: time the world's parts (``world_profile``)."""
+    fresh one in real time. ``profile``: time the world's parts (``world_profile``).
+    ``mcap``: the MCAP recording (``run.mcap``, on by default; None: none) and its live
+    WebSocket (``hil/mcap/``)."""
     duration, team_keys = check(scenario, duration_s, realtime, ui, key_file)
     run_dir = rundir.prepare(run_dir, force)
     (run_dir / "scenario.toml").write_text(scenario.text)
     cv2.setNumThreads(1)  # the world's frames are small: OpenCV's threads only spin
-    stage = Stage(scenario, run_dir, seed, realtime, ui, team_keys, mjpeg_port)
+    stage = Stage(scenario, run_dir, seed, realtime, ui, team_keys, mjpeg_port, mcap)
     (run_dir / "run.json").write_text(json.dumps({
         "scenario": scenario.name, "seed": stage.world.seed, "duration_s": duration,
         "clock": "realtime" if realtime else "lockstep", "started": time.time()}))

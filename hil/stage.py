@@ -18,6 +18,7 @@ from agc.hil.attacker import Attacker
 from agc.hil.drone.mjpeg import start_mjpeg
 from agc.hil.drone.rig import DroneRig
 from agc.hil.launch import GS, GS_ADDR16, KEY_FILE, MAVLINK_KEY_FILE
+from agc.hil.mcap.record import McapOptions, McapRecording
 from agc.hil.operator import ScriptedOperator
 from agc.hil.pty import PtyPort
 from agc.hil.recorder import Recorder
@@ -28,8 +29,12 @@ from agc.link.auth import TeamKey, format_key
 
 class Stage:
     def __init__(self, scenario: Scenario, run_dir: Path, seed: int | None, realtime: bool,
-                 ui: str | None, team_keys: list[TeamKey] | None, mjpeg_port: int = 0) -> None:
+                 ui: str | None, team_keys: list[TeamKey] | None, mjpeg_port: int = 0,
+                 mcap: McapOptions | None = None) -> None:
+        """``mcap``: what the MCAP recording writes and serves (``hil/mcap/``); None or
+        inactive: nothing."""
         self.run_dir, self.realtime = run_dir, realtime
+        self.mcap: McapRecording | None = None
         (run_dir / "dev").mkdir(exist_ok=True)
         self._pcap = (run_dir / "air.pcap").open("wb")
         self.world = world = World(scenario, str(run_dir / "clock.sock"), self._pcap, seed)
@@ -58,6 +63,9 @@ class Stage:
                 self.attacker = Attacker(world, scenario.attacker, target.addr16, world.seed,
                                          lambda: self.operator.complete_s is not None)
             self.recorder = Recorder(world, self.operator, run_dir)
+            if mcap is not None and mcap.active:
+                self.mcap = McapRecording(world, self.operator, self.recorder, self.drone,
+                                          run_dir, mcap)
             self._link_all(mjpeg_port)
         except BaseException:
             self.close()
@@ -145,6 +153,8 @@ class Stage:
             self.video = None
         if self.drone is not None:
             self.drone.close()
+        if self.mcap is not None:
+            self.mcap.close()
         recorder = getattr(self, "recorder", None)
         if recorder is not None:
             recorder.close()

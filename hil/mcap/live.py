@@ -1,0 +1,33 @@
+"""The recording served live over Foxglove's WebSocket protocol (``agc-hil run --foxglove
+[HOST:PORT]``): foxglove-sdk's server on its own threads, fed by the same channels as the
+file. Open Foxglove, "Open connection", ``ws://HOST:PORT``. Every channel is advertised as
+it is made; a client subscribes by channel id and gets each message as it is logged (none
+from before it subscribed: a lockstep run may be seconds ahead of a viewer that joins late;
+the site is logged again every few seconds for it). Not provided: playback control,
+services, parameters.
+"""
+
+from __future__ import annotations
+
+DEFAULT = "127.0.0.1:8765"
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (``[::1]:8765``; port 0: any free one) -> (host, port); ValueError."""
+    host, _, port = text.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"--foxglove: expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def start_server(context, address: str):
+    """The server on ``address`` for ``context``'s channels; ``.port`` is where it listens.
+    Raises ValueError for a bad address, RuntimeError when it cannot listen there."""
+    import foxglove
+
+    host, port = parse_address(address)
+    try:
+        return foxglove.start_server(name="agc-hil", host=host, port=port, context=context)
+    except Exception as exc:  # the SDK raises its own error type for a port in use
+        raise RuntimeError(f"--foxglove: cannot listen on {address}: {exc}") from None
