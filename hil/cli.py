@@ -2,8 +2,10 @@
 
     agc-hil run [SCENARIO] [--out DIR [--force]] [--seed N] [--duration S] [--realtime]
                 [--images] [--ground-station]
+                [--no-mcap] [--mcap-profile foxglove|ros2] [--foxglove [HOST:PORT]]
     agc-hil plot RUN_DIR
     agc-hil summarize RUN_DIR
+    agc-hil export RUN_DIR --mcap [--mcap-profile foxglove|ros2]
     agc-hil copter [--mavlink udpout:HOST:PORT | pty]
 
 ``run`` with no SCENARIO runs the built-in ``paper`` scenario in lockstep (``--realtime``: paced
@@ -58,11 +60,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start each firmware from an image built into the run directory "
                         "(agc-firmware build), as a robot would run it")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--no-mcap", action="store_true",
+                   help="write no run.mcap (the Foxglove / ros2 bag recording)")
+    r.add_argument("--mcap-profile", choices=("foxglove", "ros2"), default="foxglove",
+                   help="run.mcap in Foxglove's schemas (default) or as ROS 2 messages, "
+                        "for ros2 bag info / play")
+    r.add_argument("--mcap-camera-rate", type=float, default=5.0, metavar="HZ",
+                   help="followers' camera images recorded per second (default 5; 0: none; "
+                        "their blocks are recorded every frame)")
+    r.add_argument("--mcap-video-rate", type=float, default=5.0, metavar="HZ",
+                   help="drone video frames recorded per second (default 5; 0: none)")
+    r.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
+                   help="serve the recording's channels live over Foxglove's WebSocket "
+                        "protocol (default 127.0.0.1:8765; port 0: any free one)")
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
     pl.add_argument("run_dir", type=Path)
     sm = sub.add_parser("summarize", help="rebuild summary.json from a run directory's "
                                           "records (a run that was killed), marked incomplete")
     sm.add_argument("run_dir", type=Path)
+    ex = sub.add_parser("export", help="build a run directory's run.mcap from its records "
+                                       "(an older run, or one made with --no-mcap)")
+    ex.add_argument("run_dir", type=Path)
+    ex.add_argument("--mcap", action="store_true", required=True,
+                    help="write RUN_DIR/run.mcap (the only export there is)")
+    ex.add_argument("--mcap-profile", choices=("foxglove", "ros2"), default="foxglove")
+    ex.add_argument("--force", action="store_true", help="replace an existing run.mcap")
     c = sub.add_parser("copter", help="the emulated ArduCopter alone, on the wall clock, for "
                                       "MAVProxy, QGroundControl or pymavlink")
     c.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
@@ -138,14 +160,18 @@ def _run(args) -> int:
         print(f"agc-hil: you are the operator: open http://{ui}/ (the scripted operator is "
               f"off{'' if args.realtime else '; without --realtime time runs in lockstep'})",
               file=sys.stderr)
+    mcap = _mcap_options(args)
     bar, update = _progress(duration)
     try:
         summary = run(scenario, out, seed=args.seed, duration_s=duration,
                       realtime=args.realtime, images=args.images, on_progress=update, ui=ui,
-                      key_file=args.key)
+                      key_file=args.key, mcap=mcap)
     finally:
         bar.close()
     _report(summary, out)
+    if (out / "run.mcap").exists():
+        print(f"recording: {out / 'run.mcap'} ({args.mcap_profile} profile; open it in "
+              f"Foxglove{', or ros2 bag play it' if args.mcap_profile == 'ros2' else ''})")
     if not args.no_plots and summary["signal"] is None:
         from agc.hil.plots import PlotError, plot_run
 
@@ -158,6 +184,32 @@ def _run(args) -> int:
         print(f"agc-hil: {name} exited with status {info['exit_status']} before the run "
               f"ended; its last lines:\n{info['log_tail']}", file=sys.stderr)
     return _exit_status(summary)
+
+
+def _mcap_options(args):
+    """The recording's options from the command line; a free port for ``--foxglove
+    HOST:0`` (so it can be printed)."""
+    from agc.hil.mcap.live import parse_address
+    from agc.hil.mcap.record import McapOptions
+
+    live = None
+    if args.foxglove is not None:
+        host, port = parse_address(args.foxglove)
+        live = f"{host}:{port or _free_port(host)}"
+        shown = f"[{host}]" if ":" in host else host
+        print(f"agc-hil: Foxglove live at ws://{shown}:{live.rpartition(':')[2]} (Foxglove: "
+              f"Open connection, Foxglove WebSocket)", file=sys.stderr)
+    return McapOptions(file=not args.no_mcap, profile=args.mcap_profile,
+                       camera_rate_hz=args.mcap_camera_rate,
+                       video_rate_hz=args.mcap_video_rate, foxglove=live)
+
+
+def _export(args) -> int:
+    from agc.hil.mcap.export import export
+
+    path = export(args.run_dir, args.mcap_profile, args.force)
+    print(path)
+    return 0
 
 
 def _exit_status(summary: dict) -> int:
@@ -207,6 +259,7 @@ def _report(summary: dict, out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from agc.firmware.security import SecurityError
+    from agc.hil.mcap import McapError
     from agc.hil.plots import PlotError
     from agc.hil.rundir import RunDirError
 
@@ -216,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command == "summarize":
             return _summarize(args.run_dir)
+        if args.command == "export":
+            return _export(args)
         if args.command == "copter":
             from agc.hil.drone.copter_main import serve_copter
 
@@ -234,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
         for path in plot_run(args.run_dir):
             print(path)
         return 0
-    except (ScenarioError, SecurityError, RunDirError, PlotError, ValueError) as exc:
+    except (ScenarioError, SecurityError, RunDirError, PlotError, ValueError,
+            McapError) as exc:
         print(f"agc-hil: error: {exc}", file=sys.stderr)
         return 2
 

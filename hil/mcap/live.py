@@ -23,11 +23,13 @@ def parse_address(text: str) -> tuple[str, int]:
 
 def start_server(context, address: str):
     """The server on ``address`` for ``context``'s channels; ``.port`` is where it listens.
-    Raises ValueError for a bad address, RuntimeError when it cannot listen there."""
+    Raises ValueError for a bad address, ``McapError`` when it cannot listen there."""
     import foxglove
+
+    from agc.hil.mcap import McapError
 
     host, port = parse_address(address)
     try:
         return foxglove.start_server(name="agc-hil", host=host, port=port, context=context)
     except Exception as exc:  # the SDK raises its own error type for a port in use
-        raise RuntimeError(f"--foxglove: cannot listen on {address}: {exc}") from None
+        raise McapError(f"--foxglove: cannot listen on {address}: {exc}") from None

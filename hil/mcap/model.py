@@ -20,6 +20,7 @@ import re
 import struct
 from dataclasses import dataclass, fields
 
+from agc.hil.summary import TELEMETRY_KEYS
 from agc.link import auth, mac, messages
 
 CAMERA_HEIGHT_M = 0.30
@@ -192,8 +193,11 @@ def _message(payload: bytes) -> dict:
 
 
 def telemetry(msg) -> dict:
-    """A telemetry frame's fields, with its state's flag names."""
-    out = message_fields(msg)
+    """A telemetry frame's fields, with its state's flag names (``msg``: a ``Telemetry``, or
+    a row of telemetry.csv, which has no ``seq`` and ``t_ms``)."""
+    names = [f.name for f in fields(msg)] if hasattr(msg, "__dataclass_fields__") \
+        else TELEMETRY_KEYS
+    out = {k: plain(getattr(msg, k)) for k in names}
     out["states"] = [f.name for f in messages.RobotState if f and msg.state & f]
     return out
 

@@ -114,7 +114,7 @@ class McapRecording:
         self.world, self.operator, self.recorder, self.drone = world, operator, recorder, drone
         self.run_dir, self.options = run_dir, options
         self.server = None
-        self._writer = None
+        self._closers: list = []
         self.sink = Fanout(self._open_sinks())
         sc = world.scenario
         self.names = {s.name: topics.ros_name(s.name) for s in sc.robots}
@@ -152,17 +152,23 @@ class McapRecording:
             from agc.hil.mcap.live import start_server
 
             context = foxglove.Context()
+            sink = FoxgloveSink(context)
+            self._closers.append(sink.close)
             if o.file and o.profile == "foxglove":
-                self._writer = foxglove.open_mcap(path, allow_overwrite=True, context=context,
-                                                  writer_options=MCAPWriteOptions(
-                                                      compression_threads=0))
+                writer = foxglove.open_mcap(path, allow_overwrite=True, context=context,
+                                            writer_options=MCAPWriteOptions(
+                                                compression_threads=0))
+                self._closers.append(writer.close)
             if o.foxglove is not None:
                 self.server = start_server(context, o.foxglove)
-            sinks.append(FoxgloveSink(context))
+                self._closers.append(self.server.stop)
+            sinks.append(sink)
         if o.file and o.profile == "ros2":
             from agc.hil.mcap.ros2 import Ros2Sink
 
-            sinks.append(Ros2Sink(path))
+            sink, close = Ros2Sink.open(path)
+            sinks.append(sink)
+            self._closers.append(close)
         return sinks
 
     # -- cameras --------------------------------------------------------------------------
@@ -340,13 +346,9 @@ class McapRecording:
             self._batch(now_s, final=True)
             self._files(now_s, final=True)
         finally:
-            for s in self.sink.sinks:
-                s.close()
-            if self._writer is not None:
-                self._writer.close()
-            if self.server is not None:
-                self.server.stop()
             self.sink = None
+            for close in self._closers:
+                close()
 
 
 def _jpeg(image: np.ndarray) -> bytes:

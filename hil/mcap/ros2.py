@@ -1,6 +1,9 @@
-"""The ``ros2`` profile: the same channels as ROS 2 messages (CDR), written with
-``mcap-ros2-support``'s writer, so ``ros2 bag info run.mcap`` and ``ros2 bag play run.mcap``
-take the file (they refuse protobuf channels).
+"""The ``ros2`` profile: the same channels as ROS 2 messages (CDR, ``ros2msg`` schemas, the
+MCAP profile ``ros2``), so ``ros2 bag info run.mcap`` and ``ros2 bag play run.mcap`` take the
+file (they refuse protobuf channels). The bytes are packed by ``cdr.py`` and written by
+foxglove-sdk's MCAP writer (in Rust, as the other profile); mcap-ros2-support's writer did
+the same at about ten times the cost (``cdr.py`` says why), and its decoder still reads every
+message back in the tests.
 
 ROS 2's own types where one fits (``geometry_msgs/PoseStamped``, ``tf2_msgs/TFMessage``,
 ``sensor_msgs/CompressedImage`` and ``CameraInfo``, ``visualization_msgs/MarkerArray``,
@@ -8,23 +11,23 @@ ROS 2's own types where one fits (``geometry_msgs/PoseStamped``, ``tf2_msgs/TFMe
 rest in a small package, ``agc_msgs`` (``AGC_MSGS`` below; ``docs/ros2/agc_msgs`` is the same
 as a colcon package, written by ``python -m agc.hil.mcap.ros2 DIR``: build it in a workspace
 and ``ros2 bag play`` publishes those topics too; without it, it plays the standard ones).
-Fields that vary by message (a radio message's, a MAVLink message's) travel as JSON text.
-Not thread-safe: one thread writes (the world's).
+Topics are the foxglove profile's, but for the cameras, named as ``image_transport`` expects:
+``/CAMERA/image/compressed`` and ``/CAMERA/camera_info``. Fields that vary by message (a radio
+message's, a MAVLink message's) travel as JSON text.
 """
 
 from __future__ import annotations
 
+import base64
 import json
-import math
 import re
+import struct
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from mcap_ros2.writer import Writer
-
-from agc.hil.mcap import topics
-from agc.hil.mcap.model import SEC_NS, CameraModel, Pose, Transform
+from agc.hil.mcap import cdr, topics
+from agc.hil.mcap.model import CameraModel, Pose, Transform
 from agc.hil.mcap.ros2_types import STANDARD
 
 AGC_MSGS = {
@@ -157,145 +160,183 @@ def schema_text(type_name: str) -> str:
     return text
 
 
-def _header(t_ns: int, frame: str = "") -> dict:
-    return {"stamp": {"sec": t_ns // SEC_NS, "nanosec": t_ns % SEC_NS}, "frame_id": frame}
-
-
-def _nan(v) -> float:
-    return math.nan if v is None else float(v)
-
-
-def _opt(v) -> int:
-    return -1 if v is None else int(v)
-
-
 class Ros2Sink:
-    def __init__(self, path: Path) -> None:
-        self._file = path.open("wb")
-        self._writer = Writer(self._file)
-        self._schemas: dict[str, object] = {}
+    """ROS 2 channels (CDR, ``ros2msg`` schemas) on a ``foxglove.Context`` whose MCAP writer
+    was opened with the ``ros2`` profile (``open``)."""
 
-    def _write(self, topic: str, type_name: str, msg: dict, t_ns: int) -> None:
-        schema = self._schemas.get(type_name)
-        if schema is None:
-            schema = self._schemas[type_name] = self._writer.register_msgdef(
-                type_name, schema_text(type_name))
-        self._writer.write_message(topic, schema, msg, log_time=t_ns, publish_time=t_ns)
+    def __init__(self, context) -> None:
+        self.context = context
+        self._channels: dict[str, object] = {}
+
+    @classmethod
+    def open(cls, path: Path):
+        """(sink, close) writing ``path``."""
+        import foxglove
+        from foxglove.mcap import MCAPWriteOptions
+
+        context = foxglove.Context()
+        writer = foxglove.open_mcap(path, allow_overwrite=True, context=context,
+                                    writer_options=MCAPWriteOptions(profile="ros2",
+                                                                    compression_threads=0))
+        sink = cls(context)
+
+        def close() -> None:
+            sink.close()
+            writer.close()
+
+        return sink, close
+
+    def _write(self, topic: str, type_name: str, data: bytes, t_ns: int) -> None:
+        ch = self._channels.get(topic)
+        if ch is None:
+            import foxglove
+
+            ch = self._channels[topic] = foxglove.Channel(
+                topic, message_encoding="cdr", context=self.context,
+                schema=foxglove.Schema(name=type_name, encoding="ros2msg",
+                                       data=schema_text(type_name).encode()))
+        ch.log(data, log_time=t_ns)
 
     def scene(self, t_ns: int, obstacles, waypoints, obstacle_height_m: float) -> None:
-        markers, head = [], _header(t_ns, "site")
-        for i, ob in enumerate(obstacles):
-            markers.append({"header": head, "ns": "obstacles", "id": i + 1, "type": 1,
-                            "pose": _pose((ob.x_min_m + ob.x_max_m) / 2,
-                                          (ob.y_min_m + ob.y_max_m) / 2,
-                                          obstacle_height_m / 2, (0.0, 0.0, 0.0, 1.0)),
-                            "scale": {"x": ob.x_max_m - ob.x_min_m, "y": ob.y_max_m - ob.y_min_m,
-                                      "z": obstacle_height_m},
-                            "color": {"r": 0.45, "g": 0.45, "b": 0.5, "a": 0.9}})
-        for i, (x, y) in enumerate(waypoints):
-            markers.append({"header": head, "ns": "waypoints", "id": i + 1, "type": 2,
-                            "pose": _pose(x, y, 0.05, (0.0, 0.0, 0.0, 1.0)),
-                            "scale": {"x": 0.2, "y": 0.2, "z": 0.1},
-                            "color": {"r": 1.0, "g": 0.8, "b": 0.1, "a": 1.0},
-                            "text": f"waypoint {i + 1}"})
-        self._write(topics.SITE, "visualization_msgs/msg/MarkerArray", {"markers": markers},
-                    t_ns)
+        markers = [("obstacles", i + 1, 1, ((ob.x_min_m + ob.x_max_m) / 2,
+                                            (ob.y_min_m + ob.y_max_m) / 2, obstacle_height_m / 2),
+                    (ob.x_max_m - ob.x_min_m, ob.y_max_m - ob.y_min_m, obstacle_height_m),
+                    (0.45, 0.45, 0.5, 0.9), "") for i, ob in enumerate(obstacles)]
+        markers += [("waypoints", i + 1, 2, (x, y, 0.05), (0.2, 0.2, 0.1), (1.0, 0.8, 0.1, 1.0),
+                     f"waypoint {i + 1}") for i, (x, y) in enumerate(waypoints)]
+        w = cdr.Writer()
+        w.u32(len(markers))
+        for ns_, mid, kind, xyz, scale, rgba, text in markers:
+            w.header(t_ns, "site")
+            w.string(ns_)
+            w.pack(_I3, mid, kind, 0, align=4)
+            w.pack(_D10, *xyz, 0.0, 0.0, 0.0, 1.0, *scale, align=8)
+            w.pack(_F4, *rgba, align=4)
+            w.time(0)  # lifetime 0: for ever
+            w.boolean(False)
+            w.u32(0)  # points
+            w.u32(0)  # colors
+            w.string("")  # texture_resource
+            w.header(0, "")  # texture: an empty CompressedImage
+            w.string("")
+            w.octets(b"")
+            w.u32(0)  # uv_coordinates
+            w.string(text)
+            w.string("")  # mesh_resource
+            w.string("")  # mesh_file: filename, data
+            w.octets(b"")
+            w.boolean(False)
+        self._write(topics.SITE, "visualization_msgs/msg/MarkerArray", w.bytes(), t_ns)
 
     def transforms(self, t_ns: int, tfs: Sequence[Transform]) -> None:
-        self._write(topics.TF, "tf2_msgs/msg/TFMessage", {"transforms": [
-            {"header": _header(t_ns, t.parent), "child_frame_id": t.child,
-             "transform": {"translation": {"x": t.x_m, "y": t.y_m, "z": t.z_m},
-                           "rotation": dict(zip("xyzw", t.q, strict=True))}}
-            for t in tfs]}, t_ns)
+        self._write(topics.TF, "tf2_msgs/msg/TFMessage", cdr.tf_message(t_ns, tfs), t_ns)
 
     def pose(self, t_ns: int, p: Pose) -> None:
         self._write(topics.pose(p.name), "geometry_msgs/msg/PoseStamped",
-                    {"header": _header(t_ns, "site"),
-                     "pose": _pose(p.x_m, p.y_m, p.z_m, p.quaternion())}, t_ns)
+                    cdr.pose_stamped(t_ns, "site", p.x_m, p.y_m, p.z_m, p.quaternion()), t_ns)
 
     def distances(self, t_ns: int, pairs: dict[str, float]) -> None:
-        self._write(topics.DISTANCES, "agc_msgs/msg/Distances",
-                    {"header": _header(t_ns), "pairs": list(pairs),
-                     "distances_m": list(pairs.values())}, t_ns)
+        self._write(topics.DISTANCES, "agc_msgs/msg/Distances", cdr.distances(t_ns, pairs),
+                    t_ns)
 
     def image(self, t_ns: int, cam: str, jpeg: bytes, model: CameraModel) -> None:
-        m, head = model, _header(t_ns, model.frame)
-        self._write(topics.image(cam), "sensor_msgs/msg/CompressedImage",
-                    {"header": head, "format": "jpeg", "data": jpeg}, t_ns)
-        self._write(topics.calibration(cam), "sensor_msgs/msg/CameraInfo", {
-            "header": head, "height": m.height_px, "width": m.width_px,
-            "distortion_model": "plumb_bob", "d": list(m.distortion) or [0.0] * 5,
-            "k": [m.fx_px, 0.0, m.cx_px, 0.0, m.fy_px, m.cy_px, 0.0, 0.0, 1.0],
-            "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            "p": [m.fx_px, 0.0, m.cx_px, 0.0, 0.0, m.fy_px, m.cy_px, 0.0, 0.0, 0.0, 1.0, 0.0]},
-            t_ns)
+        m = model
+        w = cdr.Writer()
+        w.header(t_ns, m.frame)
+        w.string("jpeg")
+        w.octets(jpeg)
+        self._write(f"{topics.image(cam)}/compressed", "sensor_msgs/msg/CompressedImage",
+                    w.bytes(), t_ns)
+        w = cdr.Writer()
+        w.header(t_ns, m.frame)
+        w.pack(_U2, m.height_px, m.width_px, align=4)
+        w.string("plumb_bob")
+        w.f64s(list(m.distortion) or [0.0] * 5)
+        w.f64s([m.fx_px, 0.0, m.cx_px, 0.0, m.fy_px, m.cy_px, 0.0, 0.0, 1.0], fixed=True)
+        w.f64s([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], fixed=True)
+        w.f64s([m.fx_px, 0.0, m.cx_px, 0.0, 0.0, m.fy_px, m.cy_px, 0.0, 0.0, 0.0, 1.0, 0.0],
+               fixed=True)
+        w.pack(_U6, 0, 0, 0, 0, 0, 0, align=4)  # binning x, y; roi x, y, height, width
+        w.boolean(False)  # roi.do_rectify
+        self._write(f"/{cam}/camera_info", "sensor_msgs/msg/CameraInfo", w.bytes(), t_ns)
 
     def blocks(self, t_ns: int, robot: str, frame: int, blocks: list) -> None:
-        self._write(topics.blocks(robot), "agc_msgs/msg/Blocks", {
-            "header": _header(t_ns, topics.camera(robot)), "frame": frame,
-            "blocks": [{"signature": b.signature, "x_px": b.x, "y_px": b.y, "width_px": b.width,
-                        "height_px": b.height, "angle_deg": b.angle, "index": b.index,
-                        "age": b.age} for b in blocks]}, t_ns)
+        self._write(topics.blocks(robot), "agc_msgs/msg/Blocks",
+                    cdr.blocks(t_ns, topics.camera(robot), frame, blocks), t_ns)
 
     def annotations(self, t_ns: int, robot: str, blocks: list) -> None:
         """No ROS 2 type for image overlays: the blocks topic has them."""
 
     def telemetry(self, t_ns: int, robot: str, fields: dict) -> None:
-        msg = {k: (_nan(v) if k.endswith(("_m", "_rad", "_mps", "_radps", "_per_s")) else v)
-               for k, v in fields.items()}
         self._write(topics.telemetry(robot), "agc_msgs/msg/Telemetry",
-                    msg | {"header": _header(t_ns, topics.ros_name(robot)), "robot": robot},
-                    t_ns)
+                    cdr.telemetry(t_ns, topics.ros_name(robot), robot, fields), t_ns)
 
     def formation(self, t_ns: int, robot: str, fields: dict) -> None:
-        msg = {k: (v if k == "target_lost" else _nan(v)) for k, v in fields.items()}
         self._write(topics.formation(robot), "agc_msgs/msg/Formation",
-                    msg | {"header": _header(t_ns), "robot": robot}, t_ns)
+                    cdr.formation(t_ns, robot, fields), t_ns)
 
     def radio(self, t_ns: int, f: dict) -> None:
-        import base64
-
-        self._write(topics.RADIO, "agc_msgs/msg/RadioFrame", {
-            "header": _header(t_ns), "length": f["length"],
-            "frame_type": f.get("frame_type", ""), "seq": f.get("seq", 0),
-            "dest_pan": _opt(f.get("dest_pan")), "dest": _opt(f.get("dest")),
-            "src": _opt(f.get("src")), "ack_request": bool(f.get("ack_request")),
-            "message": f.get("message", ""), "authenticated": bool(f.get("authenticated")),
-            "key_id": f.get("key_id", 0), "sender": f.get("sender", 0),
-            "counter": f.get("counter", 0),
-            "fields_json": json.dumps(f["fields"]) if "fields" in f else "",
-            "error": f.get("error") or f.get("message_error") or "",
-            "psdu": base64.b64decode(f["psdu"])}, t_ns)
+        w = cdr.Writer()
+        w.header(t_ns, "")
+        w.u16(f["length"])
+        w.string(f.get("frame_type", ""))
+        w.u8(f.get("seq", 0))
+        w.pack(_I3, _opt(f.get("dest_pan")), _opt(f.get("dest")), _opt(f.get("src")),
+               align=4)
+        w.boolean(bool(f.get("ack_request")))
+        w.string(f.get("message", ""))
+        w.boolean(bool(f.get("authenticated")))
+        w.u8(f.get("key_id", 0))
+        w.u16(f.get("sender", 0))
+        w.u32(f.get("counter", 0))
+        w.string(json.dumps(f["fields"]) if "fields" in f else "")
+        w.string(f.get("error") or f.get("message_error") or "")
+        w.octets(base64.b64decode(f["psdu"]))
+        self._write(topics.RADIO, "agc_msgs/msg/RadioFrame", w.bytes(), t_ns)
 
     def mavlink(self, t_ns: int, direction: str, f: dict) -> None:
-        import base64
-
-        self._write(topics.mavlink(direction), "agc_msgs/msg/Mavlink", {
-            "header": _header(t_ns), "direction": direction, "name": f["name"],
-            "msg_id": f["msg_id"], "sysid": f["sysid"], "compid": f["compid"],
-            "fields_json": json.dumps(f["fields"]), "raw": base64.b64decode(f["raw"])}, t_ns)
+        w = cdr.Writer()
+        w.header(t_ns, "")
+        w.string(direction)
+        w.string(f["name"])
+        w.u32(f["msg_id"])
+        w.u8(f["sysid"])
+        w.u8(f["compid"])
+        w.string(json.dumps(f["fields"]))
+        w.octets(base64.b64decode(f["raw"]))
+        self._write(topics.mavlink(direction), "agc_msgs/msg/Mavlink", w.bytes(), t_ns)
 
     def event(self, t_ns: int, detail: dict) -> None:
-        rest = {k: v for k, v in detail.items() if k != "event"}
-        self._write(topics.EVENTS, "agc_msgs/msg/Event", {
-            "header": _header(t_ns), "event": detail.get("event", ""),
-            "detail_json": json.dumps(rest)}, t_ns)
+        w = cdr.Writer()
+        w.header(t_ns, "")
+        w.string(detail.get("event", ""))
+        w.string(json.dumps({k: v for k, v in detail.items() if k != "event"}))
+        self._write(topics.EVENTS, "agc_msgs/msg/Event", w.bytes(), t_ns)
 
     def log(self, t_ns: int, process: str, level: str, text: str) -> None:
-        self._write(topics.ROSOUT, "rcl_interfaces/msg/Log", {
-            "stamp": {"sec": t_ns // SEC_NS, "nanosec": t_ns % SEC_NS},
-            "level": LEVELS.get(level, 20), "name": process, "msg": text, "file": "",
-            "function": "", "line": 0}, t_ns)
+        w = cdr.Writer()
+        w.time(t_ns)
+        w.u8(LEVELS.get(level, 20))
+        for s in (process, text, "", ""):  # name, msg, file, function
+            w.string(s)
+        w.u32(0)
+        self._write(topics.ROSOUT, "rcl_interfaces/msg/Log", w.bytes(), t_ns)
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._writer.finish()
-            self._file.close()
+        for ch in self._channels.values():
+            ch.close()
+        self._channels.clear()
 
 
-def _pose(x: float, y: float, z: float, q) -> dict:
-    return {"position": {"x": x, "y": y, "z": z}, "orientation": dict(zip("xyzw", q,
-                                                                            strict=True))}
+_I3 = struct.Struct("<3i")
+_D10 = struct.Struct("<10d")
+_F4 = struct.Struct("<4f")
+_U2 = struct.Struct("<2I")
+_U6 = struct.Struct("<6I")
+
+
+def _opt(v) -> int:
+    return -1 if v is None else int(v)
 
 
 PACKAGE_XML = """\
