@@ -139,9 +139,9 @@ def test_the_decoded_poses_are_the_trajectories(missions):
     frames = {(t.parent_frame_id, t.child_frame_id) for t in tf.transforms}
     assert ("site", "leader") in frames and ("follower1", "follower1/camera") in frames
     d = json.loads(read(path)[0][topics.DISTANCES][-1][2].data)
-    last = rows[-1]
-    assert d["leader_follower1"] == pytest.approx(math.hypot(last[1] - last[4],
-                                                             last[2] - last[5]))
+    last, lead, f1 = rows[-1], head.index("leader_x_m"), head.index("follower1_x_m")
+    assert d["leader_follower1"] == pytest.approx(math.hypot(last[lead] - last[f1],
+                                                             last[lead + 1] - last[f1 + 1]))
 
 
 def test_follower_cameras_images_and_blocks(missions):

@@ -1,0 +1,107 @@
+"""A client speaking Foxglove's WebSocket protocol (aiohttp: subprotocol foxglove.sdk.v1,
+subscribe by channel id, binary message frames) connected to a running ``--foxglove`` server
+receives poses and an image during the run, in lockstep and in real time."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+import struct
+import threading
+
+import aiohttp
+import pytest
+from mcap.records import Schema
+from mcap_protobuf.decoder import DecoderFactory
+
+from agc.hil.mcap import topics
+from agc.hil.mcap.record import McapOptions
+from agc.hil.run import run
+from agc.hil.scenario import load, with_ground_station
+
+pytestmark = pytest.mark.slow
+TIMEOUT_S = 30.0
+WANTED = (topics.pose("leader"), topics.image(topics.camera("follower1")))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def watch(port: int, done: threading.Event, subscribed: threading.Event) -> dict:
+    """Subscribe to WANTED as they are advertised; the first message of each, decoded, and
+    whether the run was still going when it came."""
+    got, channels, subs = {}, {}, {}
+    async with aiohttp.ClientSession() as session, session.ws_connect(
+            f"ws://127.0.0.1:{port}/", protocols=("foxglove.sdk.v1",)) as ws:
+        while len(got) < len(WANTED):
+            msg = await ws.receive(timeout=TIMEOUT_S)
+            if msg.type == aiohttp.WSMsgType.TEXT:
+                op = json.loads(msg.data)
+                if op["op"] != "advertise":
+                    continue
+                new = []
+                for ch in op["channels"]:
+                    if ch["topic"] in WANTED and ch["topic"] not in subs.values():
+                        channels[ch["id"]] = ch
+                        subs[len(subs) + 1] = ch["topic"]
+                        new.append({"id": len(subs), "channelId": ch["id"]})
+                if new:
+                    await ws.send_str(json.dumps({"op": "subscribe", "subscriptions": new}))
+                if len(subs) == len(WANTED):
+                    subscribed.set()
+            elif msg.type == aiohttp.WSMsgType.BINARY and msg.data[0] == 0x01:
+                sub_id, t_ns = struct.unpack_from("<IQ", msg.data, 1)
+                topic = subs[sub_id]
+                ch = next(c for c in channels.values() if c["topic"] == topic)
+                schema = Schema(id=1, name=ch["schemaName"], encoding="protobuf",
+                                data=__import__("base64").b64decode(ch["schema"]))
+                decode = DecoderFactory().decoder_for("protobuf", schema)
+                got.setdefault(topic, (t_ns, decode(msg.data[13:]), not done.is_set()))
+            else:
+                raise AssertionError(f"unexpected {msg.type}")
+    return got
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "realtime"])
+def test_a_foxglove_client_gets_poses_and_an_image_during_the_run(tmp_path, realtime):
+    port, started, subscribed, done = free_port(), threading.Event(), threading.Event(), \
+        threading.Event()
+    client: dict = {}
+
+    def progress(now_s, _world, _operator) -> None:
+        started.set()
+        if not realtime and now_s >= 0.3:  # hold lockstep (seconds ahead of any viewer)
+            subscribed.wait(TIMEOUT_S)    # until the client has subscribed
+
+    def watcher() -> None:  # run() wants the main thread (its signal handlers)
+        try:
+            if started.wait(TIMEOUT_S):
+                client["got"] = asyncio.run(watch(port, done, subscribed))
+        except BaseException as exc:  # reported below
+            client["error"] = exc
+        finally:
+            subscribed.set()
+
+    thread = threading.Thread(target=watcher)
+    thread.start()
+    try:
+        summary = run(with_ground_station(load("paper"), False), tmp_path / "run",
+                      duration_s=3.0 if realtime else 2.0, realtime=realtime,
+                      on_progress=progress,
+                      mcap=McapOptions(file=False, foxglove=f"127.0.0.1:{port}"))
+    finally:
+        done.set()
+        thread.join(TIMEOUT_S * 2)
+    assert "error" not in client, client.get("error")
+    assert summary["stop_reason"] == "duration reached"
+    assert not (tmp_path / "run" / "run.mcap").exists()  # file=False: only served
+    got = client["got"]
+    t_ns, pose, during = got[topics.pose("leader")]
+    assert during and pose.frame_id == "site" and pose.pose.position.x > -1.0
+    t_ns, image, during = got[topics.image(topics.camera("follower1"))]
+    assert during and image.format == "jpeg" and image.data[:2] == b"\xff\xd8"
+    assert t_ns <= summary["sim_time_s"] * 1e9
