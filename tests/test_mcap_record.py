@@ -211,3 +211,36 @@ def test_export_builds_the_same_channels_from_the_run_directory(missions, tmp_pa
 def test_export_refuses_a_directory_that_is_no_run(tmp_path, capsys):
     assert hil_main(["export", str(tmp_path), "--mcap"]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def layout_topics(node, out=None) -> set[str]:
+    """Every topic a Foxglove layout names (a message path's topic is before its first dot)."""
+    out = set() if out is None else out
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if isinstance(value, str) and value.startswith("/") and key in (
+                    "value", "xValuePath", "imageTopic", "calibrationTopic", "topicPath",
+                    "topicToRender"):
+                out.add(value.split(".")[0])
+            elif isinstance(value, dict) and key == "annotations":
+                out.update(value)
+            else:
+                layout_topics(value, out)
+    elif isinstance(node, list):
+        for item in node:
+            layout_topics(item, out)
+    return out
+
+
+def test_the_layout_in_docs_opens_the_recordings_topics(missions):
+    from pathlib import Path
+
+    from agc.hil.mcap import layout
+
+    shipped = Path(__file__).resolve().parent.parent / "docs" / "foxglove-layout.json"
+    assert shipped.read_text() == layout.text(), "python -m agc.hil.mcap.layout"
+    named = layout_topics(json.loads(shipped.read_text()))
+    assert len(named) > 15
+    dirs, _ = missions
+    _, summary = read(dirs["gs"] / "run.mcap")
+    assert named <= {c.topic for c in summary.channels.values()}
