@@ -243,4 +243,6 @@ def test_the_layout_in_docs_opens_the_recordings_topics(missions):
     assert len(named) > 15
     dirs, _ = missions
     _, summary = read(dirs["gs"] / "run.mcap")
+    if not json.loads((dirs["gs"] / "events.json").read_text()):
+        named.discard(topics.EVENTS)  # made at the first event: none in 3 s
     assert named <= {c.topic for c in summary.channels.values()}
