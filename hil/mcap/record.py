@@ -10,8 +10,10 @@ with and without it, ``tests/test_mcap_record.py``):
 - each follower camera's answered frames (``EmulatedPixy.observers``): its blocks, every
   frame; its image at ``camera_rate_hz``, drawn whole from the same discs by a copy of its
   renderer with its own noise (so the camera's own random draws are untouched);
-- the drone's video at ``video_rate_hz``, drawn from the same poses by a copy of its renderer
-  (own noise), JPEG, with its calibration; drawn even when no ground station looks;
+- the drone's video at ``video_rate_hz``: the frames handed to the ground station (a tee on
+  the drone's video port; raw frames read from the frame ring and compressed, or the
+  real-time feed's JPEGs as they are), stamped when handed over (up to a frame period after
+  their instant), with its calibration; none without a ground station (none is drawn);
 - the telemetry the scripted operator heard on the air (a perfect monitor) and each
   follower's formation state from it; the recorder's events; the processes' log files and
   the station's tlog (MAVLink), read as they grow.
@@ -20,8 +22,7 @@ Cost on the world's thread: a few microseconds a message (``bench/bench_mcap.py`
 images are drawn and compressed on a worker thread (OpenCV lets go of the GIL) and logged
 by the world's thread when done; foxglove-sdk writes and compresses the file in Rust.
 Batches: the air, the cameras' blocks, telemetry and events every ``BATCH_PERIOD_S``; logs
-and the tlog every ``FILE_PERIOD_S``. Not recorded: the frames the ground station saw (the
-record's are drawn from the same poses, with other sensor noise), RoboClaw traffic.
+and the tlog every ``FILE_PERIOD_S``. Not recorded: RoboClaw traffic.
 """
 
 from __future__ import annotations
@@ -202,35 +203,45 @@ class McapRecording:
         """On the worker: the whole frame, as JPEG."""
         return _jpeg(renderer.render(discs))
 
-    def _drone_video(self):
-        from agc.groundstation.pinhole import Calibration
+    def _drone_video(self) -> CameraModel:
+        """The frames the ground station is handed (a tee on the drone's video port): raw
+        ones from the frame ring in lockstep, JPEGs in real time; so no frame is drawn twice
+        and none at all without a ground station (nobody looks: none is rendered)."""
+        from agc.groundstation.frame_feed import RingReader
 
-        r = copy.copy(self.drone.renderer)
-        r.rng = np.random.default_rng(zlib.crc32(f"mcap:{self.world.seed}:drone".encode()))
-        cal: Calibration = r.cal
+        cal = self.drone.renderer.cal
         k = cal.camera_matrix
         cm = CameraModel(topics.DRONE_CAMERA, cal.width_px, cal.height_px, float(k[0, 0]),
                          float(k[1, 1]), float(k[0, 2]), float(k[1, 2]),
                          tuple(float(d) for d in np.ravel(cal.distortion)))
-        return r, cm
+        self._ring = RingReader()
+        port = self.drone.video
+        write = port.write
 
-    def _drone_frame(self, now_s: float) -> None:
-        from agc.hil.drone.camera import RobotTop
+        def tee(data: bytes) -> None:
+            write(data)
+            if self.options.video_rate_hz:
+                self._video_frame(data)
 
-        renderer, cm = self._video
-        c = self.drone.autopilot.copter
-        sc, rigs = self.world.scenario, self.world.rigs
-        lead = rigs[sc.leader.name].robot
-        robots = [RobotTop(lead.x_m, lead.y_m, lead.heading_rad, True)]
-        robots += [RobotTop(rigs[f.name].robot.x_m, rigs[f.name].robot.y_m,
-                            rigs[f.name].robot.heading_rad, False, i)
-                   for i, f in enumerate(sc.followers)]
-        self._submit(ns(now_s), topics.DRONE_CAMERA, cm, None, self._draw_drone, renderer,
-                     (c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad, robots))
+        port.write = tee
+        return cm
 
-    @staticmethod
-    def _draw_drone(renderer, view) -> bytes:
-        return _jpeg(renderer.render(*view))
+    def _video_frame(self, record: bytes) -> None:
+        from agc.groundstation.frame_feed import JPEG_TAG, RAW_TAG, parse_raw_record
+
+        now_s = self.world.events.now_s
+        if now_s < self._next_image_s.get("drone", 0.0):
+            return
+        self._next_image_s["drone"] = now_s + 1.0 / self.options.video_rate_hz
+        if record[:4] == JPEG_TAG:
+            done: Future = Future()
+            done.set_result(record[8:])
+            self._pending.append((ns(now_s), topics.DRONE_CAMERA, done, self._video, None))
+        elif record[:4] == RAW_TAG:
+            parsed = parse_raw_record(record, 0)
+            frame = self._ring.frame(*parsed[1][:4]) if parsed else None
+            if frame is not None:
+                self._submit(ns(now_s), topics.DRONE_CAMERA, self._video, None, _jpeg, frame)
 
     def _submit(self, t_ns: int, cam: str, cm: CameraModel, blocks, fn, *args) -> None:
         if self._pool is None:
@@ -269,9 +280,6 @@ class McapRecording:
             sink.pose(t_ns, p)
             tfs += [model.robot_transform(p),
                     model.drone_camera(c.east_m, c.north_m, c.altitude_m, c.yaw_rad)]
-            if self.options.video_rate_hz and now_s >= self._next_image_s.get("drone", 0.0):
-                self._next_image_s["drone"] = now_s + 1.0 / self.options.video_rate_hz
-                self._drone_frame(now_s)
         sink.transforms(t_ns, tfs)
         sink.distances(t_ns, {key: ((xy[a][0] - xy[b][0]) ** 2 + (xy[a][1] - xy[b][1]) ** 2)
                               ** 0.5 for a, b, key in self._pairs})
@@ -342,6 +350,8 @@ class McapRecording:
             if self._pool is not None:
                 self._pool.shutdown(wait=True)
             self._log_images(wait=True)
+            if self._video is not None:
+                self._ring.close()
             now_s = self.world.now_s
             self._batch(now_s, final=True)
             self._files(now_s, final=True)
