@@ -11,6 +11,22 @@ the world process's CPU time while serving (the summary's ``cpu_s.world``) and t
 process's CPU over the whole ``run()`` (``process_cpu_s``: the image worker and the writer's
 threads included, and the closing of the file). Wall time on a shared machine is noisy: read
 the CPU figures beside it. The goal: at most 10 % of the mission's wall time.
+
+Measured (10 s of the paper mission, medians of 2, this 2-core machine shared with others'
+benchmarks; same trajectories with and without in every run):
+
+| mission | recording | wall s | world CPU s | harness CPU s | added CPU / wall |
+| --- | --- | --- | --- | --- | --- |
+| without the drone | none | 5.23 | 1.14 | 1.24 | |
+| | foxglove | 5.74 (+9.6 %) | 1.37 (+20 %) | 1.46 (+18 %) | 4.3 % |
+| | ros2 | 5.37 (+2.6 %) | 1.29 (+13 %) | 1.37 (+11 %) | 2.5 % |
+| drone + ground station | none | 9.10 | 2.45 | 2.77 | |
+| | foxglove | 10.13 (+11 %) | 2.89 (+18 %) | 3.16 (+14 %) | 4.2 % |
+| | ros2 | 10.31 (+13 %) | 2.89 (+18 %) | 3.20 (+15 %) | 4.6 % |
+
+An earlier run of the same (3 repeats, without the drone) gave foxglove -1.7 % wall and
+ros2 +10.7 %: the wall figures move by about 10 % from run to run here; the recording's own
+CPU, 4-5 % of the mission's wall, is the steadier figure.
 """
 
 from __future__ import annotations
