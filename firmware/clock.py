@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Protocol
 
+from agc.firmware.errors import FirmwareError
+
 
 class Clock(Protocol):
     def now_s(self) -> float: ...
@@ -76,7 +78,7 @@ CLOCKS: dict[str, Callable[[str], Clock]] = {"wall": lambda _arg: WallClock(),
                                              "lockstep": _lockstep}
 
 
-class ClockError(RuntimeError):
+class ClockError(FirmwareError, RuntimeError):
     """A clock that cannot start or has lost its time master; one clear line."""
 
 

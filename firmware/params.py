@@ -27,8 +27,10 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from agc.firmware.errors import FirmwareError
 
-class ConfigError(ValueError):
+
+class ConfigError(FirmwareError, ValueError):
     """One clear line. Raised with ``at``, it keeps ``table``, ``key`` and ``detail`` (the
     text after the key) for callers that name the key their own way (a scenario's robot)."""
 
@@ -146,7 +148,7 @@ def _key(default, allowed, doc: str, unit: str = ""):
     return field(default=default, metadata={"allowed": allowed, "doc": doc, "unit": unit})
 
 
-class _Invalid(ValueError):
+class _Invalid(FirmwareError, ValueError):
     def __init__(self, key: str, expected: str, value: object) -> None:
         super().__init__(f"{key}: expected {expected}, got {shown(value)}")
         self.key, self.expected, self.value = key, expected, value

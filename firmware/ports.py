@@ -31,11 +31,12 @@ from typing import Protocol
 import serial
 
 from agc.firmware.clock import wait_for_input_on_os
+from agc.firmware.errors import FirmwareError
 
 READ_CHUNK = 65536
 
 
-class PortError(OSError):
+class PortError(FirmwareError, OSError):
     """A port that cannot be opened or has failed; the message is one clear line."""
 
 

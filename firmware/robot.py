@@ -10,13 +10,14 @@ from typing import TextIO
 from agc.firmware.control.odometry import Odometry, wheel_speeds
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.errors import FirmwareError
 from agc.firmware.params import Params
 from agc.firmware.scheduler import Scheduler
 from agc.firmware.security import ReplayState
 from agc.link import messages
 
 
-class BootError(RuntimeError):
+class BootError(FirmwareError, RuntimeError):
     """A device that does not answer as it should at boot; one clear line."""
 
 

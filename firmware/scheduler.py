@@ -19,9 +19,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from agc.firmware.clock import Clock
+from agc.firmware.errors import FirmwareError
 
 
-class SchedulerError(ValueError):
+class SchedulerError(FirmwareError, ValueError):
     pass
 
 

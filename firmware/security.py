@@ -14,12 +14,13 @@ import os
 import stat
 from pathlib import Path
 
-from agc.link.auth import SIMULATION_KEY_ID, KeyError_, TeamKey, Verifier, parse_keys
+from agc.firmware.errors import FirmwareError
+from agc.link.auth import SIMULATION_KEY_ID, KeyFileError, TeamKey, Verifier, parse_keys
 
 SAVE_PERIOD_S = 1.0
 
 
-class SecurityError(ValueError):
+class SecurityError(FirmwareError, ValueError):
     """A key or replay-state file that cannot be used; one clear line."""
 
 
@@ -33,7 +34,7 @@ def load_keys(path: str | Path) -> list[TeamKey]:
         raise SecurityError(f"team key {path} is readable by others: chmod 600 {path}")
     try:
         return parse_keys(text, str(path))
-    except KeyError_ as exc:
+    except KeyFileError as exc:
         raise SecurityError(str(exc)) from None
 
 

@@ -9,11 +9,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from agc.groundstation.errors import GroundStationError
+
 DEFAULT_BLOCK = 1000
 MAX_COUNTER = 0xFFFFFFFF
 
 
-class CounterError(ValueError):
+class CounterError(GroundStationError, ValueError):
     pass
 
 

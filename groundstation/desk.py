@@ -14,8 +14,10 @@ import threading
 from concurrent.futures import Future
 from dataclasses import dataclass
 
+from agc.groundstation.errors import GroundStationError
 
-class Refused(Exception):
+
+class Refused(GroundStationError):
     """A command the station will not carry out; ``status`` is the HTTP status to answer."""
 
     def __init__(self, reason: str, status: int = 422) -> None:

@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from agc.groundstation.errors import GroundStationError
+
 
 @dataclass(frozen=True)
 class PixelWaypoint:
@@ -28,7 +30,7 @@ class StartFrameWaypoint:
     left_m: float
 
 
-class InputError(ValueError):
+class InputError(GroundStationError, ValueError):
     pass
 
 

@@ -21,11 +21,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from agc.groundstation.errors import GroundStationError
+
 # camera axes in body (FRD) axes: x_c = right, y_c = backward, z_c = down
 _BODY_FROM_CAMERA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
-class CalibrationError(ValueError):
+class CalibrationError(GroundStationError, ValueError):
     pass
 
 

@@ -16,10 +16,12 @@ import math
 import tomllib
 from dataclasses import dataclass
 
+from agc.groundstation.errors import GroundStationError
+
 DEFAULT_MARGIN_M = 0.3
 
 
-class SiteError(ValueError):
+class SiteError(GroundStationError, ValueError):
     pass
 
 

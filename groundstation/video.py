@@ -23,6 +23,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from agc.firmware.ports import Port  # noqa: E402
+from agc.groundstation.errors import GroundStationError
 from agc.groundstation.frame_feed import (  # noqa: E402
     JPEG_TAG,
     RAW_TAG,
@@ -34,7 +35,7 @@ HARNESS_PREFIX = "harness:"
 DEFAULT_FILE_FPS = 30.0
 
 
-class VideoError(ValueError):
+class VideoError(GroundStationError, ValueError):
     pass
 
 

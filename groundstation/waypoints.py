@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agc.groundstation.errors import GroundStationError
 from agc.groundstation.operator_input import (
     PixelWaypoint,
     StartFrameWaypoint,
@@ -32,7 +33,7 @@ from agc.groundstation.site_map import SiteMap
 Entry = PixelWaypoint | StartFrameWaypoint
 
 
-class WaypointRefused(ValueError):
+class WaypointRefused(GroundStationError, ValueError):
     """A waypoint the station will not take; the message is one line starting
     ``waypoint refused:``, the same on the page and on standard error."""
 

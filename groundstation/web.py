@@ -21,17 +21,18 @@ from importlib import resources
 from aiohttp import WSMsgType, web
 
 from agc.groundstation import desk as d
+from agc.groundstation.errors import GroundStationError
 
 COMMAND_TIMEOUT_S = 5.0
 PUMP_WAIT_S = 0.5
 MAX_BODY_BYTES = 4096
 
 
-class UiError(OSError):
+class UiError(GroundStationError, OSError):
     pass
 
 
-class BadRequest(Exception):
+class BadRequest(GroundStationError):
     pass
 
 

@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from agc.hil.errors import HarnessError
+
 SHAPES = ("v", "line", "column", "box")
 MAX_FOLLOWERS = 8
 CAMERA_OFFSET_M = 0.18
@@ -35,7 +37,7 @@ MAX_RANGE_M = 3.2
 """The 10 cm marker is then about 4 px across on the Pixy2 (316 px, 60 degrees)."""
 
 
-class FormationError(ValueError):
+class FormationError(HarnessError, ValueError):
     pass
 
 

@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from agc.firmware.lockstep_clock import WAIT, WAKE, wait_format, wake_format
+from agc.hil.errors import HarnessError
 
 
-class MasterError(RuntimeError):
+class MasterError(HarnessError, RuntimeError):
     pass
 
 

@@ -17,10 +17,11 @@ from pathlib import Path
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from agc.hil.errors import HarnessError
 from agc.hil.scenario import parse
 
 
-class PlotError(ValueError):
+class PlotError(HarnessError, ValueError):
     """A run directory with nothing to plot; one clear line."""
 
 

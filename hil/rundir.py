@@ -13,8 +13,10 @@ import shutil
 import time
 from pathlib import Path
 
+from agc.hil.errors import HarnessError
 
-class RunDirError(ValueError):
+
+class RunDirError(HarnessError, ValueError):
     """A run directory that cannot be used; one clear line."""
 
 

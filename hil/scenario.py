@@ -41,10 +41,11 @@ from agc.hil import formation
 from agc.hil.attacker import ADDR16 as ATTACKER_ADDR16
 from agc.hil.attacker import AttackerSpec
 from agc.hil.device_faults import DEVICES, KINDS, DeviceFault
+from agc.hil.errors import HarnessError
 from agc.hil.plant import Obstacle, Robot
 
 
-class ScenarioError(ValueError):
+class ScenarioError(HarnessError, ValueError):
     pass
 
 

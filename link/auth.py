@@ -25,6 +25,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from agc.link import messages
+from agc.link.errors import LinkError
 from agc.link.messages import MessageError
 
 AUTH_VERSION = messages.AUTHENTICATED_VERSION
@@ -40,7 +41,7 @@ REASONS = ("bad_tag", "replay", "unknown_sender", "unknown_key", "unauthenticate
 """Why a command is rejected; ``malformed`` covers every framing or value error."""
 
 
-class KeyError_(ValueError):  # noqa: N801 - not the builtin KeyError
+class KeyFileError(LinkError, ValueError):
     """A key file that cannot be used; the message is one clear line."""
 
 
@@ -64,27 +65,27 @@ def format_key(key: TeamKey) -> str:
 
 def parse_keys(text: str, source: str) -> list[TeamKey]:
     """Key-file lines ``agc-team-key-v1 KEY_ID HEX64`` (the first is the one to send with;
-    more are accepted, for rotation). Raises ``KeyError_`` with one clear line."""
+    more are accepted, for rotation). Raises ``KeyFileError`` with one clear line."""
     keys = []
     for number, line in enumerate(text.splitlines(), 1):
         words = line.split("#", 1)[0].split()
         if not words:
             continue
         if len(words) != 3 or words[0] != KEY_FILE_MAGIC or not words[1].isdigit():
-            raise KeyError_(f"{source}:{number}: expected '{KEY_FILE_MAGIC} KEY_ID HEX', "
+            raise KeyFileError(f"{source}:{number}: expected '{KEY_FILE_MAGIC} KEY_ID HEX', "
                             f"not a team key")
         try:
             secret = bytes.fromhex(words[2])
         except ValueError:
-            raise KeyError_(f"{source}:{number}: the key is not hexadecimal") from None
+            raise KeyFileError(f"{source}:{number}: the key is not hexadecimal") from None
         if len(secret) != KEY_BYTES or not 0 <= int(words[1]) <= 255:
-            raise KeyError_(f"{source}:{number}: expected a {KEY_BYTES}-byte key and an id "
+            raise KeyFileError(f"{source}:{number}: expected a {KEY_BYTES}-byte key and an id "
                             f"0-255")
         keys.append(TeamKey(int(words[1]), secret))
     if not keys:
-        raise KeyError_(f"{source}: no key in the file")
+        raise KeyFileError(f"{source}: no key in the file")
     if len({k.key_id for k in keys}) != len(keys):
-        raise KeyError_(f"{source}: a key id appears twice")
+        raise KeyFileError(f"{source}: a key id appears twice")
     return keys
 
 
@@ -108,10 +109,9 @@ class Opened:
     counter: int
 
 
-class Rejected(Exception):
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
+class Rejected(MessageError):
+    """A command the verifier refuses; ``reason`` is one of ``REASONS``. A ``MessageError``,
+    so a ``messages.MessageReceiver`` counts it under its reason like any bad payload."""
 
 
 class Verifier:

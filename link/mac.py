@@ -16,6 +16,8 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
+from agc.link.errors import LinkError
+
 FRAME_DATA = 1
 FRAME_ACK = 2
 BROADCAST_PAN = 0xFFFF
@@ -30,7 +32,7 @@ class AddrMode(IntEnum):
     LONG = 3
 
 
-class MacFrameError(ValueError):
+class MacFrameError(LinkError, ValueError):
     """Bytes that are not a valid MAC frame (bad FCS, truncated, unsupported fields)."""
 
 

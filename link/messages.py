@@ -16,6 +16,8 @@ from collections import Counter
 from dataclasses import dataclass, fields
 from enum import IntFlag
 
+from agc.link.errors import LinkError
+
 TYPE_WAYPOINT = 0x01
 TYPE_TELEMETRY = 0x02
 TYPE_FORMATION = 0x03
@@ -24,7 +26,7 @@ VERSION = 1
 AUTHENTICATED_VERSION = 2
 
 
-class MessageError(ValueError):
+class MessageError(LinkError, ValueError):
     """A payload that is not a valid message; ``reason`` is a short counter key."""
 
     def __init__(self, reason: str, detail: str) -> None:
@@ -235,10 +237,5 @@ class MessageReceiver:
             return decode(payload)
         if self.verifier is None:
             raise MessageError("unknown_key", "an authenticated command, and no key here")
-        try:
-            return self.verifier.open(payload).message
-        except Exception as exc:  # agc.link.auth.Rejected: counted there too
-            reason = getattr(exc, "reason", None)
-            if reason is None:
-                raise
-            raise MessageError(reason, str(exc)) from None
+        # a refusal is an agc.link.auth.Rejected, a MessageError: counted there and in accept
+        return self.verifier.open(payload).message

@@ -19,6 +19,8 @@ import struct
 from collections import Counter
 from dataclasses import dataclass
 
+from agc.link.errors import LinkError
+
 DELIMITER = 0x7E
 ESCAPE = 0x7D
 XON = 0x11
@@ -58,7 +60,7 @@ MODEM_WATCHDOG_RESET = 0x01
 MODEM_COORDINATOR_STARTED = 0x06
 
 
-class XBeeFrameError(ValueError):
+class XBeeFrameError(LinkError, ValueError):
     """A frame body that does not fit its frame type (raised by ``parse_frame_data``)."""
 
 

@@ -105,7 +105,7 @@ def test_property_random_payloads_never_pass_nor_raise_otherwise(payload):
     (f"{auth.KEY_FILE_MAGIC} 1 {'00' * 32}\n{auth.KEY_FILE_MAGIC} 1 {'11' * 32}\n", "twice"),
 ])
 def test_key_file_errors_are_one_line(text, expected):
-    with pytest.raises(auth.KeyError_, match=expected):
+    with pytest.raises(auth.KeyFileError, match=expected):
         auth.parse_keys(text, "team.key")
 
 

@@ -18,6 +18,8 @@ import struct
 from collections import Counter
 from dataclasses import dataclass
 
+from agc.firmware.errors import FirmwareError
+
 ACK = 0xFF
 SET_SERIAL_TIMEOUT = 14
 READ_SERIAL_TIMEOUT = 15
@@ -34,7 +36,7 @@ REPLY_DATA_LEN = {READ_SERIAL_TIMEOUT: 1, READ_ENCODERS: 8, READ_SPEEDS: 8}
 VERSION_MAX_LEN = 48
 
 
-class RoboClawError(ValueError):
+class RoboClawError(FirmwareError, ValueError):
     pass
 
 

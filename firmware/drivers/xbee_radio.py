@@ -12,11 +12,12 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 
+from agc.firmware.errors import FirmwareError
 from agc.firmware.ports import Port
 from agc.link import messages, xbee
 
 
-class RadioError(RuntimeError):
+class RadioError(FirmwareError, RuntimeError):
     pass
 
 

@@ -19,10 +19,11 @@ import contextlib
 import select
 import socket
 
+from agc.hil.errors import HarnessError
 from agc.hil.pty import PtyPort
 
 
-class LinkError(ValueError):
+class LinkError(HarnessError, ValueError):
     pass
 
 

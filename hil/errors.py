@@ -1,0 +1,9 @@
+"""The root of the harness's exceptions (``agc.link.errors`` holds the whole tree)."""
+
+from __future__ import annotations
+
+from agc.link.errors import AgcError
+
+
+class HarnessError(AgcError):
+    """A scenario, run directory, plot or simulated process the harness cannot use."""
