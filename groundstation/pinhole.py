@@ -39,22 +39,101 @@ class Calibration:
     height_px: int
 
 
+MAX_IMAGE_PX = 16384
+DISTORTION_COUNTS = (4, 5, 8, 12, 14)
+"""How many distortion coefficients OpenCV's model takes."""
+
+
 def load_calibration(path: str | Path) -> Calibration:
-    """An OpenCV calibration file (cv2.FileStorage YAML or XML): camera_matrix,
-    distortion_coefficients, image_width, image_height."""
-    if not Path(path).is_file():
-        raise CalibrationError(f"calibration file {path} not found")
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    """An OpenCV calibration file (cv2.FileStorage YAML, XML or JSON): camera_matrix,
+    distortion_coefficients, image_width, image_height, all checked. Raises
+    ``CalibrationError`` (one line) for a file that cannot be read or parsed, a key that is
+    missing, a camera matrix that is not [[fx s cx] [0 fy cy] [0 0 1]] with fx, fy > 0 and
+    the principal point in the image, distortion that is not 4, 5, 8, 12 or 14 coefficients,
+    a value that is not finite, or an image size that is not 1-16384 pixels."""
     try:
-        k = fs.getNode("camera_matrix").mat()
-        d = fs.getNode("distortion_coefficients").mat()
-        w, h = fs.getNode("image_width").real(), fs.getNode("image_height").real()
+        text = Path(path).read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise CalibrationError(f"calibration file {path} not found") from None
+    except OSError as exc:
+        raise CalibrationError(f"calibration file {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise CalibrationError(f"{path}: not an OpenCV calibration file (not text)") from None
+    if not text.strip():
+        raise CalibrationError(f"{path}: not an OpenCV calibration file (empty)")
+    try:
+        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+    except (cv2.error, SystemError) as exc:  # OpenCV 5 wraps its cv2.error in SystemError
+        raise CalibrationError(f"{path}: not an OpenCV calibration file "
+                               f"({_parse_error(exc)})") from None
+    try:
+        k = _matrix(fs, "camera_matrix", path)
+        d = _matrix(fs, "distortion_coefficients", path)
+        w, h = _size(fs, "image_width", path), _size(fs, "image_height", path)
     finally:
         fs.release()
-    if k is None or k.shape != (3, 3) or d is None or not w or not h:
-        raise CalibrationError(f"{path}: needs camera_matrix (3x3), distortion_coefficients, "
-                               "image_width and image_height")
-    return Calibration(k.astype(float), d.astype(float).reshape(1, -1), int(w), int(h))
+    _check_camera_matrix(k, w, h, path)
+    if d.size not in DISTORTION_COUNTS or not np.isfinite(d).all():
+        raise CalibrationError(f"{path}: distortion_coefficients: expected 4, 5, 8, 12 or 14 "
+                               f"finite numbers, got {d.size} ({_shown(d)})")
+    return Calibration(k, d.reshape(1, -1), w, h)
+
+
+def _parse_error(exc: Exception) -> str:
+    cv = exc.__cause__ if isinstance(exc, SystemError) else exc
+    where = getattr(cv, "func", "")
+    if getattr(cv, "code", None) == -212 and where.startswith("("):  # "(LINE): reason"
+        line, _, reason = where[1:].partition("): ")
+        return f"line {line}: {reason}"
+    return "OpenCV cannot parse it"
+
+
+def _matrix(fs: cv2.FileStorage, key: str, path: str | Path) -> np.ndarray:
+    node = fs.getNode(key)
+    if node.isNone():
+        raise CalibrationError(f"{path}: {key}: missing")
+    try:
+        m = node.mat()
+    except cv2.error:
+        m = None
+    if m is None:
+        raise CalibrationError(f"{path}: {key}: expected an !!opencv-matrix with rows, cols, "
+                               f"dt and rows x cols numbers in data")
+    return np.asarray(m, dtype=float)
+
+
+def _size(fs: cv2.FileStorage, key: str, path: str | Path) -> int:
+    node = fs.getNode(key)
+    if node.isNone():
+        raise CalibrationError(f"{path}: {key}: missing")
+    value = node.real() if node.isInt() or node.isReal() else None
+    if value is None or not value.is_integer() or not 1 <= value <= MAX_IMAGE_PX:
+        shown = node.string() if node.isString() else value
+        raise CalibrationError(f"{path}: {key}: expected a whole number of pixels, "
+                               f"1 <= {key} <= {MAX_IMAGE_PX}, got {shown}")
+    return int(value)
+
+
+def _check_camera_matrix(k: np.ndarray, w: int, h: int, path: str | Path) -> None:
+    what = f"{path}: camera_matrix"
+    if k.shape != (3, 3):
+        raise CalibrationError(f"{what}: expected 3x3, got {k.shape[0]}x"
+                               f"{k.shape[1] if k.ndim > 1 else 1}")
+    if not np.isfinite(k).all():
+        raise CalibrationError(f"{what}: expected finite numbers, got {_shown(k)}")
+    if not (k[0, 0] > 0 and k[1, 1] > 0):
+        raise CalibrationError(f"{what}: expected focal lengths fx > 0 and fy > 0 pixels, got "
+                               f"fx {k[0, 0]:g}, fy {k[1, 1]:g}")
+    if not (k[1, 0] == k[2, 0] == k[2, 1] == 0 and k[2, 2] == 1):
+        raise CalibrationError(f"{what}: expected [[fx s cx] [0 fy cy] [0 0 1]], got "
+                               f"{_shown(k)}")
+    if not (0 <= k[0, 2] <= w and 0 <= k[1, 2] <= h):
+        raise CalibrationError(f"{what}: expected the principal point in the {w}x{h} image, "
+                               f"got cx {k[0, 2]:g}, cy {k[1, 2]:g}")
+
+
+def _shown(m: np.ndarray) -> str:
+    return "[" + " ".join(f"{v:g}" for v in m.ravel()[:16]) + "]"
 
 
 def _ned_from_body(yaw: float, pitch: float, roll: float) -> np.ndarray:

@@ -40,6 +40,61 @@ def test_calibration_file_and_errors(cal, tmp_path):
         load_calibration(bad)
 
 
+def _calibration(k="500., 0., 320., 0., 500., 240., 0., 0., 1.", rows=3, cols=3,
+                 d="-0.05, 0.01, 0., 0., 0.", n_d=5, width="640", height="480") -> str:
+    return (f"%YAML:1.0\n---\nimage_width: {width}\nimage_height: {height}\n"
+            f"camera_matrix: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n"
+            f"   data: [ {k} ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n"
+            f"   cols: {n_d}\n   dt: d\n   data: [ {d} ]\n")
+
+
+@pytest.mark.parametrize("text,expected", [
+    (_calibration(), None),
+    (_calibration(k="0., 0., 320., 0., 500., 240., 0., 0., 1."), "fx > 0 and fy > 0"),
+    (_calibration(k="500., 0., 320., 0., -5., 240., 0., 0., 1."), "fx > 0 and fy > 0"),
+    (_calibration(k=".nan, 0., 320., 0., 500., 240., 0., 0., 1."), "expected finite numbers"),
+    (_calibration(k="500., 0., 320., 0., .inf, 240., 0., 0., 1."), "expected finite numbers"),
+    (_calibration(k="500., 0., 320., 0., 500., 240.", rows=2), "expected 3x3, got 2x3"),
+    (_calibration(k="500., 0., 320., 0., 500., 240., 0., 0., 2."), "[0 0 1]"),
+    (_calibration(k="500., 0., 9999., 0., 500., 240., 0., 0., 1."), "principal point"),
+    (_calibration(k="500., 0., 320., 0., 500."), "expected an !!opencv-matrix"),
+    (_calibration(d="0., 0., 0.", n_d=3), "distortion_coefficients: expected 4, 5, 8"),
+    (_calibration(d=".nan, 0., 0., 0., 0."), "distortion_coefficients: expected 4, 5, 8"),
+    (_calibration(width="0"), "image_width: expected a whole number of pixels"),
+    (_calibration(height="480.5"), "image_height: expected a whole number of pixels"),
+    (_calibration(width="abc"), "image_width: expected a whole number of pixels"),
+    (_calibration(width=".nan"), "image_width: expected a whole number of pixels"),
+    (_calibration(height="1e400"), "image_height: expected a whole number of pixels"),
+    (_calibration().replace("image_height: 480\n", ""), "image_height: missing"),
+    (_calibration().replace("camera_matrix", "camera"), "camera_matrix: missing"),
+    ("%YAML:1.0\n---\ncamera_matrix: [1, 2, 3]\n", "camera_matrix: expected an !!opencv"),
+    ("hello: [unclosed\n", "not an OpenCV calibration file (line 1: "),
+    ("just some text\n", "not an OpenCV calibration file (line 1: "),
+    ("", "not an OpenCV calibration file (empty)"),
+    ("\x00\x01garbage", "not an OpenCV calibration file"),
+    ('{"camera_matrix": 3}', "camera_matrix: expected an !!opencv-matrix"),
+])
+def test_a_calibration_file_is_checked_in_one_line(tmp_path, text, expected):
+    path = tmp_path / "cal.yaml"
+    path.write_text(text)
+    if expected is None:
+        cal = load_calibration(path)
+        assert cal.camera_matrix[0, 0] == 500 and cal.distortion.shape == (1, 5)
+        return
+    with pytest.raises(CalibrationError) as caught:
+        load_calibration(path)
+    message = str(caught.value)
+    assert expected in message and message.startswith(str(path)) and "\n" not in message
+
+
+def test_a_calibration_that_is_not_a_file_is_one_line(tmp_path):
+    with pytest.raises(CalibrationError, match="Is a directory"):
+        load_calibration(tmp_path)
+    (tmp_path / "latin1.yaml").write_bytes("image_width: 640 # Müller\n".encode("latin-1"))
+    with pytest.raises(CalibrationError, match="not text"):
+        load_calibration(tmp_path / "latin1.yaml")
+
+
 @pytest.mark.parametrize("yaw,pitch,roll", [(0, 0, 0), (0.7, 0, 0), (-2.5, 0.1, -0.05)])
 def test_pinhole_round_trip(cal, yaw, pitch, roll):
     en = np.array([[0.0, 0.0], [1.2, -0.8], [-2.0, 1.5], [0.3, 2.1]])
