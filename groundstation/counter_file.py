@@ -16,7 +16,7 @@ MAX_COUNTER = 0xFFFFFFFF
 
 
 class CounterError(GroundStationError, ValueError):
-    pass
+    """A counter file that cannot be read or written, holds no counter, or is used up."""
 
 
 class CounterFile:
@@ -24,9 +24,15 @@ class CounterFile:
         self.path, self.block = Path(path), block
         try:
             text = self.path.read_text().strip() if self.path.exists() else "1"
-            self._next = int(text)
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError) as exc:  # ValueError: not UTF-8
             raise CounterError(f"counter file {path}: unreadable ({exc})") from None
+        try:
+            self._next = int(text, 10)
+        except ValueError:
+            self._next = -1
+        if not 0 <= self._next <= MAX_COUNTER:
+            raise CounterError(f"counter file {path}: expected a counter from 0 to "
+                               f"{MAX_COUNTER}, got {text[:40]!r}")
         self._limit = self._next  # nothing reserved yet
 
     def next(self) -> int:

@@ -38,12 +38,18 @@ def team_key(args, clock_spec: str = "wall") -> auth.TeamKey | None:
     return keys[0]
 
 
-def sealer(key: auth.TeamKey | None, args, radio: XBeeRadio):
-    """The radio's sealer (None without a key), with the counter file of ``args``. Raises
-    CounterError (one line) for a bad counter file."""
+def counters(key: auth.TeamKey | None, args) -> CounterFile | None:
+    """The command counter file of ``args`` (None without a key), read before any port is
+    opened. Raises CounterError (one line) for a bad counter file."""
     if key is None:
         return None
-    counters = CounterFile(args.counter_file or f"{args.key}.counter")
+    return CounterFile(args.counter_file or f"{args.key}.counter")
+
+
+def sealer(key: auth.TeamKey | None, counters: CounterFile | None, radio: XBeeRadio):
+    """The radio's sealer (None without a key), counting with ``counters``."""
+    if key is None or counters is None:
+        return None
     sender = radio.addr16 if radio.addr16 is not None else 0
 
     def seal(message) -> bytes:
