@@ -15,21 +15,21 @@ from importlib import resources
 
 from agc.firmware import __version__
 from agc.firmware.cliutil import OneLineParser
-from agc.firmware.clock import CLOCKS, ClockError, make_clock
+from agc.firmware.clock import CLOCKS, make_clock
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from agc.firmware.params import ConfigError, Params, load
-from agc.firmware.ports import Port, PortError, open_port
+from agc.firmware.ports import Port, open_port
 from agc.firmware.robot import BootError, Log, RobotIO
 from agc.firmware.scheduler import Scheduler
 from agc.firmware.security import (
     ReplayState,
-    SecurityError,
     load_keys,
     make_verifier,
     refuse_simulation_keys,
 )
+from agc.link.errors import AgcError
 
 CAMERA_BAUD = 115200
 
@@ -128,13 +128,14 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         io.boot()
         extra = [f"camera   {app.boot()}"] if kind == "follower" else []
         log.raw(_banner(kind, params, args, ports, io, extra, app))
-    except (ConfigError, PortError, ClockError, SecurityError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except (BootError, RadioError) as exc:
+    except (BootError, RadioError) as exc:  # a device that does not answer
         print(f"{prog}: error: {exc}", file=sys.stderr)
         _close(ports)
         return 1
+    except AgcError as exc:  # the command line, config, a port, the clock or a key
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        _close(ports)
+        return 2
     return _loop(prog, app, clock, params, ports, log)
 
 
@@ -186,11 +187,11 @@ def _loop(prog, app, clock, params, ports, log) -> int:
     code = 0
     try:
         scheduler.run(lambda: stop["signal"] is not None)
-    except (PortError, ClockError) as exc:
+    except AgcError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         code = 1
     finally:
-        with contextlib.suppress(PortError, ClockError):
+        with contextlib.suppress(AgcError):
             app.shutdown()
         app.io.keep_security_state(clock.now_s(), force=True)
         report = scheduler.report()

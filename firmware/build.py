@@ -9,7 +9,6 @@ with fixed timestamps, so the same sources give the same image bytes.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import sys
 import zipfile
@@ -18,6 +17,8 @@ from pathlib import Path
 import serial
 
 from agc import firmware, link
+from agc.firmware.cliutil import OneLineParser
+from agc.link.errors import AgcError
 
 APPS = {"leader": "agc.firmware.leader.main", "follower": "agc.firmware.follower.main"}
 FIXED_TIME = (2020, 1, 1, 0, 0, 0)
@@ -52,8 +53,8 @@ def build(app: str, output: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="agc-firmware", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = OneLineParser(prog="agc-firmware", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     b = sub.add_parser("build", help="build a firmware image (zipapp)")
     b.add_argument("app", choices=sorted(APPS))
     b.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.pyz")
@@ -63,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"agc-firmware: error: cannot write {args.output}: {exc.strerror}",
               file=sys.stderr)
+        return 2
+    except AgcError as exc:
+        print(f"agc-firmware: error: {exc}", file=sys.stderr)
         return 2
     print(f"{args.output}: agc-{args.app} {firmware.__version__} image, sha256 {digest[:16]}, "
           f"{args.output.stat().st_size} bytes")

@@ -8,8 +8,9 @@
 ``send`` streams waypoint commands to the leader over an XBee radio (the paper's experiment:
 a fixed (d, alpha) at 50 Hz) and prints what it sent and the TX status tally. ``detect``
 finds the robots in one drone image and prints the leader's ground position and heading
-relative to the camera. Bad arguments, an unreachable port or a missing calibration file give
-one clear line and exit 2.
+relative to the camera. Bad arguments (every number is checked against its range as it
+is parsed, ``docs/inputs.md``), an unreachable port or a bad calibration file give one clear
+line and exit 2, before anything is sent.
 """
 
 from __future__ import annotations
@@ -21,13 +22,24 @@ import signal
 import sys
 from pathlib import Path
 
-from agc.firmware.cliutil import OneLineParser
+from agc.firmware.cliutil import ADDR16, OneLineParser, integer, number, one_of
 from agc.firmware.clock import WallClock
-from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
-from agc.firmware.ports import PortError, open_port
+from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.params import XBEE_BAUDS
+from agc.firmware.ports import open_port
 from agc.groundstation import signing
 from agc.link import xbee
+from agc.link.auth import SIMULATION_KEY_ID
+from agc.link.errors import AgcError
 from agc.link.messages import WaypointCommand, WaypointFlags
+
+MAX_D_M = 1000.0
+"""The farthest waypoint ``send`` streams (the site is tens of metres)."""
+MAX_RATE_HZ = 200.0
+"""More than the air carries with ACKs; the paper's experiment is 50 Hz."""
+MAX_COUNT = 0xFFFFFFFF
+"""Every command needs a counter of its own (``counter_file.MAX_COUNTER``)."""
+MAX_ALTITUDE_M = 120.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,36 +47,44 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     s = sub.add_parser("send", help="stream a fixed (d, alpha) to the leader")
     s.add_argument("--radio", required=True, metavar="PORT", help="XBee in API mode 2")
-    s.add_argument("--d", type=float, required=True, metavar="METRES")
-    s.add_argument("--alpha", type=float, required=True, metavar="RADIANS")
-    s.add_argument("--rate", type=float, default=50.0, metavar="HZ")
-    s.add_argument("--count", type=int, default=0, help="stop after N messages (0: Ctrl-C)")
-    s.add_argument("--dest", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
-    s.add_argument("--baud", type=int, default=115200)
+    s.add_argument("--d", type=number(0.0, MAX_D_M, "m"), required=True, metavar="METRES",
+                   help=f"distance to the waypoint, 0-{MAX_D_M:g} m")
+    s.add_argument("--alpha", type=number(-math.pi, math.pi, "rad"), required=True,
+                   metavar="RADIANS", help="bearing of the waypoint, -pi to pi")
+    s.add_argument("--rate", type=number(0.1, MAX_RATE_HZ, "Hz"), default=50.0, metavar="HZ",
+                   help=f"messages per second, 0.1-{MAX_RATE_HZ:g} (default 50)")
+    s.add_argument("--count", type=integer(0, MAX_COUNT), default=0, metavar="N",
+                   help="stop after N messages (0: Ctrl-C)")
+    s.add_argument("--dest", type=ADDR16, default=0x0010, metavar="ADDR16",
+                   help="the leader's 16-bit address, 0x0000-0xFFFD (default 0x0010)")
+    s.add_argument("--baud", type=one_of(XBEE_BAUDS, "baud"), default=115200, metavar="BAUD",
+                   help=f"the radio's UART rate, one of {', '.join(map(str, XBEE_BAUDS))}")
     signing.add_arguments(s)
     k = sub.add_parser("keygen", help="make a team key file (for the robots and this station)")
     k.add_argument("file")
-    k.add_argument("--key-id", type=int, default=1, help="0-255; a new id for each rotation")
+    k.add_argument("--key-id", type=integer(0, SIMULATION_KEY_ID - 1), default=1,
+                   help=f"0-{SIMULATION_KEY_ID - 1} ({SIMULATION_KEY_ID} is the harness's "
+                        f"simulation-only id); a new id for each rotation")
     sub.add_parser("run", help="the whole ground station: radio, drone, video, waypoints "
                               "(agc-gs run --help)", add_help=False)
     d = sub.add_parser("detect", help="find the robots in one drone image")
     d.add_argument("image")
     d.add_argument("--calib", required=True, metavar="FILE", help="OpenCV calibration YAML")
-    d.add_argument("--altitude", type=float, required=True, metavar="METRES")
-    d.add_argument("--yaw", type=float, default=0.0, metavar="RADIANS",
-                   help="drone heading from north, clockwise")
+    d.add_argument("--altitude", type=number(0.0, MAX_ALTITUDE_M, "m", above=True),
+                   required=True, metavar="METRES",
+                   help=f"the camera's height above the ground, 0-{MAX_ALTITUDE_M:g} m")
+    d.add_argument("--yaw", type=number(-math.tau, math.tau, "rad"), default=0.0,
+                   metavar="RADIANS", help="drone heading from north, clockwise, -2pi to 2pi")
     d.add_argument("--json", action="store_true")
     return p
 
 
 def _send(args) -> int:
-    if args.d < 0 or abs(args.alpha) > math.pi or args.rate <= 0:
-        print("agc-gs: error: need d >= 0, |alpha| <= pi and rate > 0", file=sys.stderr)
-        return 2
     key = signing.team_key(args)
+    counters = signing.counters(key, args)
     radio = XBeeRadio(open_port("radio", args.radio, args.baud))
     radio.configure({"RN": 3})
-    radio.sealer = signing.sealer(key, args, radio)
+    radio.sealer = signing.sealer(key, counters, radio)
     clock, stop = WallClock(), {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))
@@ -90,8 +110,6 @@ def _send(args) -> int:
 
 
 def _keygen(args) -> int:
-    if not 0 <= args.key_id <= 255:
-        raise ValueError(f"--key-id must be 0-255, got {args.key_id}")
     key = signing.write_new_key(args.file, args.key_id)
     print(f"agc-gs: team key id {key.key_id} written to {args.file} (mode 600), fingerprint "
           f"{key.fingerprint}; copy it to each robot and name it in [security] key_file",
@@ -144,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "keygen":
             return _keygen(args)
         return _send(args) if args.command == "send" else _detect(args)
-    except (PortError, RadioError, ValueError) as exc:
+    except AgcError as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 2
 

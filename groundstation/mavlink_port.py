@@ -39,7 +39,7 @@ def parse_address(url: str) -> tuple[str, str, int]:
     scheme, _, rest = url.partition(":")
     host, _, port = rest.rpartition(":")
     host = host.strip("[]")
-    if not host or not port.isdigit():
+    if not host or not (port.isascii() and port.isdigit()):
         raise PortError(f"mavlink: expected {scheme}:HOST:PORT, got {url!r}")
     lowest = 0 if scheme in LISTENING else 1
     if not lowest <= int(port) <= 65535:

@@ -19,31 +19,38 @@ which anchors it and applies the ``--site`` map's refusals, page or no page.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
-from agc.firmware.cliutil import OneLineParser
-from agc.firmware.clock import CLOCKS, Clock, ClockError, make_clock
-from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from agc.firmware.cliutil import ADDR16, OneLineParser, integer, number
+from agc.firmware.clock import CLOCKS, Clock, make_clock
+from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
-from agc.firmware.security import SecurityError, load_keys, refuse_simulation_keys
+from agc.firmware.security import load_keys, refuse_simulation_keys
 from agc.groundstation import mavlink_signing, signing
 from agc.groundstation.console import Console
-from agc.groundstation.counter_file import CounterError
 from agc.groundstation.desk import Desk
 from agc.groundstation.detect import LeaderDetector
 from agc.groundstation.drone_control import DroneClient, Phase
+from agc.groundstation.errors import GroundStationError
 from agc.groundstation.line_sources import Given, LineSources, read_waypoint_file, stdin_lines
 from agc.groundstation.locate import leader_pose
-from agc.groundstation.mavlink_port import MavlinkLine, describe, open_mavlink
-from agc.groundstation.operator_input import InputError
-from agc.groundstation.pinhole import Calibration, CalibrationError, load_calibration
-from agc.groundstation.site_map import SiteError, SiteMap, load_site
-from agc.groundstation.video import VideoError, VideoSource, open_video
+from agc.groundstation.mavlink_port import (
+    MavlinkLine,
+    describe,
+    open_mavlink,
+    parse_address,
+    scheme_of,
+)
+from agc.groundstation.pinhole import Calibration, load_calibration
+from agc.groundstation.site_map import SiteMap, load_site
+from agc.groundstation.video import VideoSource, open_video
 from agc.groundstation.waypoints import (
     DronePose,
     Entry,
@@ -53,11 +60,18 @@ from agc.groundstation.waypoints import (
     WaypointRefused,
     anchor,
 )
-from agc.groundstation.web import UiError, WebUi, is_loopback, parse_listen
+from agc.groundstation.web import WebUi, is_loopback, parse_listen
+from agc.link.errors import AgcError
 from agc.link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 
 RATE_HZ = 50.0
 BUDGET_S = 0.015
+ALTITUDE_M = (2.0, 120.0)
+"""Take-off and hold altitude, as a scenario's ``[ground_station] altitude_m``."""
+
+
+class TlogError(GroundStationError, OSError):
+    """The ``--tlog`` file cannot be written."""
 
 
 class OperatorConsole(Protocol):
@@ -223,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="agc-gs run", description="The whole ground station as one "
                       "fixed-step process: radio, drone over MAVLink, video, waypoints.")
     p.add_argument("--radio", required=True, metavar="PORT", help="XBee in API mode 2")
-    p.add_argument("--mavlink", required=True, metavar="URL",
+    p.add_argument("--mavlink", required=True, metavar="URL", type=_mavlink_url,
                    help="the drone: a serial line (device path or pyserial URL), "
                         "udpin:HOST:PORT (listen; e.g. udpin:0.0.0.0:14550), udpout:HOST:PORT, "
                         "tcp:HOST:PORT (connect; SITL: tcp:127.0.0.1:5760) or tcpin:HOST:PORT "
@@ -232,16 +246,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="harness:PORT, or a device index, file or URL for cv2.VideoCapture")
     p.add_argument("--calib", required=True, metavar="FILE",
                    help="the drone camera's OpenCV calibration (YAML)")
-    p.add_argument("--altitude", type=float, default=4.0, metavar="M",
-                   help="take-off and hold altitude, metres (default 4)")
+    p.add_argument("--altitude", type=number(*ALTITUDE_M, "m"), default=4.0, metavar="M",
+                   help=f"take-off and hold altitude, {ALTITUDE_M[0]:g}-{ALTITUDE_M[1]:g} m "
+                        f"(default 4)")
     p.add_argument("--waypoints", metavar="FILE",
                    help="waypoints, one per line: 'U V' pixels or 'm X Y' metres ahead/left of "
                         "the leader's start; '-' reads them from standard input as typed")
     p.add_argument("--clicks", metavar="PORT", help="operator clicks, lines 'click U V'")
-    p.add_argument("--leader", type=lambda t: int(t, 0), default=0x0010, metavar="ADDR16")
+    p.add_argument("--leader", type=ADDR16, default=0x0010, metavar="ADDR16",
+                   help="the leader's 16-bit radio address, 0x0000-0xFFFD (default 0x0010)")
     p.add_argument("--tlog", default="groundstation.tlog", metavar="FILE",
                    help="every MAVLink packet, in pymavlink's tlog format")
-    p.add_argument("--ui", default="127.0.0.1:8080", metavar="HOST:PORT",
+    p.add_argument("--ui", default="127.0.0.1:8080", metavar="HOST:PORT", type=_listen,
                    help="serve the operator's web page there (default 127.0.0.1:8080, "
                         "loopback only; port 0 picks a free one)")
     p.add_argument("--no-ui", action="store_true", help="no web page")
@@ -250,8 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the ground or on an obstacle are refused, from every source (the page, "
                         "--clicks, --waypoints), with or without the page")
     p.add_argument("--follower", action="append", default=[], metavar="ID=ADDR16",
-                   help="a follower the page may send formation changes to, e.g. 1=0x0011 "
-                        "(repeat for each)")
+                   type=_follower,
+                   help="a follower the page may send formation changes to, e.g. 1=0x0011: "
+                        "robot id 1-255, address 0x0000-0xFFFD (repeat for each)")
     p.add_argument("--mavlink-key", metavar="FILE",
                    help="sign the MAVLink link with this key (a key file as agc-gs keygen "
                         "writes; the drone must hold the same key); unsigned without it")
@@ -260,16 +277,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def parse_followers(items: list[str]) -> dict[int, int]:
-    out = {}
-    for item in items:
-        rid, _, addr = item.partition("=")
+_FOLLOWER_ID = integer(1, 255)
+
+
+def _follower(text: str) -> tuple[int, int]:
+    """``ID=ADDR16`` -> (robot id 1-255, 16-bit address): an argparse type."""
+    rid, sep, addr = text.partition("=")
+    try:
+        if sep:
+            return _FOLLOWER_ID(rid), ADDR16(addr)
+    except argparse.ArgumentTypeError:
+        pass
+    raise argparse.ArgumentTypeError(f"expected ID=ADDR16 like 1=0x0011 (robot id 1-255, "
+                                     f"address 0x0000-0xFFFD), got {text!r}")
+
+
+def _mavlink_url(text: str) -> str:
+    """A network URL's host and port checked as it is parsed (a serial line is checked when
+    it opens): an argparse type."""
+    if scheme_of(text) is not None:
         try:
-            out[int(rid)] = int(addr, 0)
-        except ValueError:
-            raise ValueError(f"--follower: expected ID=ADDR16 like 1=0x0011, got {item!r}") \
-                from None
-    return out
+            parse_address(text)
+        except PortError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _listen(text: str) -> str:
+    try:
+        parse_listen(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT with a port from 0 to 65535, "
+                                         f"got {text!r}") from None
+    return text
+
+
+def _check_tlog(path: str) -> None:
+    """The ``--tlog`` file can be created or replaced (checked before any port opens)."""
+    target = Path(path)
+    problem = None
+    if target.is_dir():
+        problem = "it is a directory"
+    elif not target.parent.is_dir():
+        problem = f"no directory {str(target.parent)!r}"
+    elif not os.access(target if target.exists() else target.parent, os.W_OK):
+        problem = "not writable"
+    if problem:
+        raise TlogError(f"--tlog {path}: cannot write a tlog there ({problem})")
 
 
 @dataclass
@@ -293,10 +347,10 @@ class Opened:
 
 def _open(args) -> Opened:
     """Everything the station needs, or an error the user can act on (one line)."""
-    if args.altitude <= 0:
-        raise ValueError(f"--altitude must be > 0 m, got {args.altitude}")
+    _check_tlog(args.tlog)
     key = signing.team_key(args, args.clock)
-    followers = parse_followers(args.follower)
+    counters = signing.counters(key, args)
+    followers = dict(args.follower)
     listen = None if args.no_ui else parse_listen(args.ui)
     site = load_site(args.site) if args.site else SiteMap()
     mavlink_secret = None
@@ -323,7 +377,7 @@ def _open(args) -> Opened:
     clock.bind_ports(ports)
     radio = XBeeRadio(ports["radio"])
     radio.configure({"RN": 3})
-    radio.sealer = signing.sealer(key, args, radio)
+    radio.sealer = signing.sealer(key, counters, radio)
     ui = None
     if listen is not None:
         desk = Desk()
@@ -338,11 +392,14 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         o = _open(args)
-    except (CalibrationError, PortError, ClockError, RadioError, VideoError, InputError,
-            SiteError, UiError, SecurityError, CounterError, ValueError) as exc:
+    except AgcError as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 2
-    tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life
+    try:
+        tlog = open(args.tlog, "wb")  # noqa: SIM115 - open for the process's life
+    except OSError as exc:
+        print(f"agc-gs: error: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
+        return 2
     client = DroneClient(altitude_m=args.altitude, tlog=tlog.write,
                          signing_key=o.mavlink_secret, epoch_at_zero_s=o.epoch_at_zero_s)
     station = GroundStation(o.cal, o.radio, client, site=o.site, leader_addr16=args.leader,
@@ -362,7 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     scheduler = Scheduler(o.clock, [Task("station", RATE_HZ, BUDGET_S, station.tick)], RATE_HZ)
     try:
         scheduler.run(lambda: stop["flag"])
-    except (PortError, ClockError) as exc:
+    except AgcError as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 1
     finally:

@@ -278,8 +278,8 @@ def parse_listen(text: str) -> tuple[str, int]:
     """``HOST:PORT`` (``[::1]:8080`` for IPv6) -> (host, port); ValueError otherwise."""
     host, _, port = text.rpartition(":")
     host = host.strip("[]")
-    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(f"--ui: expected HOST:PORT, got {text!r}")
+    if not host or not (port.isascii() and port.isdigit()) or not 0 <= int(port) <= 65535:
+        raise ValueError(f"--ui: expected HOST:PORT with a port from 0 to 65535, got {text!r}")
     return host, int(port)
 
 

@@ -10,7 +10,9 @@
 to the wall clock, the firmware on wall clocks); a progress bar shows simulated time, the
 real-time factor and the mission's state. Ctrl-C or SIGTERM stops the run and keeps
 everything recorded so far (exit 130 or 143); a process that dies makes the run fail (exit
-1). Errors in the command line or the scenario are one line, exit 2.
+1), as does an error once the run has started (one line). Errors in the command line (every
+number checked against its range as it is parsed, ``docs/inputs.md``) or the scenario are one
+line, exit 2, before anything starts.
 """
 
 from __future__ import annotations
@@ -22,8 +24,15 @@ import sys
 import time
 from pathlib import Path
 
-from agc.firmware.cliutil import OneLineParser
+from agc.firmware.cliutil import OneLineParser, integer, number
 from agc.hil.scenario import ScenarioError, load, with_ground_station
+from agc.link.errors import AgcError
+
+MAX_SEED = 2**63 - 1
+"""As a scenario's ``seed``."""
+MAX_DURATION_S = 30 * 24 * 3600.0
+"""As ``agc.hil.run.MAX_DURATION_S`` (not imported: that module loads OpenCV)."""
+COPTER_RATE_HZ = (1.0, 1000.0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,9 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run directory, new or empty (default: a new runs/SCENARIO-DATE-TIME)")
     r.add_argument("--force", action="store_true",
                    help="empty an existing --out directory first")
-    r.add_argument("--seed", type=int, help="override the scenario's seed")
-    r.add_argument("--duration", type=float, metavar="S",
-                   help="stop after S simulated seconds (default: the scenario's)")
+    r.add_argument("--seed", type=integer(0, MAX_SEED), metavar="N",
+                   help=f"override the scenario's seed, 0-{MAX_SEED}")
+    r.add_argument("--duration", type=number(0.0, MAX_DURATION_S, "s", above=True),
+                   metavar="S", help="stop after S simulated seconds (default: the "
+                                     "scenario's; at most 30 days)")
     r.add_argument("--realtime", action="store_true",
                    help="pace the world to the wall clock; the firmware runs on wall clocks")
     r.add_argument("--ground-station", action=argparse.BooleanOptionalAction, default=None,
@@ -67,8 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                                       "MAVProxy, QGroundControl or pymavlink")
     c.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
                    help="udpout:HOST:PORT (default udpout:127.0.0.1:14550) or pty")
-    c.add_argument("--rate", type=float, default=50.0, metavar="HZ",
-                   help="physics and telemetry scheduling rate (default 50)")
+    c.add_argument("--rate", type=number(*COPTER_RATE_HZ, "Hz"), default=50.0, metavar="HZ",
+                   help=f"physics and telemetry scheduling rate, {COPTER_RATE_HZ[0]:g}-"
+                        f"{COPTER_RATE_HZ[1]:g} Hz (default 50)")
     c.add_argument("--signing-key", metavar="FILE",
                    help="sign the link and drop unsigned commands, as ArduPilot with a key "
                         "(a key file as agc-gs keygen writes)")
@@ -142,6 +154,10 @@ def _run(args) -> int:
         summary = run(scenario, out, seed=args.seed, duration_s=duration,
                       realtime=args.realtime, images=args.images, on_progress=update, ui=ui,
                       key_file=args.key)
+    except AgcError as exc:  # everything given was checked: the run itself failed
+        bar.close()
+        print(f"agc-hil: error: {exc}", file=sys.stderr)
+        return 1
     finally:
         bar.close()
     _report(summary, out)
@@ -204,11 +220,22 @@ def _report(summary: dict, out: Path) -> None:
     print(f"summary: {out / 'summary.json'}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    from agc.firmware.security import SecurityError
-    from agc.hil.plots import PlotError
-    from agc.hil.rundir import RunDirError
+def _copter(args) -> int:
+    from agc.hil.drone.copter_main import serve_copter
+    from agc.hil.drone.mavlink_link import LinkError
 
+    key = None
+    if args.signing_key:
+        from agc.firmware.security import load_keys
+
+        key = load_keys(args.signing_key)[0].secret
+    try:
+        return serve_copter(args.mavlink, args.rate, key)
+    except LinkError as exc:
+        raise LinkError(f"--mavlink: {exc}") from None
+
+
+def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "run":
@@ -216,14 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "summarize":
             return _summarize(args.run_dir)
         if args.command == "copter":
-            from agc.hil.drone.copter_main import serve_copter
-
-            key = None
-            if args.signing_key:
-                from agc.firmware.security import load_keys
-
-                key = load_keys(args.signing_key)[0].secret
-            return serve_copter(args.mavlink, args.rate, key)
+            return _copter(args)
         from agc.hil.plots import plot_run
 
         if not (args.run_dir / "trajectories.csv").exists():
@@ -233,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in plot_run(args.run_dir):
             print(path)
         return 0
-    except (ScenarioError, SecurityError, RunDirError, PlotError, ValueError) as exc:
+    except AgcError as exc:
         print(f"agc-hil: error: {exc}", file=sys.stderr)
         return 2
 

@@ -78,7 +78,8 @@ def test_loss_shows_in_statistics(agc_air):
     (["--radio", "gs"], "NAME=ADDR16"),
     (["--radio", "gs=zz"], "bad 16-bit address"),
     (["--radio", "gs=0x1", "--radio", "gs=0x2"], "unique"),
-    (["--radio", "gs=0x1", "--loss", "2"], "between 0 and 1"),
+    (["--radio", "gs=0x1", "--loss", "2"],
+     "argument --loss: expected a number from 0 to 1, got '2'"),
     (["--radio", "gs=0x1", "--channel", "0x30"], "channel"),
     (["--radio", "gs=0x1", "--pcap", "/nonexistent/dir/a.pcap"], "cannot write pcap"),
 ])

@@ -110,9 +110,9 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
     (["--mavlink", "tcpin:localhost"], "expected tcpin:HOST:PORT"),
     (["--waypoints", "bad.txt"], "bad.txt:2: expected 'click U V'"),
     (["--waypoints", "none.txt"], "--waypoints none.txt: No such file"),
-    (["--altitude", "0"], "--altitude must be > 0"),
+    (["--altitude", "0"], "argument --altitude: expected a number from 2 to 120 m, got '0'"),
     (["--site", "none.toml"], "site map none.toml: No such file"),
-    (["--follower", "one"], "--follower: expected ID=ADDR16"),
+    (["--follower", "one"], "argument --follower: expected ID=ADDR16"),
 ])
 def test_run_rejects_bad_sources_in_one_line(args, expected, tmp_path, agc_air):
     air = agc_air("--radio", "gs=0x0001")

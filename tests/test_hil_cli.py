@@ -38,9 +38,9 @@ def test_run_writes_summary_and_plots(tmp_path):
 
 @pytest.mark.parametrize("args,expected", [
     (["run", "no-such-scenario"], "cannot read scenario"),
-    (["run", "--duration", "-1"], "--duration: expected 0 < S"),
-    (["run", "--duration", "inf"], "--duration: expected 0 < S"),
-    (["run", "--duration", "nan"], "--duration: expected 0 < S"),
+    (["run", "--duration", "-1"], "argument --duration: expected a number above 0"),
+    (["run", "--duration", "inf"], "argument --duration: expected a number above 0"),
+    (["run", "--duration", "nan"], "argument --duration: expected a number above 0"),
     (["run", "--out", "afile"], "exists and is not a directory"),
     (["run", "--out", "full"], "is not empty"),
     (["plot", "."], "not a run directory"),

@@ -151,9 +151,11 @@ def open_link(url: str) -> UdpOut | PtyLink | TcpLink:
         return PtyLink()
     scheme, _, rest = url.partition(":")
     host, _, port = rest.rpartition(":")
-    if scheme not in ("udpout", "tcp", "tcpin") or not host or not port.isdigit():
-        raise LinkError(f"expected udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or pty, "
-                        f"got {url!r}")
+    lowest = 0 if scheme == "tcpin" else 1  # tcpin:HOST:0 listens on any free port
+    if scheme not in ("udpout", "tcp", "tcpin") or not host or not port.isdecimal() \
+            or not lowest <= int(port) <= 65535:
+        raise LinkError(f"expected udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT (port "
+                        f"1-65535) or pty, got {url!r}")
     if scheme != "udpout":
         return TcpLink(scheme, host, int(port))
     return UdpOut(host, int(port))

@@ -12,17 +12,16 @@ import json
 import signal
 import sys
 
-from agc.firmware.cliutil import OneLineParser
+from agc.firmware.cliutil import OneLineParser, integer, number, one_of
 from agc.hil.clock import WallClock
 from agc.hil.radio.air import LossModel
 from agc.hil.radio.atparams import BAUD_BY_BD
 from agc.hil.radio.site import RadioSite, RadioSpec, run_wall_clock
+from agc.link.errors import AgcError
 
 BD_BY_BAUD = {baud: bd for bd, baud in BAUD_BY_BD.items()}
-
-
-def _int(text: str) -> int:
-    return int(text, 0)
+MAX_SEED = 2**63 - 1
+"""As a scenario's ``seed``."""
 
 
 def _radio(text: str) -> RadioSpec:
@@ -30,7 +29,7 @@ def _radio(text: str) -> RadioSpec:
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"expected NAME=ADDR16 (e.g. gs=0x0001), got {text!r}")
     try:
-        addr16 = int(addr, 0)
+        addr16 = int(addr.strip(), 0)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"bad 16-bit address {addr!r} for radio {name!r}") from None
@@ -40,13 +39,6 @@ def _radio(text: str) -> RadioSpec:
     return RadioSpec(name, addr16)
 
 
-def _probability(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="agc-air", description=__doc__.split("\n\n")[0],
                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -54,14 +46,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a radio and its 16-bit address MY (repeat for each radio; "
                         "0xFFFE sends with the 64-bit address)")
     p.add_argument("--pcap", metavar="FILE", help="write the air to FILE (link type 195)")
-    p.add_argument("--loss", type=_probability, default=0.0, metavar="P",
+    p.add_argument("--loss", type=number(0.0, 1.0), default=0.0, metavar="P",
                    help="packet error rate on every frame (data and ACK), 0..1")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
-    p.add_argument("--api-mode", type=int, choices=(1, 2), default=2, help="initial AP")
-    p.add_argument("--baud", type=int, default=115200, choices=sorted(BD_BY_BAUD),
-                   help="UART rate the radios model (BD); 9600 cannot carry 50 Hz waypoints")
-    p.add_argument("--channel", type=_int, default=0x0C, help="802.15.4 channel CH, 0x0B-0x1A")
-    p.add_argument("--pan", type=_int, default=0x3332, help="PAN ID")
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0, metavar="N",
+                   help=f"seed of every random draw, 0-{MAX_SEED}")
+    p.add_argument("--api-mode", type=one_of((1, 2)), default=2, metavar="AP",
+                   help="initial AP, 1 or 2")
+    p.add_argument("--baud", type=one_of(tuple(sorted(BD_BY_BAUD)), "baud"), default=115200,
+                   metavar="BAUD", help=f"UART rate the radios model (BD), one of "
+                                        f"{', '.join(map(str, sorted(BD_BY_BAUD)))}; 9600 "
+                                        f"cannot carry 50 Hz waypoints")
+    p.add_argument("--channel", type=integer(0x0B, 0x1A, hex_range=True), default=0x0C,
+                   metavar="CH", help="802.15.4 channel CH, 0x0B-0x1A")
+    p.add_argument("--pan", type=integer(0, 0xFFFF, hex_range=True), default=0x3332,
+                   metavar="ID", help="PAN ID, 0x0000-0xFFFF")
     return p
 
 
@@ -72,10 +70,6 @@ def _check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
     shorts = [r.addr16 for r in args.radio if r.addr16 < 0xFFFE]
     if len(set(shorts)) != len(shorts):
         parser.error("two radios have the same 16-bit address")
-    if not 0x0B <= args.channel <= 0x1A:
-        parser.error(f"channel must be 0x0B-0x1A, got 0x{args.channel:X}")
-    if not 0 <= args.pan <= 0xFFFF:
-        parser.error("PAN ID must be 0x0000-0xFFFF")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -87,10 +81,13 @@ def main(argv: list[str] | None = None) -> int:
         pcap_stream = open(args.pcap, "wb") if args.pcap else None  # noqa: SIM115
     except OSError as exc:
         parser.error(f"cannot write pcap {args.pcap}: {exc.strerror}")
-    site = RadioSite(args.radio, seed=args.seed, loss=LossModel(args.loss),
-                     pcap_stream=pcap_stream, pcap_epoch_s=clock.epoch_s,
-                     api_mode=args.api_mode, bd=BD_BY_BAUD[args.baud], channel=args.channel,
-                     pan_id=args.pan)
+    try:
+        site = RadioSite(args.radio, seed=args.seed, loss=LossModel(args.loss),
+                         pcap_stream=pcap_stream, pcap_epoch_s=clock.epoch_s,
+                         api_mode=args.api_mode, bd=BD_BY_BAUD[args.baud],
+                         channel=args.channel, pan_id=args.pan)
+    except AgcError as exc:
+        parser.error(str(exc))
     stop = {"signal": None}
 
     def on_signal(signum: int, _frame: object) -> None:
