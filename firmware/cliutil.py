@@ -2,15 +2,16 @@
 
 A number enters through an argparse type from here, so it is checked where it enters: a
 value that is not a number, not finite or out of range is refused by the parser, in one line
-that names the option, the range and the value (``agc-gs: error: argument --d: expected a
-number from 0 to 1000 m, got 'nan'``), with exit status 2, before anything starts.
+that names the option, the range and the value (``agc-gs send: error: argument --d: expected
+a number from 0 to 1000 m, got 'nan'``), with exit status 2, before anything starts. Each
+type says what it allows (``expected``), which ``docs/inputs.md``'s table of options shows.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from dataclasses import dataclass
 from typing import NoReturn
 
 
@@ -22,87 +23,109 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _range_text(lo: float, hi: float, unit: str, above: bool, show: Callable[[float], str],
-                what: str) -> str:
-    unit = f" {unit}" if unit else ""
-    if above and hi == math.inf:
-        return f"{what} above {show(lo)}{unit}"
-    if above:
-        return f"{what} above {show(lo)} and at most {show(hi)}{unit}"
-    if hi == math.inf:
-        return f"{what} of at least {show(lo)}{unit}"
-    return f"{what} from {show(lo)} to {show(hi)}{unit}"
-
-
 def _shown(v: float) -> str:
     """Whole numbers in full (2592000, not 2.592e+06), others to 6 significant digits."""
     v = float(v)
     return str(int(v)) if math.isfinite(v) and v.is_integer() and abs(v) < 1e15 else f"{v:g}"
 
 
-def number(lo: float = -math.inf, hi: float = math.inf, unit: str = "", *,
-           above: bool = False) -> Callable[[str], float]:
+def _refuse(expected: str, text: str) -> NoReturn:
+    raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+
+
+@dataclass(frozen=True)
+class Number:
     """An argparse ``type``: a finite float with ``lo <= x <= hi`` (``lo < x`` with
     ``above``); NaN, infinities and anything out of range are refused, naming the range."""
-    expected = _range_text(lo, hi, unit, above, _shown, "a number")
 
-    def parse(text: str) -> float:
+    lo: float
+    hi: float
+    unit: str = ""
+    above: bool = False
+
+    @property
+    def expected(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if self.above:
+            return f"a number above {_shown(self.lo)} and at most {_shown(self.hi)}{unit}"
+        return f"a number from {_shown(self.lo)} to {_shown(self.hi)}{unit}"
+
+    def __call__(self, text: str) -> float:
         try:
             value = float(text)
         except ValueError:
-            value = math.nan
-        ok = math.isfinite(value) and (value > lo if above else value >= lo) and value <= hi
-        if not ok:
-            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+            _refuse(self.expected, text)
+        inside = value > self.lo if self.above else value >= self.lo
+        if not (math.isfinite(value) and inside and value <= self.hi):
+            _refuse(self.expected, text)
         return value
 
-    parse.__name__ = "number"
-    return parse
 
-
-def integer(lo: int, hi: int, unit: str = "", *, hex_range: bool = False) -> Callable[[str], int]:
+@dataclass(frozen=True)
+class Integer:
     """An argparse ``type``: a whole number ``lo <= n <= hi``, written in decimal or as
     ``0x`` hex (``0o``, ``0b`` too); the range is shown in hex with ``hex_range``."""
-    digits = 2 if hi <= 0xFF else 4 if hi <= 0xFFFF else 8
 
-    def show(v: float) -> str:
-        return f"0x{int(v):0{digits}X}" if hex_range else str(int(v))
+    lo: int
+    hi: int
+    unit: str = ""
+    hex_range: bool = False
 
-    expected = _range_text(lo, hi, unit, False, show, "an integer")
+    def _show(self, v: int) -> str:
+        digits = 2 if self.hi <= 0xFF else 4 if self.hi <= 0xFFFF else 8
+        return f"0x{v:0{digits}X}" if self.hex_range else str(v)
 
-    def parse(text: str) -> int:
+    @property
+    def expected(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"an integer from {self._show(self.lo)} to {self._show(self.hi)}{unit}"
+
+    def __call__(self, text: str) -> int:
         try:
             value = int(text.strip().replace("_", ""), 0)
         except ValueError:
-            value = None
-        if value is None or not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+            _refuse(self.expected, text)
+        if not self.lo <= value <= self.hi:
+            _refuse(self.expected, text)
         return value
 
-    parse.__name__ = "integer"
-    return parse
 
-
-def one_of(values: tuple[int, ...], unit: str = "") -> Callable[[str], int]:
+@dataclass(frozen=True)
+class OneOf:
     """An argparse ``type``: one of ``values`` (whole numbers, such as a UART's rates)."""
-    expected = f"one of {', '.join(map(str, values))}{f' {unit}' if unit else ''}"
 
-    def parse(text: str) -> int:
+    values: tuple[int, ...]
+    unit: str = ""
+
+    @property
+    def expected(self) -> str:
+        return f"one of {', '.join(map(str, self.values))}{f' {self.unit}' if self.unit else ''}"
+
+    def __call__(self, text: str) -> int:
         try:
             value = int(text.strip(), 0)
         except ValueError:
-            value = None
-        if value not in values:
-            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+            _refuse(self.expected, text)
+        if value not in self.values:
+            _refuse(self.expected, text)
         return value
 
-    parse.__name__ = "one_of"
-    return parse
+
+def number(lo: float, hi: float, unit: str = "", *, above: bool = False) -> Number:
+    """``Number(lo, hi, unit, above)``: a finite float in [lo, hi] ((lo, hi] with ``above``)."""
+    return Number(lo, hi, unit, above)
 
 
-ADDR16 = integer(0, 0xFFFD, hex_range=True)
+def integer(lo: int, hi: int, unit: str = "", *, hex_range: bool = False) -> Integer:
+    """``Integer(lo, hi, unit, hex_range)``: a whole number in [lo, hi], decimal or 0x hex."""
+    return Integer(lo, hi, unit, hex_range)
+
+
+def one_of(values: tuple[int, ...], unit: str = "") -> OneOf:
+    """``OneOf(values, unit)``: one of ``values``."""
+    return OneOf(values, unit)
+
+
+ADDR16 = Integer(0, 0xFFFD, hex_range=True)
 """A robot's or station's 16-bit radio address (0xFFFE is the XBee's "none", 0xFFFF
 broadcast)."""
-PORT_NUMBER = integer(0, 65535)
-"""A TCP or UDP port (0: any free one, where that means something)."""
-

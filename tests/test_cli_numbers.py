@@ -8,6 +8,7 @@ Also the numbers that come in files: the counter file, the calibration, the tlog
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -233,3 +234,56 @@ def test_detect_refuses_a_calibration_with_fx_zero(capsys, tmp_path):
     bad.write_text(_fx_zero())
     argv = ["detect", "frame.png", "--calib", str(bad), "--altitude", "4", "--json"]
     _refused(capsys, gs_cli.main, argv, "fx > 0 and fy > 0 pixels, got fx 0, fy 500")
+
+
+# -- docs/inputs.md's table of command-line numbers, made from the parsers ---------------------
+def _parsers():
+    from agc.groundstation import station
+
+    def subcommands(prog, parser):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    if name != "run" or prog != "agc-gs":  # agc-gs run has its own parser
+                        yield f"{prog} {name}", sub
+
+    yield from subcommands("agc-gs", gs_cli.build_parser())
+    yield "agc-gs run", station.build_parser()
+    yield from subcommands("agc-hil", hil_cli.build_parser())
+    yield "agc-air", air_cli.build_parser()
+
+
+def _default(action) -> str:
+    value, kind = action.default, action.type
+    if action.required:
+        return "required"
+    if value is None:
+        return "the scenario's"  # agc-hil run --seed, --duration
+    if action.dest == "count" and value == 0:
+        return "0 (until Ctrl-C)"
+    if isinstance(kind, cliutil.Integer) and kind.hex_range:
+        return kind._show(value)
+    return cliutil._shown(value) if isinstance(value, float) else str(value)
+
+
+def cli_rows() -> list[str]:
+    """One row per numeric option of every command line: its range and its default."""
+    rows = []
+    for prog, parser in _parsers():
+        for action in parser._actions:
+            if isinstance(action.type, cliutil.Number | cliutil.Integer | cliutil.OneOf):
+                rows.append(f"| `{prog}` | `{action.option_strings[0]}` | "
+                            f"{action.type.expected} | {_default(action)} |")
+    return rows
+
+
+def test_docs_inputs_holds_every_command_line_number():
+    docs = (Path(__file__).parent.parent / "docs" / "inputs.md").read_text()
+    missing = [row for row in cli_rows() if row not in docs]
+    assert not missing, "docs/inputs.md lacks (python -m tests.test_cli_numbers):\n" + "\n".join(
+        missing)
+    assert len(cli_rows()) >= len(CASES) - 4  # --follower, --ui, --mavlink, --radio: text
+
+
+if __name__ == "__main__":
+    print("\n".join(cli_rows()))
