@@ -22,7 +22,7 @@ from typing import Protocol
 
 import cv2
 import numpy as np
-from pymavlink.mavutil import mode_mapping_acm
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from agc.groundstation import desk as d
 from agc.groundstation.detect import follower_blobs
@@ -40,6 +40,10 @@ from agc.groundstation.waypoints import (
 )
 from agc.link.messages import FormationCommand, Message, RobotState, StopCommand, Telemetry
 
+COPTER_MODES = {n: e.name.removeprefix("COPTER_MODE_") for n, e in mav2.enums["COPTER_MODE"].items()
+                if not e.name.endswith("_ENUM_END")}
+"""ArduCopter's flight modes by number, as the page shows them (from the dialect:
+``pymavlink.mavutil``'s table would set ``MAVLINK_DIALECT`` in the environment on import)."""
 FORMATION_RESEND_S = 0.2
 FORMATION_MAX_SENDS = 50
 FOLLOWER_BLOB_PERIOD_S = 0.2
@@ -287,7 +291,7 @@ class Console:
                       "acknowledged": {str(rid): bool(t.state & RobotState.EMERGENCY_STOP)
                                        for rid, (_, t, _) in s.telemetry.items()}},
             "drone": {"phase": c.phase.value, "armed": c.armed,
-                      "mode": None if c.mode is None else mode_mapping_acm.get(c.mode, c.mode),
+                      "mode": None if c.mode is None else COPTER_MODES.get(c.mode, c.mode),
                       "altitude_m": None if pose is None else round(pose[2], 3),
                       "east_m": None if pose is None else pose[0],
                       "north_m": None if pose is None else pose[1], "yaw_rad": c.yaw_rad,

@@ -18,13 +18,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # our one-line errors, not ffmpeg's
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from agc.firmware.ports import Port  # noqa: E402
+from agc.firmware.ports import Port
 from agc.groundstation.errors import GroundStationError
-from agc.groundstation.frame_feed import (  # noqa: E402
+from agc.groundstation.frame_feed import (
     JPEG_TAG,
     RAW_TAG,
     RingReader,
@@ -157,6 +156,9 @@ class CaptureVideo:
         self.source = source
         if not source.isdigit() and "://" not in source and not Path(source).exists():
             raise VideoError(f"video source {source!r}: no such file or device")
+        # our one-line errors, not OpenCV's or FFmpeg's log lines; FFmpeg reads its level
+        # when the first capture opens (a level the user set is kept)
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
         self.capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
         if not self.capture.isOpened():

@@ -3,9 +3,15 @@
 or the radio emulator."""
 
 import ast
+import json
+import os
 import re
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
+
+import pytest
 
 from agc.firmware.build import build
 
@@ -64,3 +70,34 @@ def test_the_robot_image_holds_firmware_link_and_pyserial_only(tmp_path):
                         and EMULATOR_SIGNS.search(zf.read(n))]
         assert outside == [] and emulated == []
         assert "agc/firmware/leader/main.py" in names and "agc/link/xbee.py" in names
+
+
+IMPORT_EVERYTHING = """
+import importlib, json, os, pkgutil, sys
+import aiohttp, cv2, matplotlib, numpy, serial, tqdm  # their own import-time effects first
+from pymavlink.dialects.v20 import ardupilotmega
+before = (dict(os.environ), matplotlib.get_backend())
+for package in ("agc.link", "agc.firmware", "agc.groundstation", "agc.hil"):
+    root = importlib.import_module(package)
+    for m in pkgutil.walk_packages(root.__path__, package + "."):
+        importlib.import_module(m.name)
+env, backend = dict(os.environ), matplotlib.get_backend()
+print(json.dumps({"changed": sorted(k for k in env.keys() | before[0].keys()
+                                    if env.get(k) != before[0].get(k)),
+                  "backend": [before[1], backend],
+                  "mavutil": "pymavlink.mavutil" in sys.modules}))
+"""
+
+
+@pytest.mark.slow  # a fresh interpreter
+def test_importing_any_module_changes_nothing_outside_it():
+    """No environment write (``OPENCV_FFMPEG_LOGLEVEL`` is set where a capture opens), no
+    matplotlib backend chosen, and no ``pymavlink.mavutil`` (which sets ``MAVLINK_DIALECT``
+    when imported), in a fresh interpreter that imports every module."""
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK_DIALECT"}
+    proc = subprocess.run([sys.executable, "-c", IMPORT_EVERYTHING], capture_output=True,
+                          text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    seen = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert seen["changed"] == [] and not seen["mavutil"]
+    assert seen["backend"][0] == seen["backend"][1]
