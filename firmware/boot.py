@@ -11,24 +11,28 @@ import contextlib
 import hashlib
 import signal
 import sys
+from collections.abc import Callable
 from importlib import resources
+from types import FrameType
+from typing import Protocol
 
 from agc.firmware import __version__
 from agc.firmware.cliutil import OneLineParser
-from agc.firmware.clock import CLOCKS, make_clock
+from agc.firmware.clock import CLOCKS, Clock, make_clock
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from agc.firmware.params import ConfigError, Params, load
 from agc.firmware.ports import Port, open_port
 from agc.firmware.robot import BootError, Log, RobotIO
-from agc.firmware.scheduler import Scheduler
+from agc.firmware.scheduler import Scheduler, Task
 from agc.firmware.security import (
     ReplayState,
     load_keys,
     make_verifier,
     refuse_simulation_keys,
 )
+from agc.link.auth import TeamKey
 from agc.link.errors import AgcError
 
 CAMERA_BAUD = 115200
@@ -83,8 +87,19 @@ def _open_ports(kind: str, args: argparse.Namespace, params: Params) -> dict[str
     return ports
 
 
-def _banner(kind: str, params: Params, args, ports: dict[str, Port], io: RobotIO,
-            extra: list[str], app) -> str:
+class App(Protocol):
+    """What boot asks of an app (``LeaderApp``, ``FollowerApp``)."""
+
+    io: RobotIO
+    scheduler: Scheduler | None
+
+    def tasks(self) -> list[Task]: ...
+
+    def shutdown(self) -> None: ...
+
+
+def _banner(kind: str, params: Params, args: argparse.Namespace, ports: dict[str, Port],
+            io: RobotIO, extra: list[str], app: App) -> str:
     r = params.robot
     lines = [f"agc-{kind} {__version__}  image {image_digest()}",
              f"config   {args.config}  digest {params.digest}  robot {r.robot_id} "
@@ -108,7 +123,6 @@ def run(kind: str, argv: list[str] | None = None) -> int:
     args = build_parser(kind).parse_args(argv)
     prog = f"agc-{kind}"
     ports: dict[str, Port] = {}
-    app = None
     try:
         params = load(args.config)
         if params.robot.role != kind:
@@ -124,9 +138,9 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         if radio is not None and keys:
             radio.receiver.verifier = make_verifier(keys, params.security.senders, replay)
         io = RobotIO(params, motors, radio, replay, log)
-        app = _make_app(kind, params, io, ports, log)
+        app, boot_app = _make_app(kind, params, io, ports, log)
         io.boot()
-        extra = [f"camera   {app.boot()}"] if kind == "follower" else []
+        extra = boot_app()
         log.raw(_banner(kind, params, args, ports, io, extra, app))
     except (BootError, RadioError) as exc:  # a device that does not answer
         print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -139,7 +153,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
     return _loop(prog, app, clock, params, ports, log)
 
 
-def _security(args, params: Params) -> tuple[list, ReplayState]:
+def _security(args: argparse.Namespace, params: Params) -> tuple[list[TeamKey], ReplayState]:
     """The team keys (none when authentication is off) and the replay state."""
     sec = params.security
     replay = ReplayState(sec.replay_state_file or None)
@@ -166,18 +180,22 @@ def _security_line(params: Params, io: RobotIO) -> str:
             f"{', '.join(f'0x{a:04X}' for a in sorted(verifier.senders))}; replay state {kept}")
 
 
-def _make_app(kind, params, io, ports, log):
+def _make_app(kind: str, params: Params, io: RobotIO, ports: dict[str, Port],
+              log: Log) -> tuple[App, Callable[[], list[str]]]:
+    """The app, and what it checks at boot (after the board's devices), as banner lines."""
     if kind == "leader":
         from agc.firmware.leader.app import LeaderApp
-        return LeaderApp(params, io, log)
+        return LeaderApp(params, io, log), list
     from agc.firmware.follower.app import FollowerApp
-    return FollowerApp(params, io, PixyCamera(ports["camera"]), log)
+    follower = FollowerApp(params, io, PixyCamera(ports["camera"]), log)
+    return follower, lambda: [f"camera   {follower.boot()}"]
 
 
-def _loop(prog, app, clock, params, ports, log) -> int:
-    stop = {"signal": None}
+def _loop(prog: str, app: App, clock: Clock, params: Params, ports: dict[str, Port],
+          log: Log) -> int:
+    stop: dict[str, int | None] = {"signal": None}
 
-    def on_signal(signum, _frame):
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
         stop["signal"] = signum
 
     signal.signal(signal.SIGINT, on_signal)

@@ -32,8 +32,9 @@ def _sources(package_dir: Path, arc_root: str) -> list[tuple[Path, str]]:
 
 def build(app: str, output: Path) -> str:
     """Write the image; returns its sha256."""
-    entries = []
+    entries: list[tuple[Path, str]] = []
     for module, arc_root in ((firmware, "agc/firmware"), (link, "agc/link"), (serial, "serial")):
+        assert module.__file__ is not None  # packages from files, never frozen
         entries += _sources(Path(module.__file__).parent, arc_root)
     main = f"import sys\nfrom {APPS[app]} import main\nsys.exit(main())\n"
     with output.open("wb") as raw:

@@ -16,9 +16,12 @@ from __future__ import annotations
 import select
 import time
 from collections.abc import Callable, Mapping
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from agc.firmware.errors import FirmwareError
+
+if TYPE_CHECKING:  # ports imports this module
+    from agc.firmware.ports import Port
 
 
 class Clock(Protocol):
@@ -26,7 +29,7 @@ class Clock(Protocol):
 
     def sleep_until(self, deadline_s: float) -> None: ...
 
-    def bind_ports(self, ports: Mapping[str, object]) -> None: ...
+    def bind_ports(self, ports: Mapping[str, Port]) -> None: ...
 
 
 class WallClock:
@@ -47,7 +50,7 @@ class WallClock:
         pass
 
 
-def wait_for_input_on_os(port, n_bytes: int, timeout_s: float) -> None:
+def wait_for_input_on_os(port: Port, n_bytes: int, timeout_s: float) -> None:
     """Until ``n_bytes`` not yet read have arrived on ``port`` (``firmware.ports.Port``) or
     ``timeout_s`` of wall time has passed: a device's reply timeout on a real UART."""
     need = port.bytes_read + n_bytes

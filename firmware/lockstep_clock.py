@@ -25,8 +25,12 @@ import socket
 import struct
 import time
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from agc.firmware.clock import ClockError
+
+if TYPE_CHECKING:
+    from agc.firmware.ports import Port
 
 DELIVERY_TIMEOUT_S = 10.0
 FAST_PATH_S = 0.05
@@ -52,12 +56,12 @@ class LockstepClock:
         self.path = path
         self._sock: socket.socket | None = None
         self._now = 0.0
-        self._ports: list = []
+        self._ports: list[Port] = []
         self._wait = wait_format(0)
         self._wake = wake_format(0)
         self._wake_buf = bytearray()
 
-    def bind_ports(self, ports: Mapping[str, object]) -> None:
+    def bind_ports(self, ports: Mapping[str, Port]) -> None:
         try:
             self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
             self._sock.connect(self.path)
@@ -83,7 +87,7 @@ class LockstepClock:
     def sleep_until(self, deadline_s: float) -> None:
         self._exchange(deadline_s, None, 0)
 
-    def wait_for_input(self, port, n_bytes: int, timeout_s: float) -> None:
+    def wait_for_input(self, port: Port, n_bytes: int, timeout_s: float) -> None:
         deadline_s = self._now + timeout_s
         need_total = port.bytes_read + n_bytes
         self._fast_path(port, need_total)
@@ -91,9 +95,10 @@ class LockstepClock:
             self._exchange(deadline_s, port, need_total)
 
     @staticmethod
-    def _fast_path(port, need_total: int) -> None:
+    def _fast_path(port: Port, need_total: int) -> None:
         """Wait on the port itself (wall time, briefly) for a reply the master sends at once."""
         fd = port.fileno()
+        assert fd is not None  # bind_ports refused a port without one
         end = time.monotonic() + FAST_PATH_S
         port.prefetch()
         while port.arrived() < need_total:
@@ -102,8 +107,8 @@ class LockstepClock:
                 return
             port.prefetch()
 
-    def _exchange(self, until_s: float, wake_port, wake_total: int) -> None:
-        fields: list = []
+    def _exchange(self, until_s: float, wake_port: Port | None, wake_total: int) -> None:
+        fields: list[int] = []
         for port in self._ports:
             fields += (port.bytes_written, wake_total if port is wake_port else 0)
         self._send(self._wait.pack(WAIT, until_s, *fields))
@@ -115,12 +120,13 @@ class LockstepClock:
             self._await_bytes(port, total)
 
     @staticmethod
-    def _await_bytes(port, delivered: int) -> None:
+    def _await_bytes(port: Port, delivered: int) -> None:
         """Until all ``delivered`` bytes have arrived; taking them from the OS as they come,
         so a stream longer than the OS's buffer (camera frames) can arrive whole."""
         if port.arrived() >= delivered:
             return
         fd = port.fileno()
+        assert fd is not None  # bind_ports refused a port without one
         port.prefetch()
         while port.arrived() < delivered:
             ready, _, _ = select.select([fd], [], [], DELIVERY_TIMEOUT_S)
@@ -130,12 +136,14 @@ class LockstepClock:
             port.prefetch()
 
     def _send(self, data: bytes) -> None:
+        assert self._sock is not None  # bind_ports connected it
         try:
             self._sock.sendall(data)
         except OSError as exc:
             raise ClockError(f"lost the time master: {exc.strerror}") from None
 
     def _receive(self) -> bytearray:
+        assert self._sock is not None
         view, got = memoryview(self._wake_buf), 0
         while got < len(view):
             try:
@@ -148,6 +156,7 @@ class LockstepClock:
         return self._wake_buf
 
     def _welcome(self) -> float:
+        assert self._sock is not None
         line = b""
         while not line.endswith(b"\n"):
             chunk = self._sock.recv(1)

@@ -26,6 +26,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, ClassVar, Protocol, TypeVar
 
 from agc.firmware.errors import FirmwareError
 
@@ -92,7 +93,7 @@ class Number:
 
 @dataclass(frozen=True)
 class OneOf:
-    options: tuple
+    options: tuple[object, ...]
 
     def allows(self, v: object) -> bool:
         return type(v) is type(self.options[0]) and v in self.options
@@ -144,7 +145,15 @@ XBEE_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400)
 ROBOCLAW_BAUDS = (2400, 9600, 19200, 38400, 57600, 115200, 230400, 460800)
 
 
-def _key(default, allowed, doc: str, unit: str = ""):
+class Allowed(Protocol):
+    """What a key allows (``Number``, ``OneOf``, ``Text``, ``Addresses``, ``Flag``)."""
+
+    def allows(self, v: object) -> bool: ...
+
+    def text(self, name: str = "x") -> str: ...
+
+
+def _key(default: Any, allowed: Allowed, doc: str, unit: str = "") -> Any:
     return field(default=default, metadata={"allowed": allowed, "doc": doc, "unit": unit})
 
 
@@ -156,6 +165,8 @@ class _Invalid(FirmwareError, ValueError):
 
 class _Section:
     """Checks every key against what it allows, then ``_relations`` between keys."""
+
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]  # each is a dataclass
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -177,12 +188,12 @@ def unit_of(name: str) -> str:
     return next((u for suffix, u in _UNITS if name.endswith(suffix)), "")
 
 
-def table_rows(cls: type) -> list[str]:
+def table_rows(cls: type[_Section]) -> list[str]:
     """Markdown rows (key, type, unit, allowed, default, meaning) of a section's keys."""
     rows = []
     for f in dataclasses.fields(cls):
         m = f.metadata
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
         shown_default = "(required)" if f.name == "role" else (
             "true" if default is True else "false" if default is False else
             m["allowed"].show(default) if getattr(m["allowed"], "hex", False) else
@@ -195,7 +206,10 @@ def table_rows(cls: type) -> list[str]:
     return rows
 
 
-def _documented(cls: type) -> type:
+_S = TypeVar("_S", bound=_Section)
+
+
+def _documented(cls: type[_S]) -> type[_S]:
     cls.__doc__ = (cls.__doc__ or "").rstrip() + "\n\nKeys (type, unit, allowed, default):\n\n" \
         + "\n".join(table_rows(cls)) + "\n"
     return cls
@@ -360,15 +374,16 @@ class Params:
 SECTIONS = {"robot": RobotSection, "radio": RadioSection, "motors": MotorsSection,
             "leader": LeaderSection, "follower": FollowerSection,
             "scheduler": SchedulerSection, "security": SecuritySection}
-_TYPES = {"int": int, "float": (int, float), "bool": bool, "str": str,
-          "tuple[int, ...]": list}
+_TYPES: dict[str, type | tuple[type, ...]] = {"int": int, "float": (int, float), "bool": bool,
+                                               "str": str, "tuple[int, ...]": list}
 
 
 def _typed(section: str, key: str, kind: str, value: object, source: str) -> object:
     expected = _TYPES[kind]
-    if isinstance(value, bool) and expected is not bool or not isinstance(value, expected) \
-            or expected is list and not all(isinstance(v, int) and not isinstance(v, bool)
-                                            for v in value):
+    wrong = isinstance(value, bool) and expected is not bool or not isinstance(value, expected)
+    if not wrong and isinstance(value, list):  # tuple[int, ...]: every item an int
+        wrong = not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    if wrong:
         raise ConfigError.at(source, section, key, f"expected {kind}, got {shown(value)}")
     if kind == "float" and isinstance(value, int):
         try:
@@ -379,14 +394,14 @@ def _typed(section: str, key: str, kind: str, value: object, source: str) -> obj
     return tuple(value) if isinstance(value, list) else value
 
 
-def _build(cls: type, section: str, table: object, source: str):
+def _build(cls: type[_Section], section: str, table: object, source: str) -> _Section:
     if not isinstance(table, dict):
         raise ConfigError.at(source, section, "", f"expected a table, got {shown(table)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in table:
         if key not in fields:
             raise ConfigError.at(source, section, key, unknown(list(fields), key))
-    values = {k: _typed(section, k, fields[k].type, v, source) for k, v in table.items()}
+    values = {k: _typed(section, k, str(fields[k].type), v, source) for k, v in table.items()}
     try:
         return cls(**values)
     except _Invalid as exc:  # shown as written (an int, not the float it became)
@@ -394,7 +409,7 @@ def _build(cls: type, section: str, table: object, source: str):
                              f"{shown(table.get(exc.key, exc.value))}") from None
 
 
-def _between_sections(sections: dict, source: str) -> None:
+def _between_sections(sections: dict[str, Any], source: str) -> None:
     rate_hz, telemetry_hz = sections["scheduler"].rate_hz, sections["radio"].telemetry_rate_hz
     ratio = rate_hz / telemetry_hz
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -403,7 +418,7 @@ def _between_sections(sections: dict, source: str) -> None:
                              f"Hz), got {shown(telemetry_hz)}")
 
 
-def from_tables(data: dict, source: str = "<config>", digest: str = "") -> Params:
+def from_tables(data: dict[str, Any], source: str = "<config>", digest: str = "") -> Params:
     """Parameters from decoded TOML tables (``{"robot": {"role": ...}, ...}``), checked as
     ``parse`` checks a file. Raises ``ConfigError``."""
     for name in data:
@@ -413,13 +428,14 @@ def from_tables(data: dict, source: str = "<config>", digest: str = "") -> Param
     if robot is None or isinstance(robot, dict) and "role" not in robot:
         raise ConfigError.at(source, "robot", "role", 'missing; expected "leader" or '
                              '"follower" in a [robot] table')
-    sections = {name: _build(cls, name, data.get(name, {}), source)
-                for name, cls in SECTIONS.items()}
+    sections: dict[str, Any] = {name: _build(cls, name, data.get(name, {}), source)
+                                for name, cls in SECTIONS.items()}
     _between_sections(sections, source)
     return Params(**sections, digest=digest)
 
 
-def toml_tables(text: str, source: str, error: type[Exception] = ConfigError) -> dict:
+def toml_tables(text: str, source: str,
+                error: type[Exception] = ConfigError) -> dict[str, Any]:
     """``tomllib.loads``, its every failure as ``error``: bad syntax, an integer of more
     than 4300 digits (a ValueError), arrays nested too deeply (a RecursionError)."""
     try:
@@ -480,7 +496,7 @@ def markdown() -> str:
     """Every section's table, as in ``docs/inputs.md``."""
     head = ("| key | type | unit | allowed | default | meaning |\n"
             "| --- | --- | --- | --- | --- | --- |")
-    return "\n\n".join(f"### `[{name}]`\n\n{cls.__doc__.splitlines()[0]}\n\n{head}\n"
+    return "\n\n".join(f"### `[{name}]`\n\n{(cls.__doc__ or '').splitlines()[0]}\n\n{head}\n"
                        + "\n".join(table_rows(cls)) for name, cls in SECTIONS.items()) + "\n"
 
 

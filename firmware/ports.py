@@ -75,6 +75,7 @@ class Port:
 
     def _write_device(self, data: bytes) -> int:
         """What the OS takes at once, straight to the device file."""
+        assert self._device_fd is not None
         try:
             return os.write(self._device_fd, data)
         except BlockingIOError:
@@ -98,6 +99,7 @@ class Port:
                 return got
 
     def _read_device(self) -> bytes:
+        assert self._device_fd is not None
         try:
             data = os.read(self._device_fd, READ_CHUNK)
         except BlockingIOError:
@@ -169,11 +171,11 @@ def _fileno(ser: serial.SerialBase) -> int | None:
 def _device_fd(ser: serial.SerialBase) -> int | None:
     """The non-blocking descriptor of a device file pyserial opened (its POSIX ``Serial``),
     else None (a URL scheme: ``socket://``, ``loop://``, ``rfc2217://``)."""
-    if type(ser).__module__ != "serial.serialposix" or not isinstance(getattr(ser, "fd", None),
-                                                                        int):
+    fd = getattr(ser, "fd", None)
+    if type(ser).__module__ != "serial.serialposix" or not isinstance(fd, int):
         return None
-    os.set_blocking(ser.fd, False)
-    return ser.fd
+    os.set_blocking(fd, False)
+    return fd
 
 
 def open_port(name: str, url: str, baudrate: int) -> Port:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import TextIO
+from typing import Any, TextIO
 
 from agc.firmware.control.odometry import Odometry, wheel_speeds
 from agc.firmware.drivers.roboclaw import MotorBoard
@@ -72,17 +72,17 @@ class RobotIO:
                                     round(right / m.metres_per_count))
 
     def send_telemetry(self, now_s: float, scheduler: Scheduler | None, odometry: Odometry,
-                       fields: dict) -> None:
+                       fields: dict[str, Any]) -> None:
         """One telemetry message: the pose, the scheduler's counters, and ``fields``."""
         if self.radio is None:
             return
         self._telemetry_seq = (self._telemetry_seq + 1) & 0xFFFF
-        base = dict(z_m=math.nan, theta_rad=math.nan, gain_k_per_s=math.nan, z0_m=math.nan,
-                    theta0_rad=math.nan, waypoint_id=0, x_m=odometry.x_m, y_m=odometry.y_m,
-                    heading_rad=odometry.heading_rad,
-                    overruns=min(0xFFFF, scheduler.overruns) if scheduler else 0,
-                    missed_periods=min(0xFFFF, scheduler.stats.missed_periods) if scheduler
-                    else 0)
+        base: dict[str, Any] = dict(
+            z_m=math.nan, theta_rad=math.nan, gain_k_per_s=math.nan, z0_m=math.nan,
+            theta0_rad=math.nan, waypoint_id=0, x_m=odometry.x_m, y_m=odometry.y_m,
+            heading_rad=odometry.heading_rad,
+            overruns=min(0xFFFF, scheduler.overruns) if scheduler else 0,
+            missed_periods=min(0xFFFF, scheduler.stats.missed_periods) if scheduler else 0)
         base.update(fields)
         base.update(self.rejected_counts())
         msg = messages.Telemetry(robot_id=self.params.robot.robot_id, seq=self._telemetry_seq,

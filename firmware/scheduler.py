@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from agc.firmware.clock import Clock
 from agc.firmware.errors import FirmwareError
@@ -103,7 +104,7 @@ class Scheduler:
         while not should_stop():
             self.run_tick()
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         return {"ticks": self.stats.ticks, "missed": self.stats.missed_periods,
                 "late_ticks": self.stats.late_ticks, "overruns": self.overruns,
                 "tasks": {t.name: {"runs": t.runs, "overruns": t.overruns,

@@ -130,7 +130,7 @@ class _Reader:
         size = struct.calcsize(fmt)
         if self.pos + size > len(self.data):
             raise MacFrameError("frame truncated inside its header")
-        (value,) = struct.unpack_from(fmt, self.data, self.pos)
+        value: int = struct.unpack_from(fmt, self.data, self.pos)[0]
         self.pos += size
         return value
 

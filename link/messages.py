@@ -15,8 +15,12 @@ import struct
 from collections import Counter
 from dataclasses import dataclass, fields
 from enum import IntFlag
+from typing import TYPE_CHECKING, Any
 
 from agc.link.errors import LinkError
+
+if TYPE_CHECKING:  # auth imports this module
+    from agc.link.auth import Verifier
 
 TYPE_WAYPOINT = 0x01
 TYPE_TELEMETRY = 0x02
@@ -134,8 +138,9 @@ class StopCommand:
 
 
 Message = WaypointCommand | Telemetry | FormationCommand | StopCommand
-_BY_TYPE: dict[int, type] = {cls.TYPE: cls for cls in (WaypointCommand, Telemetry,
-                                                        FormationCommand, StopCommand)}
+MessageClass = type[WaypointCommand] | type[Telemetry] | type[FormationCommand] | type[StopCommand]
+_BY_TYPE: dict[int, MessageClass] = {cls.TYPE: cls for cls in (WaypointCommand, Telemetry,
+                                                               FormationCommand, StopCommand)}
 _FLAG_FIELDS = {"flags": WaypointFlags, "state": RobotState}
 
 
@@ -153,21 +158,21 @@ def encode(msg: Message) -> bytes:
     return bytes((msg.TYPE, VERSION)) + encode_fields(msg)
 
 
-def message_class(type_byte: int) -> type:
+def message_class(type_byte: int) -> MessageClass:
     cls = _BY_TYPE.get(type_byte)
     if cls is None:
         raise MessageError("unknown_type", f"type 0x{type_byte:02X}")
     return cls
 
 
-def decode_fields(cls: type, data: bytes) -> Message:
+def decode_fields(cls: MessageClass, data: bytes) -> Message:
     """A ``cls`` message from its fields' bytes (exactly its layout's size), validated."""
     expected = struct.calcsize(cls.LAYOUT)
     if len(data) != expected:
         raise MessageError("bad_length",
                            f"{cls.__name__} is {expected + 2} bytes, got {len(data) + 2}")
     values = struct.unpack(cls.LAYOUT, data)
-    kwargs = {}
+    kwargs: dict[str, Any] = {}
     for f, v in zip(fields(cls), values, strict=True):
         if f.name in _FLAG_FIELDS:
             v = _FLAG_FIELDS[f.name](v)
@@ -215,7 +220,7 @@ class MessageReceiver:
     With a ``verifier`` (``agc.link.auth.Verifier``), commands must come authenticated; without
     one, authenticated commands cannot be checked and are rejected as ``unknown_key``."""
 
-    def __init__(self, verifier=None) -> None:
+    def __init__(self, verifier: Verifier | None = None) -> None:
         self.rejected: Counter[str] = Counter()
         self.accepted: Counter[str] = Counter()
         self.verifier = verifier

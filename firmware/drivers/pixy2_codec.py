@@ -120,7 +120,7 @@ class PacketDecoder:
             starts = [i for i in (self._buf.find(SYNC_REQUEST), self._buf.find(SYNC_CHECKSUM))
                       if i >= 0]
             if not starts:
-                keep = 1 if self._buf[-1:] in (b"\xae", b"\xaf") else 0
+                keep = 1 if self._buf.endswith((b"\xae", b"\xaf")) else 0
                 self.errors["garbage"] += len(self._buf) - keep
                 del self._buf[:len(self._buf) - keep]
                 return out

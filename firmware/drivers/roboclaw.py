@@ -43,6 +43,7 @@ class MotorBoard:
 
     def _finish(self) -> bytes | None:
         command, self._pending = self._pending, None
+        assert command is not None  # only called with a command outstanding
         n = rc.reply_length(command)
         reply = self.port.read_exactly(n, self.reply_timeout_s)
         try:

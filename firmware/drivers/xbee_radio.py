@@ -102,7 +102,7 @@ class XBeeRadio:
                     self._inbox.append(Received(src16, src64, -frame.rssi_minus_dbm, msg))
         return frames
 
-    def link_quality(self) -> dict:
+    def link_quality(self) -> dict[str, object]:
         sent = sum(self.tx_status.values())
         return {"rssi_dbm": self.last_rssi_dbm, "tx_status": dict(self.tx_status),
                 "delivery_ratio": (self.tx_status[xbee.TX_SUCCESS] / sent) if sent else None,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from agc.firmware.control.odometry import Odometry
 from agc.firmware.control.vision import servo_position
 from agc.firmware.drivers.pixy2 import PixyCamera
-from agc.firmware.follower.logic import FollowerController, FollowerInputs
+from agc.firmware.follower.logic import FollowerController, FollowerInputs, FollowerState
 from agc.firmware.params import Params
 from agc.firmware.robot import BootError, Log, RobotIO
 from agc.firmware.scheduler import Scheduler, Task
@@ -20,7 +20,8 @@ class FollowerApp:
     def __init__(self, params: Params, io: RobotIO, camera: PixyCamera, log: Log) -> None:
         self.params, self.io, self.camera, self.log = params, io, camera, log
         self.controller: FollowerController | None = None
-        self.state = None
+        self.state: FollowerState | None = None
+        """Set at ``boot``, when the camera has told its resolution."""
         m = params.motors
         self.odometry = Odometry(m.metres_per_count, m.track_m)
         self.scheduler: Scheduler | None = None
@@ -71,8 +72,9 @@ class FollowerApp:
         self.io.drive(u, r)
         self._log_changes(now_s, formation)
 
-    def _log_changes(self, now_s: float, formation: tuple) -> None:
+    def _log_changes(self, now_s: float, formation: tuple[FormationCommand, ...]) -> None:
         s = self.state
+        assert s is not None
         if formation:
             self.log(now_s, f"formation z0 {s.z0_m:.3f} m theta0 {s.theta0_rad:+.3f} rad")
         if s.state != self._last_state:
@@ -81,6 +83,7 @@ class FollowerApp:
 
     def telemetry(self, now_s: float) -> None:
         s = self.state
+        assert s is not None  # booted
         self.io.send_telemetry(now_s, self.scheduler, self.odometry, dict(
             state=s.state, u_mps=s.u_mps, r_radps=s.r_radps, z_m=s.z_m, theta_rad=s.theta_rad,
             gain_k_per_s=s.gain_k_per_s, z0_m=s.z0_m, theta0_rad=s.theta0_rad))
