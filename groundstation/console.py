@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol, TypeVar
 
 import cv2
 import numpy as np
@@ -40,6 +42,7 @@ from agc.groundstation.waypoints import (
 )
 from agc.link.messages import FormationCommand, Message, RobotState, StopCommand, Telemetry
 
+_T = TypeVar("_T")
 COPTER_MODES = {n: e.name.removeprefix("COPTER_MODE_") for n, e in mav2.enums["COPTER_MODE"].items()
                 if not e.name.endswith("_ENUM_END")}
 """ArduCopter's flight modes by number, as the page shows them (from the dialect:
@@ -78,7 +81,7 @@ class ConsoleState:
 class RadioOut(Protocol):
     def send(self, dest16: int, message: Message) -> None: ...
 
-    def link_quality(self) -> dict: ...
+    def link_quality(self) -> dict[str, object]: ...
 
 
 class ConsoleStation(Protocol):
@@ -90,7 +93,10 @@ class ConsoleStation(Protocol):
 
     cal: Calibration
     client: DroneClient
-    radio: RadioOut
+
+    @property
+    def radio(self) -> RadioOut: ...
+
     queue: WaypointQueue
     """Read for the page; the console only removes and clears pending waypoints."""
     leader: tuple[float, float, float] | None
@@ -158,7 +164,7 @@ class Console:
         """Carry out the operator's commands, send what is due, publish; each command is
         answered only after the state that shows its effect is published (so a page that
         reads the state after its command's reply sees the command done)."""
-        answers = []
+        answers: list[tuple[Future[Any], dict[str, Any] | None, d.Refused | None]] = []
         for command, future in self.desk.take():
             try:
                 answers.append((future, self._carry_out(now_s, command), None))
@@ -182,10 +188,11 @@ class Console:
             wp = self._waypoint(lambda: st.place(PixelWaypoint(c.u_px, c.v_px)))
             return {"id": wp.id, "x_m": wp.x_m, "y_m": wp.y_m}
         if isinstance(c, d.MoveWaypoint):
-            wp = self._waypoint(lambda: st.move(c.waypoint_id, PixelWaypoint(c.u_px, c.v_px)))
-            if wp is None:
+            moved = self._waypoint(lambda: st.move(c.waypoint_id,
+                                                   PixelWaypoint(c.u_px, c.v_px)))
+            if moved is None:
                 raise d.Refused(f"no pending waypoint {c.waypoint_id}", 404)
-            return {"id": wp.id, "x_m": wp.x_m, "y_m": wp.y_m}
+            return {"id": moved.id, "x_m": moved.x_m, "y_m": moved.y_m}
         if isinstance(c, d.RemoveWaypoint):
             if not st.queue.remove(c.waypoint_id):
                 raise d.Refused(f"no pending waypoint {c.waypoint_id}", 404)
@@ -214,7 +221,7 @@ class Console:
         raise d.Refused(f"unknown command {c!r}", 400)
 
     @staticmethod
-    def _waypoint(call) -> Waypoint | None:
+    def _waypoint(call: Callable[[], _T]) -> _T:
         """The station's answer to a waypoint command; its refusal, in the station's words,
         as the page's: 409 when it cannot be anchored yet, 422 when the site map refuses."""
         try:
@@ -314,7 +321,7 @@ class Console:
 
     @staticmethod
     def _robot(age_s: float, rid: int, t: Telemetry, rssi: int) -> dict:
-        states = [f.name.lower() for f in RobotState if f and t.state & f] or ["idle"]
+        states = [(f.name or "").lower() for f in RobotState if f and t.state & f] or ["idle"]
         out = {"robot_id": rid, "name": "leader" if rid == 0 else f"follower{rid}",
                "state": states, "waypoint_id": t.waypoint_id, "age_s": round(age_s, 2),
                "rssi_dbm": rssi, "u_mps": round(t.u_mps, 4), "r_radps": round(t.r_radps, 4)}

@@ -52,9 +52,10 @@ class LeaderSighting:
 
 def blobs(frame_bgr: np.ndarray, colour: str, x0: int = 0, y0: int = 0) -> list[Blob]:
     hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
-    mask = np.zeros(frame_bgr.shape[:2], np.uint8)
+    mask: np.ndarray = np.zeros(frame_bgr.shape[:2], np.uint8)
     for lo, hi in HSV_RANGES[colour]:
-        mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+        mask = cv2.bitwise_or(mask, cv2.inRange(hsv, np.array(lo, np.uint8),
+                                                np.array(hi, np.uint8)))
     n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     out = [Blob(float(c[0]) + x0, float(c[1]) + y0, float(s[cv2.CC_STAT_AREA]))
            for s, c in zip(stats[1:n], centroids[1:n], strict=True)

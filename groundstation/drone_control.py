@@ -68,7 +68,7 @@ class HoldLaw:
 class DroneClient:
     altitude_m: float = 4.0
     law: HoldLaw = field(default_factory=HoldLaw)
-    tlog: Callable[[bytes], None] | None = None
+    tlog: Callable[[bytes], object] | None = None
     sysid: int = 255
     compid: int = 190
     signing_key: bytes | None = None
@@ -249,8 +249,8 @@ class DroneClient:
         if self._last_leader is not None and now_s > self._last_leader[2]:
             dt = now_s - self._last_leader[2]
             raw = ((east - self._last_leader[0]) / dt, (north - self._last_leader[1]) / dt)
-            a = LEADER_VELOCITY_SMOOTHING
-            self.leader_velocity_en = tuple(a * r + (1 - a) * v for r, v in
-                                            zip(raw, self.leader_velocity_en, strict=True))
+            a, old = LEADER_VELOCITY_SMOOTHING, self.leader_velocity_en
+            self.leader_velocity_en = (a * raw[0] + (1 - a) * old[0],
+                                       a * raw[1] + (1 - a) * old[1])
         self._last_leader = (east, north, now_s)
         return self.leader_velocity_en

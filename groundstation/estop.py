@@ -12,6 +12,8 @@ most ``RELEASE_TICKS`` ticks).
 
 from __future__ import annotations
 
+from collections.abc import Set as AbstractSet
+
 BROADCAST16 = 0xFFFF
 BROADCAST_PERIOD_S = 0.1
 RELEASE_TICKS = 50
@@ -30,7 +32,7 @@ class StopSender:
             self.engaged, self._next_broadcast_s = engaged, now_s
             self._release_ticks = 0 if engaged else RELEASE_TICKS
 
-    def due(self, now_s: float, stopped: set[int]) -> list[int]:
+    def due(self, now_s: float, stopped: AbstractSet[int]) -> list[int]:
         """Where to send the stop (or the release) now; ``stopped``: the robot ids whose
         latest telemetry shows ``EMERGENCY_STOP``."""
         if not self.engaged and self._release_ticks <= 0:

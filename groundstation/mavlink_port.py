@@ -235,7 +235,8 @@ class TcpInMavlink:
         self.bytes_written += len(data)
 
     def _drop_peer(self) -> None:
-        self.peer.close()
+        if self.peer is not None:
+            self.peer.close()
         self.peer = None
 
     def close(self) -> None:

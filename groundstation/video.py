@@ -74,7 +74,8 @@ class HarnessVideo:
         ser.timeout = self.READ_TIMEOUT_S
         while not self._stop.is_set():
             try:
-                data = ser.read(max(1, ser.in_waiting))
+                # every pyserial backend has in_waiting; the stubs' SerialBase does not say so
+                data = ser.read(max(1, getattr(ser, "in_waiting", 0)))
             except (OSError, TypeError):  # closed under us at shutdown
                 return
             with self._lock:

@@ -163,6 +163,7 @@ class WebUi:
         with contextlib.suppress(ConnectionResetError, asyncio.CancelledError):
             while not ws.closed:
                 changed = self._changed  # taken before reading: no publication is missed
+                assert changed is not None  # made when the server started
                 state_seq, state = self.desk.state()
                 if state_seq != sent_state and state_seq > 0:  # 0: nothing published yet
                     await ws.send_str(json.dumps(state))
@@ -188,7 +189,8 @@ class WebUi:
 
     def _wake(self) -> None:
         changed, self._changed = self._changed, asyncio.Event()
-        changed.set()
+        if changed is not None:
+            changed.set()
 
     # -- commands -----------------------------------------------------------------------------
     async def _add_waypoint(self, request) -> web.Response:
@@ -243,7 +245,7 @@ class WebUi:
                 await runner.setup()
                 site = web.TCPSite(runner, host, port)
                 await site.start()
-                result["port"] = site._server.sockets[0].getsockname()[1]
+                result["port"] = runner.addresses[0][1]
 
             try:
                 loop.run_until_complete(begin())

@@ -43,12 +43,12 @@ def serve_realtime(world: World, clock: WallClock, until_s: float,
             nxt = world.events.next_time_s()
             wait = MAX_WAIT_S if nxt is None else min(MAX_WAIT_S, max(0.0, nxt - clock.now_s()))
             for key, mask in sel.select(wait):
-                port: DevicePort = key.data
+                ready: DevicePort = key.data
                 if mask & selectors.EVENT_WRITE:
-                    port.pty.flush()
+                    ready.pty.flush()
                 if mask & selectors.EVENT_READ:
                     world.advance_to(clock.now_s())
-                    world.pty_input(port)
+                    world.pty_input(ready)
             world.hand_radio_input()
     finally:
         sel.close()

@@ -150,7 +150,7 @@ def _serve(stage: Stage, team: Team, duration: float, signals: _Signals, on_prog
         serve_realtime(world, clock, duration, should_stop, progress)
     else:
         world.serve(len(team.procs), duration, should_stop, progress)
-    cpu = {"world": time.process_time() - cpu_start_s}
+    cpu: dict[str, float | None] = {"world": time.process_time() - cpu_start_s}
     cpu |= {n: process_cpu_s(p.pid) for n, p in team.procs.items()}
     if profile is not None:
         profile.stop()

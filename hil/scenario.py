@@ -20,8 +20,10 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from agc.firmware.params import (
+    Allowed,
     ConfigError,
     Flag,
     Number,
@@ -159,8 +161,8 @@ class Shape:
 @dataclass(frozen=True)
 class Key:
     kind: type
-    default: object
-    allowed: object
+    default: Any
+    allowed: Allowed
     doc: str
     unit: str = ""
     """Else the unit its name ends in (``_m``, ``_s``...)."""
@@ -314,7 +316,7 @@ class _Reader:
         if not spec.allowed.allows(value):
             raise self.fail(_at(where, key), f"expected {spec.allowed.text(key)}, got "
                                              f"{shown(value)}")
-        return float(value) if spec.kind is float else value
+        return float(table[key]) if spec.kind is float else value  # an int is a float here
 
     def values(self, table: dict, where: str, schema: str) -> dict:
         return {k: self.get(table, where, schema, k) for k in SCHEMA[schema]}
@@ -334,7 +336,9 @@ class _Site:
         if not (x0 <= x <= x1 and y0 <= y <= y1):
             raise r.fail(where, f"expected a point on the site ({x0:g} <= x <= {x1:g}, "
                                 f"{y0:g} <= y <= {y1:g}: site.extent_m), got ({x:g}, {y:g})")
-        for i, ob in enumerate(self.obstacles if clearance else ()):
+        if not clearance:
+            return
+        for i, ob in enumerate(self.obstacles):
             gap_m = ob.distance_m(x, y)
             if gap_m == 0.0:
                 raise r.fail(where, f"expected a point outside the obstacles, got ({x:g}, "
@@ -351,7 +355,7 @@ def _rect(r: _Reader, where: str, value: object) -> tuple[float, float, float, f
             and value[0] < value[2] and value[1] < value[3]):
         raise r.fail(where, f"expected {RECT}, four numbers within +-{COORD_M:g} m, got "
                             f"{shown(value)}")
-    return tuple(float(v) for v in value)
+    return float(value[0]), float(value[1]), float(value[2]), float(value[3])
 
 
 def _site(r: _Reader, data: dict) -> _Site:

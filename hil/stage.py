@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from http.server import ThreadingHTTPServer
 from pathlib import Path
 
 from agc.groundstation import mavlink_signing
@@ -33,7 +34,7 @@ class Stage:
         (run_dir / "dev").mkdir(exist_ok=True)
         self._pcap = (run_dir / "air.pcap").open("wb")
         self.world = world = World(scenario, str(run_dir / "clock.sock"), self._pcap, seed)
-        self.video = None
+        self.video: ThreadingHTTPServer | None = None
         self.drone: DroneRig | None = None
         self.clicks: DevicePort | None = None
         try:
@@ -98,8 +99,8 @@ class Stage:
                 self._link(f"{self.drone.owner}-{name}", port)
             if self.realtime:
                 drone = self.drone
-                self.video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
-                self.world.video_url = f"http://127.0.0.1:{self.video.server_address[1]}/stream"
+                self.video = video = start_mjpeg(lambda: drone.latest_jpeg, mjpeg_port)
+                self.world.video_url = f"http://127.0.0.1:{video.server_address[1]}/stream"
         if self.clicks is not None:
             self._link(f"{GS}-clicks", self.clicks)
             self._link(f"{GS}-radio", self._gs_radio)

@@ -11,11 +11,11 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from types import SimpleNamespace
+from typing import Any
 
 from agc.hil.launch import final_report
 from agc.hil.scenario import Scenario, parse
-from agc.link.messages import RobotState
+from agc.link.messages import RobotState, Telemetry
 
 FAILSAFES = {"watchdog_stop_s": RobotState.WATCHDOG_STOP,
              "target_lost_s": RobotState.TARGET_LOST,
@@ -47,7 +47,7 @@ def distances(scenario: Scenario, names: list[str], rows: list[tuple]) -> dict[s
                   for row in rows] for a, b, key in pairs}
 
 
-def followers(scenario: Scenario, telemetry: list[tuple[float, object]]) -> dict:
+def followers(scenario: Scenario, telemetry: Sequence[tuple[float, Telemetry]]) -> dict:
     out = {}
     for f in scenario.followers:
         tel = [t for _, t in telemetry if t.robot_id == f.robot_id]
@@ -62,12 +62,12 @@ def followers(scenario: Scenario, telemetry: list[tuple[float, object]]) -> dict
     return out
 
 
-def failsafes(scenario: Scenario, telemetry: list[tuple[float, object]],
+def failsafes(scenario: Scenario, telemetry: Sequence[tuple[float, Telemetry]],
               motor_timeouts: dict[str, int] | None) -> dict:
     """Per robot: how long each failsafe held it stopped, from its telemetry (each frame
     stands for the time until the next; a process down for a restart reports nothing), and
     its motor board's serial timeouts (None when not known)."""
-    out = {}
+    out: dict[str, dict[str, float | None]] = {}
     for spec in scenario.robots:
         tel = [(t, m) for t, m in telemetry if m.robot_id == spec.robot_id]
         held = dict.fromkeys(FAILSAFES, 0.0)
@@ -81,7 +81,7 @@ def failsafes(scenario: Scenario, telemetry: list[tuple[float, object]],
 
 
 def deadlines(scenario: Scenario, final: dict[str, dict],
-              telemetry: list[tuple[float, object]]) -> dict:
+              telemetry: Sequence[tuple[float, Telemetry]]) -> dict:
     """Per process: its own final report (ticks, overruns, missed) when it stopped cleanly,
     else (a robot) its last telemetry's counters (ticks unknown). The ground station's, when
     it ran, from its report."""
@@ -99,7 +99,7 @@ def deadlines(scenario: Scenario, final: dict[str, dict],
 
 
 def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
-          rows: list[tuple], telemetry: list[tuple[float, object]], events: list[dict],
+          rows: list[tuple], telemetry: Sequence[tuple[float, Telemetry]], events: list[dict],
           final: dict[str, dict], trajectory_sha256: str,
           motor_timeouts: dict[str, int] | None = None) -> dict:
     reached = [e["t_s"] for e in events if e["event"] == "waypoint_reached"]
@@ -119,19 +119,23 @@ def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
 
 
 # -- reading a run directory back ------------------------------------------------------------
-def _telemetry_from_csv(path: Path) -> list[tuple[float, SimpleNamespace]]:
+def _telemetry_from_csv(path: Path) -> list[tuple[float, Telemetry]]:
+    """The telemetry records as the run received them (``seq`` and ``t_ms`` are not
+    recorded: 0)."""
     out = []
     with path.open(newline="") as f:
         for rec in csv.DictReader(f):
             try:
-                values = {k: float(rec[k]) for k in TELEMETRY_KEYS}
+                values: dict[str, Any] = {k: float(rec[k]) for k in TELEMETRY_KEYS}
                 t = float(rec["t_s"])
             except (KeyError, TypeError, ValueError):
                 break  # a row cut short by the kill: the record ends here
-            for k in ("robot_id", "waypoint_id", "overruns", "missed_periods"):
+            for k in ("robot_id", "waypoint_id", "overruns", "missed_periods",
+                      "rejected_bad_tag", "rejected_replay", "rejected_unknown_sender",
+                      "rejected_malformed"):
                 values[k] = int(values[k])
             values["state"] = RobotState(int(values["state"]))
-            out.append((t, SimpleNamespace(**values)))
+            out.append((t, Telemetry(seq=0, t_ms=0, **values)))
     return out
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from collections.abc import Callable
 from pathlib import Path
 
@@ -45,7 +45,7 @@ def _section_of(event: Event) -> str:
 
 class TickProfile:
     def __init__(self) -> None:
-        self.seconds: Counter[str] = Counter()
+        self.seconds: defaultdict[str, float] = defaultdict(float)
         self.calls: Counter[str] = Counter()
         self._stack: list[list[float]] = []  # per open section: [start, children's time]
         self.started = time.perf_counter()

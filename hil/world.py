@@ -335,7 +335,7 @@ class World:
             ports = {id(p): p for p in self.by_path.values() if p.consumer is not None}
             self._consumer_order = sorted(ports.values(), key=lambda p: (p.owner, p.port_name))
         for port in self._consumer_order:
-            if port.inbox:
+            if port.inbox and port.consumer is not None:  # all in the order have one
                 port.consumer(bytes(port.inbox))
                 port.inbox.clear()
 

@@ -135,7 +135,8 @@ class TcpLink:
         return data
 
     def _drop_peer(self) -> None:
-        self.peer.close()
+        if self.peer is not None:
+            self.peer.close()
         self.peer = None
         self._watch(self.listener)
 

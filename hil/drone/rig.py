@@ -115,8 +115,9 @@ class DroneRig:
             self.mavlink.write(out)
 
     def _frame(self, now_s: float) -> None:
-        realtime = self.world.wall_now_s is not None
-        if realtime and self.world.wall_now_s() - now_s > self._period_s:
+        wall_now_s = self.world.wall_now_s  # set in real time only
+        realtime = wall_now_s is not None
+        if wall_now_s is not None and wall_now_s() - now_s > self._period_s:
             self.dropped_frames += 1  # real time and already late: a real camera drops it too
             return
         c = self.autopilot.copter

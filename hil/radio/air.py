@@ -81,8 +81,11 @@ class LossModel:
 class AirRadio(Protocol):
     """What the air needs of a radio attached to it."""
 
-    name: str
-    channel: int
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def channel(self) -> int: ...
 
     def on_air_frame(self, frame: mac.MacFrame, rssi_dbm: float) -> None: ...
 

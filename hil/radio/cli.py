@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
                          channel=args.channel, pan_id=args.pan)
     except AgcError as exc:
         parser.error(str(exc))
-    stop = {"signal": None}
+    stop: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: object) -> None:
         stop["signal"] = signum

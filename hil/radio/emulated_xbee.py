@@ -247,6 +247,7 @@ class EmulatedXBee:
         options = xbee.RX_OPT_ADDRESS_BROADCAST if frame.is_broadcast else 0
         if frame.dest_pan == mac.BROADCAST_PAN:
             options |= xbee.RX_OPT_PAN_BROADCAST
+        assert frame.src_addr is not None  # wants() takes data frames, which name a source
         if frame.src_mode == mac.AddrMode.SHORT:
             self._send_host(xbee.Rx16(frame.src_addr, rssi, options, frame.payload))
         else:
