@@ -18,12 +18,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # our one-line errors, not ffmpeg's
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from agc.firmware.ports import Port  # noqa: E402
-from agc.groundstation.frame_feed import (  # noqa: E402
+from agc.firmware.ports import Port
+from agc.groundstation.errors import GroundStationError
+from agc.groundstation.frame_feed import (
     JPEG_TAG,
     RAW_TAG,
     RingReader,
@@ -34,7 +34,7 @@ HARNESS_PREFIX = "harness:"
 DEFAULT_FILE_FPS = 30.0
 
 
-class VideoError(ValueError):
+class VideoError(GroundStationError, ValueError):
     pass
 
 
@@ -74,7 +74,8 @@ class HarnessVideo:
         ser.timeout = self.READ_TIMEOUT_S
         while not self._stop.is_set():
             try:
-                data = ser.read(max(1, ser.in_waiting))
+                # every pyserial backend has in_waiting; the stubs' SerialBase does not say so
+                data = ser.read(max(1, getattr(ser, "in_waiting", 0)))
             except (OSError, TypeError):  # closed under us at shutdown
                 return
             with self._lock:
@@ -156,6 +157,9 @@ class CaptureVideo:
         self.source = source
         if not source.isdigit() and "://" not in source and not Path(source).exists():
             raise VideoError(f"video source {source!r}: no such file or device")
+        # our one-line errors, not OpenCV's or FFmpeg's log lines; FFmpeg reads its level
+        # when the first capture opens (a level the user set is kept)
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
         self.capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
         if not self.capture.isOpened():

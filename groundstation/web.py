@@ -21,17 +21,18 @@ from importlib import resources
 from aiohttp import WSMsgType, web
 
 from agc.groundstation import desk as d
+from agc.groundstation.errors import GroundStationError
 
 COMMAND_TIMEOUT_S = 5.0
 PUMP_WAIT_S = 0.5
 MAX_BODY_BYTES = 4096
 
 
-class UiError(OSError):
+class UiError(GroundStationError, OSError):
     pass
 
 
-class BadRequest(Exception):
+class BadRequest(GroundStationError):
     pass
 
 
@@ -162,6 +163,7 @@ class WebUi:
         with contextlib.suppress(ConnectionResetError, asyncio.CancelledError):
             while not ws.closed:
                 changed = self._changed  # taken before reading: no publication is missed
+                assert changed is not None  # made when the server started
                 state_seq, state = self.desk.state()
                 if state_seq != sent_state and state_seq > 0:  # 0: nothing published yet
                     await ws.send_str(json.dumps(state))
@@ -187,7 +189,8 @@ class WebUi:
 
     def _wake(self) -> None:
         changed, self._changed = self._changed, asyncio.Event()
-        changed.set()
+        if changed is not None:
+            changed.set()
 
     # -- commands -----------------------------------------------------------------------------
     async def _add_waypoint(self, request) -> web.Response:
@@ -242,7 +245,7 @@ class WebUi:
                 await runner.setup()
                 site = web.TCPSite(runner, host, port)
                 await site.start()
-                result["port"] = site._server.sockets[0].getsockname()[1]
+                result["port"] = runner.addresses[0][1]
 
             try:
                 loop.run_until_complete(begin())
@@ -277,8 +280,8 @@ def parse_listen(text: str) -> tuple[str, int]:
     """``HOST:PORT`` (``[::1]:8080`` for IPv6) -> (host, port); ValueError otherwise."""
     host, _, port = text.rpartition(":")
     host = host.strip("[]")
-    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(f"--ui: expected HOST:PORT, got {text!r}")
+    if not host or not (port.isascii() and port.isdigit()) or not 0 <= int(port) <= 65535:
+        raise ValueError(f"--ui: expected HOST:PORT with a port from 0 to 65535, got {text!r}")
     return host, int(port)
 
 

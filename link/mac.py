@@ -16,6 +16,8 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
+from agc.link.errors import LinkError
+
 FRAME_DATA = 1
 FRAME_ACK = 2
 BROADCAST_PAN = 0xFFFF
@@ -30,7 +32,7 @@ class AddrMode(IntEnum):
     LONG = 3
 
 
-class MacFrameError(ValueError):
+class MacFrameError(LinkError, ValueError):
     """Bytes that are not a valid MAC frame (bad FCS, truncated, unsupported fields)."""
 
 
@@ -128,7 +130,7 @@ class _Reader:
         size = struct.calcsize(fmt)
         if self.pos + size > len(self.data):
             raise MacFrameError("frame truncated inside its header")
-        (value,) = struct.unpack_from(fmt, self.data, self.pos)
+        value: int = struct.unpack_from(fmt, self.data, self.pos)[0]
         self.pos += size
         return value
 

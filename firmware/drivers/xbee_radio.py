@@ -12,11 +12,12 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 
+from agc.firmware.errors import FirmwareError
 from agc.firmware.ports import Port
 from agc.link import messages, xbee
 
 
-class RadioError(RuntimeError):
+class RadioError(FirmwareError, RuntimeError):
     pass
 
 
@@ -101,7 +102,7 @@ class XBeeRadio:
                     self._inbox.append(Received(src16, src64, -frame.rssi_minus_dbm, msg))
         return frames
 
-    def link_quality(self) -> dict:
+    def link_quality(self) -> dict[str, object]:
         sent = sum(self.tx_status.values())
         return {"rssi_dbm": self.last_rssi_dbm, "tx_status": dict(self.tx_status),
                 "delivery_ratio": (self.tx_status[xbee.TX_SUCCESS] / sent) if sent else None,

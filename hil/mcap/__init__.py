@@ -6,6 +6,9 @@ in ``docs/``. The world never imports this package: the stage hooks it in.
 """
 
 
-class McapError(Exception):
+from agc.hil.errors import HarnessError
+
+
+class McapError(HarnessError):
     """A recording that cannot be made (a port in use, a directory that is no run's); the
     message is one line."""

@@ -10,5 +10,8 @@ processes of a mission, ``table`` writes and reads the results, ``engine`` drive
 """
 
 
-class SweepError(ValueError):
+from agc.hil.errors import HarnessError
+
+
+class SweepError(HarnessError, ValueError):
     """A sweep that cannot run as given (a bad file, key, value or directory): one line."""
