@@ -46,8 +46,8 @@ def serve_realtime(world: World, clock: WallClock, until_s: float,
                 ready: DevicePort = key.data
                 if mask & selectors.EVENT_WRITE:
                     ready.pty.flush()
-                if mask & selectors.EVENT_READ:
-                    world.advance_to(clock.now_s())
+                if mask & selectors.EVENT_READ:  # answer first: the events can wait a moment
+                    world.sync_bodies(clock.now_s())
                     world.pty_input(ready)
             world.hand_radio_input()
     finally:

@@ -343,6 +343,12 @@ class World:
                 port.consumer(bytes(port.inbox))
                 port.inbox.clear()
 
+    def sync_bodies(self, t: float) -> None:
+        """The robots' physics up to ``t``, the events left for later (real-time mode: to
+        answer a device request at once)."""
+        self._physics_to(t)
+        self.now_s = max(self.now_s, t)
+
     def advance_to(self, t: float) -> None:
         """The air's and the world's events, then the physics, up to ``t`` (real-time
         mode)."""
