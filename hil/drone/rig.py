@@ -121,10 +121,11 @@ class DroneRig:
             self._deliver_ready()
 
     def _frame(self, now_s: float) -> None:
-        realtime = self.world.wall_now_s is not None
-        if realtime:
+        wall_now_s = self.world.wall_now_s  # set in real time only
+        realtime = wall_now_s is not None
+        if wall_now_s is not None:
             self._deliver_ready()
-            late = self.world.wall_now_s() - now_s > self._period_s
+            late = wall_now_s() - now_s > self._period_s
             if late or self._inflight is not None:  # a real camera drops a frame it is late for
                 self.dropped_frames += 1
                 return

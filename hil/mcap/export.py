@@ -71,11 +71,11 @@ def _open(path: Path, profile: str):
     writer = foxglove.open_mcap(path, context=context)
     s = FoxgloveSink(context)
 
-    def close() -> None:
+    def close_sink_and_file() -> None:
         s.close()
         writer.close()
 
-    return Fanout([s]), close
+    return Fanout([s]), close_sink_and_file
 
 
 def _trajectories(sink, scenario, path: Path) -> None:
@@ -128,7 +128,7 @@ def _telemetry(sink, scenario, path: Path) -> None:
             for k in TELEMETRY_KEYS:
                 if not k.endswith(FLOAT_SUFFIXES):
                     values[k] = int(values[k])
-            values["state"] = RobotState(values["state"])
+            values["state"] = RobotState(int(values["state"]))  # an int already (above)
             msg = SimpleNamespace(**values)
             robot = by_id.get(msg.robot_id, f"robot{msg.robot_id}")
             sink.telemetry(ns(t), robot, model.telemetry(msg))

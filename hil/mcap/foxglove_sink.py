@@ -10,7 +10,8 @@ worker (images); the SDK's channels are thread-safe. Channels are made on first 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, TypeVar, cast
 
 import foxglove
 from foxglove import channels as fch
@@ -73,16 +74,28 @@ def _color(r: float, g: float, b: float, a: float = 1.0) -> fm.Color:
     return fm.Color(r=r, g=g, b=b, a=a)
 
 
+class _Channel(Protocol):
+    """What a ``foxglove.Channel`` (JSON here) and the SDK's typed channels all have."""
+
+    def log(self, message: Any, /, *, log_time: int | None = None) -> None: ...
+
+    def close(self) -> None: ...
+
+
+_C = TypeVar("_C", bound=_Channel)
+
+
 class FoxgloveSink:
     def __init__(self, context: foxglove.Context) -> None:
         self.context = context
-        self._channels: dict[str, object] = {}
+        self._channels: dict[str, _Channel] = {}
 
-    def _typed(self, topic: str, cls):
+    def _typed(self, topic: str, cls: Callable[..., _C]) -> _C:
+        """``topic``'s channel, a ``cls`` (made on first use; a topic has one class)."""
         ch = self._channels.get(topic)
         if ch is None:
             ch = self._channels[topic] = cls(topic, context=self.context)
-        return ch
+        return cast(_C, ch)
 
     def _json(self, topic: str, kind: str, msg: dict, t_ns: int) -> None:
         ch = self._channels.get(topic)
@@ -169,7 +182,7 @@ class FoxgloveSink:
                 outline_color=_color(0.1, 1.0, 0.2),
                 points=[fm.Point2(x=x0, y=y0), fm.Point2(x=x1, y=y0), fm.Point2(x=x1, y=y1),
                         fm.Point2(x=x0, y=y1)]))
-        self._typed(topics.annotations(robot), fch.ImageAnnotationsChannel).log(
+        self._typed(topics.image_annotations(robot), fch.ImageAnnotationsChannel).log(
             fm.ImageAnnotations(points=boxes), log_time=t_ns)
 
     # -- what the team said -------------------------------------------------------------

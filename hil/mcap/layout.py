@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Literal
 
 import foxglove.layouts as fl
 
@@ -40,7 +41,7 @@ def _image(title: str, cam: str, annotations: str | None = None) -> fl.ImagePane
         annotations=notes)))
 
 
-def _split(direction: str, *items) -> fl.SplitContainer:
+def _split(direction: Literal["row", "column"], *items) -> fl.SplitContainer:
     return fl.SplitContainer(direction=direction, items=[
         fl.SplitItem(proportion=p, content=c) for p, c in items])
 
@@ -56,7 +57,7 @@ def mission() -> fl.SplitContainer:
         follow_tf="leader", fixed_frame="site"))
     cams = _split("column", (1, _image("Drone video", topics.DRONE_CAMERA)),
                   (1, _image("follower1 camera", topics.camera("follower1"),
-                             topics.annotations("follower1"))))
+                             topics.image_annotations("follower1"))))
     return _split("row", (2, _split("column", (3, three_d), (1, distances_plot()))), (1, cams))
 
 

@@ -9,6 +9,12 @@ services, parameters.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import foxglove
+    from foxglove.websocket import WebSocketServer
+
 DEFAULT = "127.0.0.1:8765"
 
 
@@ -21,7 +27,7 @@ def parse_address(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def start_server(context, address: str):
+def start_server(context: foxglove.Context, address: str) -> WebSocketServer:
     """The server on ``address`` for ``context``'s channels; ``.port`` is where it listens.
     Raises ValueError for a bad address, ``McapError`` when it cannot listen there."""
     import foxglove

@@ -34,6 +34,7 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -41,6 +42,11 @@ import numpy as np
 from agc.hil import recorder as records
 from agc.hil.mcap import model, topics
 from agc.hil.mcap.model import CameraModel, LogTail, Pose, TlogReader, ns
+
+if TYPE_CHECKING:
+    from foxglove.websocket import WebSocketServer
+
+    from agc.hil.camera import PixyRenderer
 
 PROFILES = ("foxglove", "ros2")
 BATCH_PERIOD_S = 0.1
@@ -114,9 +120,9 @@ class McapRecording:
                  options: McapOptions) -> None:
         self.world, self.operator, self.recorder, self.drone = world, operator, recorder, drone
         self.run_dir, self.options = run_dir, options
-        self.server = None
+        self.server: WebSocketServer | None = None
         self._closers: list = []
-        self.sink = Fanout(self._open_sinks())
+        self.sink: Fanout | None = Fanout(self._open_sinks())  # None once closed
         sc = world.scenario
         self.names = {s.name: topics.ros_name(s.name) for s in sc.robots}
         self._pairs = model.distance_pairs(sc.leader.name, [f.name for f in sc.followers])
@@ -130,7 +136,7 @@ class McapRecording:
         self._tlog_offset = 0
         self._pending: deque[tuple[int, str, Future, CameraModel, list | None]] = deque()
         self._pool: ThreadPoolExecutor | None = None
-        self._cameras = {}
+        self._cameras: dict[str, tuple[PixyRenderer, CameraModel]] = {}
         self._next_image_s: dict[str, float] = {}
         self._next_batch_s = self._next_file_s = self._next_scene_s = 0.0
         if world.air.pcap is not None:
@@ -221,12 +227,12 @@ class McapRecording:
         def tee(data: bytes) -> None:
             write(data)
             if self.options.video_rate_hz:
-                self._video_frame(data)
+                self._video_frame(data, cm)
 
         port.write = tee
         return cm
 
-    def _video_frame(self, record: bytes) -> None:
+    def _video_frame(self, record: bytes, cm: CameraModel) -> None:
         from agc.groundstation.frame_feed import JPEG_TAG, RAW_TAG, parse_raw_record
 
         now_s = self.world.events.now_s
@@ -236,12 +242,12 @@ class McapRecording:
         if record[:4] == JPEG_TAG:
             done: Future = Future()
             done.set_result(record[8:])
-            self._pending.append((ns(now_s), topics.DRONE_CAMERA, done, self._video, None))
+            self._pending.append((ns(now_s), topics.DRONE_CAMERA, done, cm, None))
         elif record[:4] == RAW_TAG:
             parsed = parse_raw_record(record, 0)
             frame = self._ring.frame(*parsed[1][:4]) if parsed else None
             if frame is not None:
-                self._submit(ns(now_s), topics.DRONE_CAMERA, self._video, None, _jpeg, frame)
+                self._submit(ns(now_s), topics.DRONE_CAMERA, cm, None, _jpeg, frame)
 
     def _submit(self, t_ns: int, cam: str, cm: CameraModel, blocks, fn, *args) -> None:
         if self._pool is None:
@@ -252,18 +258,21 @@ class McapRecording:
     def _log_images(self, wait: bool = False) -> None:
         """Images the worker has finished, in the order asked for (each channel's times
         stay in order)."""
+        sink = self.sink
+        assert sink is not None  # not closed
         while self._pending and (wait or self._pending[0][2].done()):
             t_ns, cam, fut, cm, blocks = self._pending.popleft()
             jpeg = fut.result()
             if not jpeg:
                 continue
-            self.sink.image(t_ns, cam, jpeg, cm)
+            sink.image(t_ns, cam, jpeg, cm)
             if blocks is not None:
-                self.sink.annotations(t_ns, cam.split("/")[0], blocks)
+                sink.annotations(t_ns, cam.split("/")[0], blocks)
 
     # -- the world's clock ----------------------------------------------------------------
     def sample(self, now_s: float) -> None:
         t_ns, sink, rigs = ns(now_s), self.sink, self.world.rigs
+        assert sink is not None  # not closed
         tfs, xy = [], {}
         for name, ros in self.names.items():
             r = rigs[name].robot
@@ -298,6 +307,7 @@ class McapRecording:
 
     def _batch(self, now_s: float, final: bool = False) -> None:
         sink = self.sink
+        assert sink is not None  # not closed
         for t, psdu in self._frames:
             sink.radio(ns(t), model.radio_frame(psdu))
         self._frames.clear()
@@ -323,6 +333,8 @@ class McapRecording:
 
     def _files(self, now_s: float, final: bool = False) -> None:
         """New lines of every process's log, and the station's tlog, so far."""
+        sink = self.sink
+        assert sink is not None  # not closed
         for path in sorted(self.run_dir.glob("*.log")):
             if path.stem not in self._logs:
                 self._logs[path.stem] = LogTail(path.stem, path)
@@ -331,7 +343,7 @@ class McapRecording:
             lines += [(t, name, level, text) for t, level, text in tail.read(now_s, final)]
         for t, name, level, text in sorted(lines, key=lambda x: x[0]):
             self._log_last_ns = max(self._log_last_ns, ns(t))
-            self.sink.log(self._log_last_ns, name, level, text)
+            sink.log(self._log_last_ns, name, level, text)
         tlog = self.run_dir / "groundstation.tlog"
         if tlog.exists():
             with tlog.open("rb") as f:
@@ -339,7 +351,7 @@ class McapRecording:
                 data = f.read()
             self._tlog_offset += len(data)
             for t, way, msg in self._tlog.feed(data):
-                self.sink.mavlink(ns(t), way, model.mavlink(msg))
+                sink.mavlink(ns(t), way, model.mavlink(msg))
 
     def close(self) -> None:
         """The rest of every record (the processes have exited: their logs are whole), then

@@ -25,10 +25,14 @@ import struct
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from agc.hil.mcap import cdr, topics
 from agc.hil.mcap.model import CameraModel, Pose, Transform
 from agc.hil.mcap.ros2_types import STANDARD
+
+if TYPE_CHECKING:
+    import foxglove
 
 AGC_MSGS = {
     "agc_msgs/msg/Telemetry": """\
@@ -164,9 +168,9 @@ class Ros2Sink:
     """ROS 2 channels (CDR, ``ros2msg`` schemas) on a ``foxglove.Context`` whose MCAP writer
     was opened with the ``ros2`` profile (``open``)."""
 
-    def __init__(self, context) -> None:
+    def __init__(self, context: foxglove.Context) -> None:
         self.context = context
-        self._channels: dict[str, object] = {}
+        self._channels: dict[str, foxglove.Channel] = {}
 
     @classmethod
     def open(cls, path: Path):

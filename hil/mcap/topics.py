@@ -53,7 +53,7 @@ def blocks(robot: str) -> str:
     return f"/{camera(robot)}/blocks"
 
 
-def annotations(robot: str) -> str:
+def image_annotations(robot: str) -> str:
     return f"/{camera(robot)}/annotations"
 
 

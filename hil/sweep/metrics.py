@@ -68,7 +68,8 @@ def _problem(parts: list[str], shape: dict) -> str:
         if len(parts) != 3 or parts[2] not in shape[table]:
             return f"expected derived.{parts[1]}.NAME, NAME one of {', '.join(shape[table])}"
         return ""
-    node, done = shape, []
+    node = shape
+    done: list[str] = []
     for p in parts:
         if not isinstance(node, dict):
             return f"{'.'.join(done)} is a value, not a table"

@@ -69,8 +69,8 @@ def figure(df: pd.DataFrame, metric: str, axis: str | None, axes: tuple[str, ...
         keys = sorted(group[axis].dropna().unique(), key=_order) if axis else [None]
         for value in keys:
             rows = group if axis is None else group[group[axis] == value]
-            n, mean, half = interval(rows[metric])
-            if n:
+            _, mean, half = interval(rows[metric])
+            if mean is not None:  # some values (n > 0)
                 xs.append(x_of(value))
                 means.append(mean)
                 halves.append(half or 0.0)

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TypedDict
 
 import tomli_w
 
@@ -68,6 +69,18 @@ class Mission:
     @property
     def label(self) -> str:
         return f"p{self.point:03d}-r{self.replicate:02d}"
+
+
+class _Head(TypedDict):
+    """A sweep file's ``[sweep]`` table, checked (``seeds``: the command line's if given)."""
+
+    name: str
+    scenario: str
+    seed: int
+    seeds: int
+    duration_s: float | None
+    timeout_s: float | None
+    metrics: list[str]
 
 
 @dataclass(frozen=True)
@@ -124,7 +137,8 @@ def parse_sweep(text: str, source: str, base_dir: Path | None, *, seeds: int | N
     base = toml_tables(base_text, scenario_source, SweepError)
     fixed = _flat(_table(data, "set", source), "set", source)
     points, axes = _points(data, source)
-    missions, parsed, seen = [], [], {}
+    missions, parsed = [], []
+    seen: dict[str, int] = {}  # scenario sha256 -> its first point
     for i, point in enumerate(points):
         changes = {**fixed, **point}
         if head["duration_s"] is not None:
@@ -157,7 +171,7 @@ def parse_sweep(text: str, source: str, base_dir: Path | None, *, seeds: int | N
                  tuple(axes), tuple(missions), str(scenario_dir or Path.cwd()), text)
 
 
-def _head(data: dict, source: str, seeds: int | None, duration_s: float | None) -> dict:
+def _head(data: dict, source: str, seeds: int | None, duration_s: float | None) -> _Head:
     t = _table(data, "sweep", source)
     for key in t:
         if key not in SWEEP_KEYS:
@@ -169,13 +183,12 @@ def _head(data: dict, source: str, seeds: int | None, duration_s: float | None) 
     if "scenario" not in t or not isinstance(t["scenario"], str) or not t["scenario"]:
         raise SweepError(f"{source}: sweep.scenario: expected a built-in scenario's name or a "
                          f"path, got {shown(t.get('scenario', 'nothing'))}")
-    head = {"name": name[:64], "scenario": t["scenario"],
-            "seed": _int(t, "seed", 1, 0, 2**63 - 1, source),
-            "seeds": seeds if seeds is not None else _int(t, "seeds", 1, 1, MAX_SEEDS, source),
-            "duration_s": _number(t, "duration_s", source),
-            "timeout_s": _number(t, "timeout_s", source)}
-    if not 1 <= head["seeds"] <= MAX_SEEDS:
-        raise SweepError(f"--seeds: expected 1 <= N <= {MAX_SEEDS}, got {head['seeds']}")
+    seed = _int(t, "seed", 1, 0, 2**63 - 1, source)
+    n_seeds = seeds if seeds is not None else _int(t, "seeds", 1, 1, MAX_SEEDS, source)
+    file_duration_s = _number(t, "duration_s", source)
+    timeout_s = _number(t, "timeout_s", source)
+    if not 1 <= n_seeds <= MAX_SEEDS:
+        raise SweepError(f"--seeds: expected 1 <= N <= {MAX_SEEDS}, got {n_seeds}")
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise SweepError(f"--duration: expected a number of seconds > 0, got {duration_s}")
     m = t.get("metrics")
@@ -183,8 +196,8 @@ def _head(data: dict, source: str, seeds: int | None, duration_s: float | None) 
         raise SweepError(f"{source}: sweep.metrics: expected a list of dotted paths into "
                          f"summary.json (e.g. \"distances_m.leader-follower1.mean\"), got "
                          f"{shown(m if m is not None else 'nothing')}")
-    head["metrics"] = m
-    return head
+    return _Head(name=name[:64], scenario=t["scenario"], seed=seed, seeds=n_seeds,
+                 duration_s=file_duration_s, timeout_s=timeout_s, metrics=m)
 
 
 def _int(t: dict, key: str, default: int, lo: int, hi: int, source: str) -> int:

@@ -82,6 +82,7 @@ def run_mission(mission: Mission, ctx: Context) -> dict:
         proc = subprocess.Popen([sys.executable, "-m", "agc.hil.sweep.runner"],
                                 cwd=mission_dir, stdin=subprocess.PIPE, stdout=log,
                                 stderr=subprocess.STDOUT, start_new_session=True)
+    assert proc.stdin is not None  # stdin=PIPE (Popen types it Optional for the other cases)
     ended = "exited"
     try:
         with contextlib.suppress(BrokenPipeError):  # it failed at once: its log says why
