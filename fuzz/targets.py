@@ -101,9 +101,9 @@ class ApiUnderTest:
               ("PUT", "/api/waypoints/x")]
 
     def __init__(self) -> None:
-        from agc.groundstation.console import Console
-        from agc.groundstation.desk import Desk
-        from agc.groundstation.web import WebUi
+        from agc.groundstation.page.console import Console
+        from agc.groundstation.page.desk import Desk
+        from agc.groundstation.page.web import WebUi
         from tests.test_ui_api import FakeStation
 
         self.station = FakeStation()

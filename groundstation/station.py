@@ -36,8 +36,6 @@ from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
 from agc.firmware.security import load_keys, refuse_simulation_keys
 from agc.groundstation import mavlink_signing, signing
-from agc.groundstation.console import Console
-from agc.groundstation.desk import Desk
 from agc.groundstation.detect import LeaderDetector
 from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.errors import GroundStationError
@@ -50,6 +48,9 @@ from agc.groundstation.mavlink_port import (
     parse_address,
     scheme_of,
 )
+from agc.groundstation.page.console import Console
+from agc.groundstation.page.desk import Desk
+from agc.groundstation.page.web import WebUi, is_loopback, parse_listen
 from agc.groundstation.pinhole import Calibration, load_calibration
 from agc.groundstation.site_map import SiteMap, load_site
 from agc.groundstation.video import VideoSource, open_video
@@ -62,7 +63,6 @@ from agc.groundstation.waypoints import (
     WaypointRefused,
     anchor,
 )
-from agc.groundstation.web import WebUi, is_loopback, parse_listen
 from agc.link.errors import AgcError
 from agc.link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 

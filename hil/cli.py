@@ -160,7 +160,7 @@ def _run(args) -> int:
     duration, _keys = check(scenario, args.duration, args.realtime, args.ui, args.key)
     ui = None
     if args.ui is not None:
-        from agc.groundstation.web import parse_listen
+        from agc.groundstation.page.web import parse_listen
 
         try:
             host, port = parse_listen(args.ui)

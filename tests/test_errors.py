@@ -56,7 +56,7 @@ def test_every_exception_derives_from_its_family_root(name):
 def test_standard_bases_are_kept_where_callers_catch_them():
     from agc.firmware.clock import ClockSpecError
     from agc.firmware.ports import PortError
-    from agc.groundstation.web import UiError
+    from agc.groundstation.page.web import UiError
     from agc.link.auth import Rejected
     from agc.link.messages import MessageError
 

@@ -14,10 +14,10 @@ import pytest
 
 from agc.firmware.ports import open_port
 from agc.groundstation import waypoints
-from agc.groundstation.console import Console
-from agc.groundstation.desk import AddWaypoint, Desk, MoveWaypoint, Refused
 from agc.groundstation.line_sources import LineSources, read_waypoint_file
 from agc.groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
+from agc.groundstation.page.console import Console
+from agc.groundstation.page.desk import AddWaypoint, Desk, MoveWaypoint, Refused
 from agc.groundstation.pinhole import bearing_in_robot_frame, ground_to_pixels
 from agc.groundstation.site_map import SiteMap
 from agc.groundstation.waypoints import DronePose, NotAnchoredYet, WaypointRefused, anchor

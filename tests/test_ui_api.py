@@ -17,14 +17,14 @@ import aiohttp
 import numpy as np
 import pytest
 
-from agc.groundstation.console import Console
-from agc.groundstation.desk import Desk
 from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.line_sources import LineSources
+from agc.groundstation.page.console import Console
+from agc.groundstation.page.desk import Desk
+from agc.groundstation.page.web import WebUi, parse_listen
 from agc.groundstation.pinhole import load_calibration, pixels_to_ground
 from agc.groundstation.site_map import SiteMap
 from agc.groundstation.station import GroundStation
-from agc.groundstation.web import WebUi, parse_listen
 from agc.hil.drone.rig import default_calibration
 from agc.link.messages import FormationCommand, RobotState, StopCommand, Telemetry
 

@@ -1,6 +1,6 @@
 """The operator's web interface, served from ``agc-gs run --ui HOST:PORT`` on its own thread.
 
-``/`` is the page (``groundstation/ui/``); ``/ws`` pushes the station's state (JSON text
+``/`` is the page (``groundstation/page/ui/``); ``/ws`` pushes the station's state (JSON text
 messages, at least 10 per second) and each new camera frame (binary messages: an 8-byte
 little-endian float64, the wall-clock millisecond the station took the frame in, then the
 JPEG); ``/api/`` is the JSON API the page itself uses (``docs/ui.md``). Every command goes
@@ -20,8 +20,8 @@ from importlib import resources
 
 from aiohttp import WSMsgType, web
 
-from agc.groundstation import desk as d
 from agc.groundstation.errors import GroundStationError
+from agc.groundstation.page import desk as d
 
 COMMAND_TIMEOUT_S = 5.0
 PUMP_WAIT_S = 0.5
@@ -130,7 +130,7 @@ class WebUi:
     async def _file(self, name: str) -> web.Response:
         types = {"html": "text/html", "js": "text/javascript", "css": "text/css"}
         kind = types.get(name.rpartition(".")[2])
-        item = resources.files("agc.groundstation").joinpath("ui", name)
+        item = resources.files("agc.groundstation.page").joinpath("ui", name)
         if kind is None or "/" in name or not item.is_file():
             raise web.HTTPNotFound(reason=f"no {name}")
         return web.Response(body=item.read_bytes(), content_type=kind, charset="utf-8")

@@ -26,11 +26,11 @@ import cv2
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from agc.groundstation import desk as d
 from agc.groundstation.detect import follower_blobs
 from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.estop import StopSender
 from agc.groundstation.operator_input import PixelWaypoint
+from agc.groundstation.page import desk as d
 from agc.groundstation.pinhole import Calibration, ground_to_pixels
 from agc.groundstation.waypoints import (
     DronePose,
