@@ -158,10 +158,25 @@ def test_a_worker_killed_mid_mission_has_it_run_again_and_leaves_nothing(tmp_pat
     assert summary["signal"] == "SIGTERM"
 
 
-def test_a_mission_that_times_out_and_one_whose_firmware_dies_are_recorded(client,
-                                                                          tmp_path):
-    sweep = parse_sweep(HEAD.format(seeds=1) + "[[point]]\nduration_s = 60\n"
-                        "[[point]]\nduration_s = 61\n", "fail.toml", None, timeout_s=8.0)
+def test_a_mission_that_times_out_is_recorded_with_its_reason(client, tmp_path):
+    """60 simulated seconds cannot end within 5 s of wall time on any machine (the paper
+    route runs at most a few times faster than real time)."""
+    sweep = parse_sweep(HEAD.format(seeds=1) + "[[point]]\nduration_s = 60\n", "slow.toml",
+                        None, timeout_s=5.0)
+    outcome = run_sweep(sweep, tmp_path, client=client, progress=False)
+    row = table.read(tmp_path).set_index("point").loc[0]
+    assert row["status"] == "timeout"
+    assert row["reason"].startswith("no result within 5 s of wall time; ")
+    assert 0 <= row["sim_time_s"] < 60
+    assert outcome.killed == {} and procs.under(tmp_path) == {}
+    report = (tmp_path / "report.md").read_text()
+    assert "Missions that did not run to their end" in report and "timeout" in report
+
+
+def test_a_mission_whose_firmware_dies_is_recorded_as_failed(client, tmp_path):
+    """A generous timeout: the failure, not the clock, ends this one."""
+    sweep = parse_sweep(HEAD.format(seeds=1) + "[[point]]\nduration_s = 61\n", "fail.toml",
+                        None, timeout_s=600.0)
     victims = {}
 
     def kill_a_follower(msg):
@@ -171,20 +186,15 @@ def test_a_mission_that_times_out_and_one_whose_firmware_dies_are_recorded(clien
         os.kill(pid, signal.SIGKILL)
 
     def on_event(msg):
-        if msg["event"] == "started" and msg["point"] == 1:
+        if msg["event"] == "started":
             threading.Thread(target=kill_a_follower, args=(msg,), daemon=True).start()
 
     outcome = run_sweep(sweep, tmp_path, client=client, progress=False, on_event=on_event)
-    df = table.read(tmp_path).set_index("point")
-    assert df.loc[0, "status"] == "timeout"
-    assert df.loc[0, "reason"].startswith("no result within 8 s of wall time; ")
-    assert 0 < df.loc[0, "sim_time_s"] < 60
-    assert df.loc[1, "status"] == "failed" and victims
-    assert df.loc[1, "reason"].startswith("follower1 exited with status -9"), df.loc[1, "reason"]
-    assert df.loc[1, "sim_time_s"] < 61
+    row = table.read(tmp_path).set_index("point").loc[0]
+    assert row["status"] == "failed" and victims
+    assert row["reason"].startswith("follower1 exited with status -9"), row["reason"]
+    assert row["sim_time_s"] < 61
     assert outcome.killed == {} and procs.under(tmp_path) == {}
-    report = (tmp_path / "report.md").read_text()
-    assert "Missions that did not run to their end" in report and "timeout" in report
 
 
 def test_ctrl_c_stops_the_sweep_keeps_what_finished_and_leaves_nothing(tmp_path):
