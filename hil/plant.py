@@ -53,7 +53,7 @@ class Robot:
         """One explicit Euler step (the world's method before ``advance``; kept as the
         baseline the tests compare with)."""
         u, w, h = self.u_mps, self.w_radps, self.heading_rad
-        du, dw = self._accelerations(u, w)
+        du, dw = self.accelerations(u, w)
         self.x_m += u * math.cos(h) * dt_s
         self.y_m += u * math.sin(h) * dt_s
         self.heading_rad += w * dt_s
@@ -70,7 +70,8 @@ class Robot:
         for _ in range(n):
             self._rk4(h)
 
-    def _accelerations(self, u: float, w: float) -> tuple[float, float]:
+    def accelerations(self, u: float, w: float) -> tuple[float, float]:
+        """(du/dt, dw/dt) of the identified model at (u, w), the references held."""
         t1, t2, t3, t4, t5, t6 = self.theta
         u_ref = (self.left_ref_mps + self.right_ref_mps) / 2
         w_ref = (self.right_ref_mps - self.left_ref_mps) / self.track_m
@@ -80,13 +81,13 @@ class Robot:
         """One RK4 step of the state (u, w, heading, x, y); the wheels' travel follows from
         the integrals of u and w, which the same stages give."""
         u0, w0, th0 = self.u_mps, self.w_radps, self.heading_rad
-        a1, b1 = self._accelerations(u0, w0)
+        a1, b1 = self.accelerations(u0, w0)
         u1, w1, th1 = u0 + a1 * h / 2, w0 + b1 * h / 2, th0 + w0 * h / 2
-        a2, b2 = self._accelerations(u1, w1)
+        a2, b2 = self.accelerations(u1, w1)
         u2, w2, th2 = u0 + a2 * h / 2, w0 + b2 * h / 2, th0 + w1 * h / 2
-        a3, b3 = self._accelerations(u2, w2)
+        a3, b3 = self.accelerations(u2, w2)
         u3, w3, th3 = u0 + a3 * h, w0 + b3 * h, th0 + w2 * h
-        a4, b4 = self._accelerations(u3, w3)
+        a4, b4 = self.accelerations(u3, w3)
         dist = h / 6 * (u0 + 2 * u1 + 2 * u2 + u3)
         turn = h / 6 * (w0 + 2 * w1 + 2 * w2 + w3)
         cos, sin = math.cos, math.sin
