@@ -44,6 +44,7 @@ from agc.hil.attacker import ADDR16 as ATTACKER_ADDR16
 from agc.hil.attacker import AttackerSpec
 from agc.hil.device_faults import DEVICES, KINDS, DeviceFault
 from agc.hil.errors import HarnessError
+from agc.hil.load_spec import FITTED, PLATE, LoadSpec, parse_load
 from agc.hil.plant import Obstacle, Robot
 
 
@@ -134,6 +135,8 @@ class Scenario:
     """Devices that send garbage or freeze (``hil/device_faults.py``)."""
     mavlink_loss: float = 0.0
     """Probability that each 10 ms burst of MAVLink, either way, is lost."""
+    load: LoadSpec | None = None
+    """One load carried by the robots through compliant mounts (``hil/load.py``), or none."""
 
     @property
     def leader(self) -> RobotSpec:
@@ -179,8 +182,10 @@ ROBOT_CLEARANCE = (Robot.radius_m, "a robot's radius: else it starts in contact"
 WAYPOINT_CLEARANCE = (DEFAULT_MARGIN_M, "the ground station refuses nearer ones")
 ROBOT_NAME = Text(r"[A-Za-z0-9_-]{1,32}", "1-32 letters, digits, '_' or '-' (safe as a file "
                   "name)")
-RESERVED_NAMES = ("groundstation", "drone", "operator", "attacker", "scenario", "summary")
-"""Names the run directory or the air already use (``hil/run.py``, ``hil/operator.py``)."""
+RESERVED_NAMES = ("groundstation", "drone", "operator", "attacker", "scenario", "summary",
+                  "load")
+"""Names the run directory, the air or the records already use (``hil/run.py``,
+``hil/operator.py``; the load's columns in ``trajectories.csv``)."""
 RESERVED_ADDR16 = {0x0001: "the ground station", 0x0002: "the scripted operator",
                    ATTACKER_ADDR16: "the attacker"}
 """Radios of the harness (``hil/run.py`` GS_ADDR16, ``hil/operator.py``)."""
@@ -262,8 +267,40 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      "bytes": Key(int, 64, Number(1, 65_536), "garbage: this many", "bytes"),
                      "duration_s": Key(float, 2.0, Number(0.0, 3600.0, above=True),
                                        "freeze: for this long")},
+    "load": {"size_m": Key(list, REQUIRED, Shape("[length_m, width_m], each 0.1-20 m"),
+                           "the load's footprint: length along its x, width along its y"),
+             "mass_kg": Key(float, REQUIRED, Number(1.0, 1000.0), "the load's mass", "kg"),
+             "yaw_inertia_kg_m2": Key(float, PLATE, Number(0.001, 10_000.0),
+                                      "about its centre; default mass (length^2 + width^2) / 12",
+                                      "kg m^2"),
+             "x_m": Key(float, FITTED, Number(-COORD_M, COORD_M), "start of its centre, east; "
+                        "x_m, y_m, heading_deg all or none (then: where the mounts sit on the "
+                        "robots' starting carrying points)"),
+             "y_m": Key(float, FITTED, Number(-COORD_M, COORD_M), "start of its centre, north"),
+             "heading_deg": Key(float, FITTED, Number(-360.0, 360.0), "start of its x axis, "
+                                "CCW from east"),
+             "wheel_mu_static": Key(float, 0.6, Number(0.05, 2.0), "the carrying robots' tyres "
+                                    "sideways on the floor: they slide past mu (m + M/n) g",
+                                    "-"),
+             "wheel_mu_kinetic": Key(float, 0.5, Number(0.05, 2.0), "sliding friction; <= "
+                                     "wheel_mu_static", "-")},
+    "load.mount": {"robot": Key(str, REQUIRED, ROBOT_NAME, "the carrying robot's name; one "
+                                "mount per robot, two or more mounts"),
+                   "point_m": Key(list, REQUIRED, Shape("[x_m, y_m] on the load (its frame, "
+                                  "origin at its centre), within half its size_m"),
+                                  "where the mount holds the load", "m"),
+                   "robot_point_m": Key(list, [0.0, 0.0], Shape(
+                       "[x_m, y_m] in the robot's frame (X forward, Y left), within its 0.22 m "
+                       "radius"), "the carrying point on the robot (default: its axle centre)",
+                       "m"),
+                   "stiffness_n_per_m": Key(float, 300.0, Number(10.0, 100_000.0),
+                                            "planar spring, on the stretch", "N/m"),
+                   "damping_n_s_per_m": Key(float, 40.0, Number(0.0, 2000.0),
+                                            "planar damper, on the stretch's rate", "N s/m"),
+                   "slip_limit_m": Key(float, 0.06, Number(0.001, 1.0), "stretched past this, "
+                                       "the mount drops the load (the mission fails)")},
 }
-TABLES = ("site", "radio", "noise", "drone", "ground_station", "operator", "attacker")
+TABLES = ("site", "radio", "noise", "drone", "ground_station", "operator", "attacker", "load")
 ARRAYS = ("robot", "formation_change", "blackout", "restart", "device_fault")
 
 
@@ -594,6 +631,7 @@ def parse(text: str, source: str, base_dir: Path | None = None) -> Scenario:
         blackouts_s=_blackouts(r, data, duration_s),
         restarts=_restarts(r, data, robots, duration_s),
         device_faults=_device_faults(r, data, robots, duration_s),
+        load=parse_load(r, data, robots, site),
         **_settings(r, data, site, base_dir))
 
 
@@ -619,12 +657,13 @@ def markdown() -> str:
     """Every table's keys, as in ``docs/inputs.md``."""
     out = []
     for table, keys in SCHEMA.items():
-        title = "top level" if not table else f"`[[{table}]]`" if table in ARRAYS else \
-            f"`[{table}]`"
+        title = "top level" if not table else f"`[{table}]`" if table in TABLES else \
+            f"`[[{table}]]`"
         out.append(f"### {title}\n\n| key | type | unit | allowed | default | meaning |\n"
                    "| --- | --- | --- | --- | --- | --- |")
         for key, k in keys.items():
             default = REQUIRED if k.default is REQUIRED else \
+                k.default if isinstance(k.default, str) and k.kind is not str else \
                 ("true" if k.default else "false") if k.kind is bool else \
                 f'"{k.default}"' if k.kind is str else \
                 f"{k.default:g}" if k.kind is float else \

@@ -215,6 +215,100 @@ def test_robots_leader_count_and_followers():
     assert _fails(many) == "robot: expected at most 8 followers, got 9"
 
 
+# -- the load ---------------------------------------------------------------------------------
+PAPER_LOAD = """
+[load]
+size_m = [1.0, 0.9]
+mass_kg = 20.0
+
+[[load.mount]]
+robot = "leader"
+point_m = [0.45, 0.0]
+
+[[load.mount]]
+robot = "follower1"
+point_m = [-0.423, -0.4]
+
+[[load.mount]]
+robot = "follower2"
+point_m = [-0.423, 0.4]
+"""
+
+
+def _with_load(load_text: str = PAPER_LOAD) -> str:
+    """The paper scenario with a load on its three robots (tables before the robots')."""
+    return PAPER.replace("[[robot]]", load_text + "\n[[robot]]", 1)
+
+
+def test_a_load_on_the_paper_robots_starts_where_its_mounts_sit():
+    s = parse(_with_load(), "x.toml")
+    assert s.load is not None and load("paper").load is None
+    assert (s.load.x_m, s.load.y_m, s.load.heading_rad) == pytest.approx((-0.45, 0.0, 0.0))
+    assert s.load.yaw_inertia_kg_m2 == pytest.approx(20.0 * (1.0 + 0.81) / 12)  # a plate's
+    m = s.load.mounts[1]
+    assert (m.robot, m.point_m, m.robot_point_m) == ("follower1", (-0.423, -0.4), (0.0, 0.0))
+    assert (m.stiffness_n_per_m, m.damping_n_s_per_m, m.slip_limit_m) == (300.0, 40.0, 0.06)
+
+
+def _load_mistake(old: str, new: str) -> str:
+    assert old in PAPER_LOAD, old
+    return _fails(_with_load(PAPER_LOAD.replace(old, new, 1)))
+
+
+@pytest.mark.parametrize("old,new,message", [
+    ('[[load.mount]]\nrobot = "follower1"\npoint_m = [-0.423, -0.4]\n\n'
+     '[[load.mount]]\nrobot = "follower2"\npoint_m = [-0.423, 0.4]\n', "",
+     "load.mount: expected at least two [[load.mount]] tables (one per carrying robot), got 1"),
+    ('robot = "follower2"', 'robot = "follower9"',
+     "load.mount[2].robot: expected a robot's name (leader, follower1, follower2), got "
+     "'follower9'"),
+    ('robot = "follower2"', 'robot = "follower1"',
+     "load.mount[2].robot: expected a robot no other mount has (one mount per robot), got "
+     "'follower1' (as load.mount[1])"),
+    ("point_m = [0.45, 0.0]", "point_m = [0.65, 0.0]",
+     "load.mount[0].point_m: expected a point on the load (abs(x) <= 0.5, abs(y) <= 0.45: "
+     "half its size_m), got [0.65, 0.0]"),
+    ("point_m = [0.45, 0.0]", "point_m = [0.45]",
+     "load.mount[0].point_m: expected [x_m, y_m], two finite numbers, got [0.45]"),
+    ("point_m = [0.45, 0.0]", "point_m = [0.45, 0.0]\nrobot_point_m = [0.3, 0.0]",
+     "load.mount[0].robot_point_m: expected a point on the robot (within its radius, 0.22 m, "
+     "of its axle centre), got [0.3, 0.0]"),
+    ("point_m = [0.45, 0.0]", "point_m = [0.45, 0.0]\nstifness_n_per_m = 500.0",
+     "load.mount[0].stifness_n_per_m: unknown key; did you mean 'stiffness_n_per_m'?"),
+    ("point_m = [0.45, 0.0]", "point_m = [0.45, 0.0]\nslip_limit_m = 0",
+     "load.mount[0].slip_limit_m: expected 0.001 <= slip_limit_m <= 1, got 0"),
+    ("point_m = [-0.423, 0.4]", "point_m = [-0.2, 0.4]",  # the best fit leaves 10 cm
+     "load.mount[0]: expected a mount that starts within its slip_limit_m (0.06), got one "
+     "stretched 0.0976 m (the load's start and leader's do not fit)"),
+    ("mass_kg = 20.0", "mass_kg = 20.0\nx_m = -0.45",
+     "load.x_m: expected x_m, y_m and heading_deg together (or none: the load then starts "
+     "where its mounts sit)"),
+    ("mass_kg = 20.0", "mass_kg = 20.0\nx_m = -0.3\ny_m = 0.0\nheading_deg = 0.0",
+     "load.mount[0]: expected a mount that starts within its slip_limit_m (0.06), got one "
+     "stretched 0.15 m (the load's start and leader's do not fit)"),
+    ("mass_kg = 20.0", "mass_kg = 0.0", "load.mass_kg: expected 1 <= mass_kg <= 1000, got 0.0"),
+    ("mass_kg = 20.0", "mas_kg = 20.0", "load.mas_kg: unknown key; did you mean 'mass_kg'?"),
+    ("mass_kg = 20.0\n", "", "load.mass_kg: missing; expected 1 <= mass_kg <= 1000"),
+    ("mass_kg = 20.0", "mass_kg = 20.0\nwheel_mu_kinetic = 0.9",
+     "load.wheel_mu_kinetic: expected <= wheel_mu_static (0.6), got 0.9"),
+    ("size_m = [1.0, 0.9]", "size_m = [1.0, 0.0]",
+     "load.size_m: expected [length_m, width_m], each 0.1-20 m, got [1.0, 0.0]"),
+    ("size_m = [1.0, 0.9]", 'size_m = "big"', "load.size_m: expected list, got 'big'"),
+])
+def test_a_bad_load_or_mount_is_one_line_naming_the_key(old, new, message):
+    found = _load_mistake(old, new)
+    assert found.startswith(message), found
+
+
+def test_mounts_are_tables_and_no_robot_may_be_named_load():
+    assert _fails(_with_load("[load]\nsize_m = [1.0, 0.9]\nmass_kg = 20.0\nmount = 5\n")) == \
+        "load.mount: expected tables [[load.mount]], got 5"
+    assert _fails(_with_load("[load]\nsize_m = [1.0, 0.9]\nmass_kg = 20.0\n")) == \
+        "load.mount: expected at least two [[load.mount]] tables (one per carrying robot), got 0"
+    found = _fails(_paper('name = "follower2"', 'name = "load"'))
+    assert found.startswith("robot[2].name: expected a name the harness does not use"), found
+
+
 def test_drone_calibration_is_a_file_found_from_the_scenario_folder(tmp_path):
     (tmp_path / "cams").mkdir()
     (tmp_path / "cams" / "nadir.yaml").write_text((DATA / "drone_camera.yaml").read_text())
@@ -255,6 +349,10 @@ BASE["device_fault"] = [{"robot": "follower1", "device": "camera", "kind": "garb
                          "t_s": 20.0, "bytes": 64, "duration_s": 2.0}]
 BASE["attacker"] = {"start_s": 3.0, "rate_hz": 10.0, "replay_delay_s": 2.0, "target": "leader"}
 BASE["robot"][0]["leader"] = {"watchdog_s": 0.2}
+BASE["load"] = {"size_m": [1.0, 0.9], "mass_kg": 20.0, "mount": [
+    {"robot": "leader", "point_m": [0.45, 0.0], "robot_point_m": [0.0, 0.0]},
+    {"robot": "follower1", "point_m": [-0.423, -0.4]},
+    {"robot": "follower2", "point_m": [-0.423, 0.4]}]}
 
 
 def toml_key(k: str) -> str:
@@ -326,6 +424,15 @@ SHAPES = {
     | st.lists(FINITE, min_size=3, max_size=4).map(lambda p: [p])
     | st.tuples(st.floats(16.01, 999), FINITE).map(lambda t: [list(t)])
     | st.tuples(st.floats(1.0, 2.3), st.floats(1.2, 2.4)).map(lambda t: [list(t)]),
+    ("load", "size_m"): st.lists(FINITE, max_size=1) | st.lists(FINITE, min_size=3, max_size=4)
+    | st.tuples(st.floats(0.1, 20), NOT_A_COORD).map(list)
+    | st.tuples(st.floats(20.01, 999), st.floats(0.1, 20)).map(list),
+    ("load.mount", "point_m"): st.lists(FINITE, max_size=1) | st.just([0.45, 0.0, 0.0])
+    | st.tuples(NOT_A_COORD, st.just(0.0)).map(list)
+    | st.tuples(st.floats(0.51, 999), st.just(0.0)).map(list),
+    ("load.mount", "robot_point_m"): st.lists(FINITE, max_size=1)
+    | st.tuples(st.just(0.0), NOT_A_COORD).map(list)
+    | st.tuples(st.floats(0.23, 999), st.just(0.0)).map(list),
 }
 
 
@@ -355,6 +462,8 @@ def _place(data: dict, table: str) -> tuple[dict, str]:
     """The table a key of ``table`` lives in, in ``data``, and its name in messages."""
     if table == "":
         return data, ""
+    if table == "load.mount":
+        return data["load"]["mount"][0], "load.mount[0]"
     if table in S.ARRAYS:
         i = 1 if table == "robot" else 0
         return data[table][i], f"{table}[{i}]"
