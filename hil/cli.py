@@ -264,6 +264,14 @@ def _report(summary: dict, out: Path) -> None:
         if stats["mean"] is not None:
             print(f"  {pair:24s} mean {stats['mean']:.3f} m  min {stats['min']:.3f}  "
                   f"max {stats['max']:.3f}  p95 {stats['p95']:.3f}")
+    load = summary.get("load")
+    if load:
+        print("  load: " + (f"dropped (mount {load['dropped_mount']}) at "
+                            f"{load['dropped_s']:.2f} s" if load["dropped"] else "held"))
+        for name, m in load["mount"].items():
+            if m["rms_stretch_m"] is not None:
+                print(f"  mount {name:18s} stretch max {m['max_stretch_m'] * 100:.1f} cm  rms "
+                      f"{m['rms_stretch_m'] * 100:.1f} cm  force max {m['max_force_n']:.0f} N")
     held = [f"{robot} {kind.removesuffix('_s').replace('_', ' ')} {t:.1f} s"
             for robot, f in summary.get("failsafes", {}).items()
             for kind, t in f.items() if kind.endswith("_s") and t >= 0.5]

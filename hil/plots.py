@@ -4,8 +4,9 @@ by the Agg canvas: no screen, no pyplot state, nothing set at import).
 fig6_trajectories.png (paths, waypoints, obstacles), fig7/fig8 leader-follower distances,
 fig9 follower-follower distance (centre to centre, over time, waypoint times marked), and
 followers_z_theta_K.png (each follower's smoothed range, bearing and gain from its
-telemetry). Rows a kill cut short are left out; a run with no samples is refused
-(``PlotError``).
+telemetry), and with a load, load_mounts.png (each mount's stretch, against its slip limit,
+and force over time; waypoint times and the drop marked) and the load's path in fig6.
+Rows a kill cut short are left out; a run with no samples is refused (``PlotError``).
 """
 
 from __future__ import annotations
@@ -61,6 +62,10 @@ def plot_run(run_dir: Path) -> list[Path]:
     columns = _columns(tel) if tel.exists() else {}
     if columns.get("t_s"):
         out.append(_followers(run_dir, columns, scenario, reached))
+    mounts = run_dir / "mounts.csv"
+    if scenario.load is not None and mounts.exists():
+        dropped = [e["t_s"] for e in events if e["event"] == "load_dropped"]
+        out.append(_mounts(run_dir, _columns(mounts), scenario.load, reached, dropped))
     return out
 
 
@@ -73,6 +78,8 @@ def _trajectories(run_dir, scenario, traj) -> Path:
     for spec in scenario.robots:
         ax.plot(traj[f"{spec.name}_x_m"], traj[f"{spec.name}_y_m"], label=spec.name,
                 lw=1.8 if spec.role == "leader" else 1.2)
+    if "load_x_m" in traj:
+        ax.plot(traj["load_x_m"], traj["load_y_m"], "k--", lw=1, label="load (centre)")
     xs, ys = zip(*scenario.waypoints, strict=True)
     ax.plot(xs, ys, "k*", ms=10, label="waypoints")
     for i, (x, y) in enumerate(scenario.waypoints):
@@ -123,6 +130,33 @@ def _followers(run_dir, tel, scenario, reached) -> Path:
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title("followers: smoothed range, bearing, gain (telemetry)")
     return _save(fig, run_dir / "followers_z_theta_K.png")
+
+
+def _mounts(run_dir, columns, load, reached, dropped) -> Path:
+    fig = Figure(figsize=(8, 6))
+    stretch_ax, force_ax = fig.subplots(2, 1, sharex=True)
+    t = columns.get("t_s", [])
+    for m in load.mounts:
+        stretch_ax.plot(t, [v * 100 for v in columns[f"{m.robot}_stretch_m"]], lw=1,
+                        label=m.robot)
+        force_ax.plot(t, columns[f"{m.robot}_force_n"], lw=1, label=m.robot)
+    for limit in sorted({m.slip_limit_m for m in load.mounts}):
+        stretch_ax.axhline(limit * 100, color="k", ls="--", lw=0.8)
+    stretch_ax.text(0.0, max(m.slip_limit_m for m in load.mounts) * 100, " slip limit",
+                    va="bottom", fontsize=8)
+    for ax in (stretch_ax, force_ax):
+        for r in reached:
+            ax.axvline(r, color="r", lw=0.5, alpha=0.5)
+        for d in dropped:
+            ax.axvline(d, color="k", lw=1.5)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right")
+    stretch_ax.set_ylabel("stretch (cm)")
+    force_ax.set_ylabel("force (N)")
+    force_ax.set_xlabel("time (s)")
+    title = "load mounts: stretch and force (red: waypoints reached"
+    stretch_ax.set_title(title + ("; black: dropped)" if dropped else ")"))
+    return _save(fig, run_dir / "load_mounts.png")
 
 
 def _save(fig, path: Path) -> Path:

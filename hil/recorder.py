@@ -7,6 +7,12 @@ the run) and are flushed to the OS once per ``FLUSH_PERIOD_S`` of simulated time
 ``events.json`` is rewritten then (atomically) when it changed. So a run killed at any point
 (SIGKILL, power cut) leaves every record readable up to its last simulated second, and
 ``agc-hil summarize`` rebuilds the summary from them. The figures are ``hil/summary.py``'s.
+
+With a load (``hil/load.py``), ``trajectories.csv`` ends each row with the load's pose
+(``load_x_m``, ``load_y_m``, ``load_heading_rad``) and ``mounts.csv`` (streamed and flushed
+likewise) gets each mount's stretch (m) and force (N) at the same instants, NaN once the load
+is dropped; the drop is an event (``load_dropped``, its mount and stretch). Without a load
+the records are as they were.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
+from typing import TextIO
 
 from agc.hil import summary as figures
 from agc.hil.operator import ScriptedOperator
@@ -41,8 +48,15 @@ class Recorder:
         self._telemetry_written = 0
         self._events_written = -1
         self._next_flush_s = 0.0
-        head = ["t_s"] + [f"{n}_{k}" for n in self.names for k in ("x_m", "y_m", "heading_rad")]
+        bodies = self.names + (["load"] if world.load is not None else [])
+        head = ["t_s"] + [f"{n}_{k}" for n in bodies for k in ("x_m", "y_m", "heading_rad")]
         self._write_trajectory(",".join(head) + "\n")
+        self.mount_rows: list[tuple] = []
+        self._mounts: TextIO | None = None
+        if world.load is not None:
+            self._mounts = (run_dir / "mounts.csv").open("w")
+            self._mounts.write(",".join(["t_s"] + figures.mount_columns(world.load.names))
+                               + "\n")
         self._telemetry.write(",".join(("t_s",) + figures.TELEMETRY_KEYS) + "\n")
         world.every(1.0 / RATE_HZ, self.sample, reads_bodies=True)
 
@@ -51,6 +65,15 @@ class Recorder:
         for name in self.names:
             r = self.world.rigs[name].robot
             row += [r.x_m, r.y_m, r.heading_rad]
+        load = self.world.load
+        if load is not None:
+            row += [load.x_m, load.y_m, load.heading_rad]
+            mounts = [round(now_s, 6)]
+            for m in load.readings():
+                mounts += [m.stretch_m, m.force_n]
+            self.mount_rows.append(tuple(mounts))
+            assert self._mounts is not None
+            self._mounts.write(",".join(repr(v) for v in mounts) + "\n")
         self.rows.append(tuple(row))
         self._write_trajectory(",".join(repr(v) for v in row) + "\n")
         self.world.check_collisions(now_s)
@@ -78,6 +101,8 @@ class Recorder:
         self._telemetry_written = len(log)
         self._trajectories.flush()
         self._telemetry.flush()
+        if self._mounts is not None:
+            self._mounts.flush()
         events = self.all_events()
         if len(events) != self._events_written:
             tmp = self.run_dir / "events.json.tmp"
@@ -90,6 +115,10 @@ class Recorder:
               for i, t in enumerate(self.operator.reached_s)]
         ev += [{"t_s": t, "event": "collision", "a": a, "b": b}
                for t, a, b in self.world.collision_events]
+        load = self.world.load
+        if load is not None and load.dropped_s is not None:
+            ev.append({"t_s": load.dropped_s, "event": "load_dropped",
+                       "mount": load.dropped_mount, "stretch_m": load.dropped_stretch_m})
         ev += self.events
         return sorted(ev, key=lambda e: (e["t_s"], e["event"]))
 
@@ -99,6 +128,12 @@ class Recorder:
         self.flush()
         self._trajectories.close()
         self._telemetry.close()
+        if self._mounts is not None:
+            self._mounts.close()
+
+    def _mount_record(self) -> figures.MountRecord | None:
+        load = self.world.load
+        return None if load is None else figures.MountRecord(load.names, self.mount_rows)
 
     def write(self, extra: dict, final_reports: dict[str, dict]) -> dict:
         """Close the records; the summary (also written to ``summary.json``)."""
@@ -108,7 +143,7 @@ class Recorder:
         timeouts = {n: r.motors.timeouts for n, r in world.rigs.items()}
         summary = figures.build(world.scenario, world.seed, world.now_s, self.names, self.rows,
                                 op.telemetry_log, self.all_events(), final_reports,
-                                self._hash.hexdigest(), timeouts)
+                                self._hash.hexdigest(), timeouts, self._mount_record())
         summary["link"] = {"sent": sum(r.stats.tx_requests for r in radios),
                            "delivered": sum(r.stats.rx_delivered for r in radios),
                            "lost": sum(world.air.stats.lost.values()),

@@ -10,6 +10,7 @@ import csv
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,42 @@ TELEMETRY_KEYS = ("robot_id", "state", "waypoint_id", "x_m", "y_m", "heading_rad
                   "rejected_unknown_sender", "rejected_malformed")
 GAP_S = 1.0
 """A gap this long between two telemetry frames of a robot: it was down (a restart)."""
+
+
+@dataclass(frozen=True)
+class MountRecord:
+    """``mounts.csv``: the mounts' names (their robots'), and rows of t_s and each mount's
+    stretch and force (``mount_columns``)."""
+
+    names: list[str]
+    rows: list[tuple]
+
+
+def mount_columns(names: Sequence[str]) -> list[str]:
+    return [f"{n}_{k}" for n in names for k in ("stretch_m", "force_n")]
+
+
+def load(record: MountRecord | None, events: list[dict]) -> dict | None:
+    """Whether the load was dropped (when, by which mount) and each mount's maximum and RMS
+    stretch and maximum force while it held (a drop's stretch, between two samples, counts
+    in the maximum). None without a load."""
+    if record is None:
+        return None
+    drop = next((e for e in events if e["event"] == "load_dropped"), None)
+    out = {}
+    for i, name in enumerate(record.names):
+        stretch = [r[1 + 2 * i] for r in record.rows if math.isfinite(r[1 + 2 * i])]
+        force = [r[2 + 2 * i] for r in record.rows if math.isfinite(r[2 + 2 * i])]
+        if drop is not None and drop.get("mount") == name and drop.get("stretch_m") is not None:
+            peak = [*stretch, drop["stretch_m"]]
+        else:
+            peak = stretch
+        out[name] = {"max_stretch_m": max(peak) if peak else None,
+                     "rms_stretch_m": math.sqrt(sum(v * v for v in stretch) / len(stretch))
+                     if stretch else None,
+                     "max_force_n": max(force) if force else None}
+    return {"dropped": drop is not None, "dropped_s": drop["t_s"] if drop else None,
+            "dropped_mount": drop.get("mount") if drop else None, "mount": out}
 
 
 def stats(values: Sequence[float]) -> dict:
@@ -101,7 +138,8 @@ def deadlines(scenario: Scenario, final: dict[str, dict],
 def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
           rows: list[tuple], telemetry: Sequence[tuple[float, Telemetry]], events: list[dict],
           final: dict[str, dict], trajectory_sha256: str,
-          motor_timeouts: dict[str, int] | None = None) -> dict:
+          motor_timeouts: dict[str, int] | None = None,
+          mounts: MountRecord | None = None) -> dict:
     reached = [e["t_s"] for e in events if e["event"] == "waypoint_reached"]
     return {
         "scenario": scenario.name, "seed": seed, "sim_time_s": sim_time_s,
@@ -114,6 +152,7 @@ def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
         "motor_timeouts": motor_timeouts,
         "failsafes": failsafes(scenario, telemetry, motor_timeouts),
         "events": len(events),
+        "load": load(mounts, events),
         "trajectory_sha256": trajectory_sha256,
     }
 
@@ -161,6 +200,24 @@ def _rows_from_csv(path: Path) -> tuple[list[str], list[tuple], str]:
     return names, rows, hashlib.sha256(text.encode()).hexdigest()
 
 
+def _mounts_from_csv(path: Path, names: list[str]) -> MountRecord:
+    """The mounts' record (an empty one when the file is missing); a row cut by a kill ends
+    it."""
+    rows: list[tuple] = []
+    if path.exists():
+        with path.open(newline="") as f:
+            lines = f.read().splitlines(keepends=True)
+        for line in lines[1:]:
+            try:
+                row = tuple(float(v) for v in line.strip().split(","))
+            except ValueError:
+                break
+            if len(row) != 1 + 2 * len(names) or not line.endswith("\n"):
+                break
+            rows.append(row)
+    return MountRecord(names, rows)
+
+
 def from_run_dir(run_dir: Path) -> dict:
     """The summary of a run from what its directory holds (a run killed mid-way included),
     marked ``incomplete``: the figures only the live world knew (radio link counts, motor
@@ -177,8 +234,10 @@ def from_run_dir(run_dir: Path) -> dict:
     final = {n: r for n in [s.name for s in scenario.robots] + ["groundstation"]
              if (r := final_report(run_dir / f"{n}.log")) is not None}
     sim_time_s = rows[-1][0] if rows else 0.0
+    mounts = None if scenario.load is None else _mounts_from_csv(
+        run_dir / "mounts.csv", [m.robot for m in scenario.load.mounts])
     summary = build(scenario, started.get("seed", scenario.seed), sim_time_s, names, rows,
-                    telemetry, events, final, digest)
+                    telemetry, events, final, digest, mounts=mounts)
     summary.update({"incomplete": True, "stop_reason": "unknown (rebuilt from the records)",
                     "link": None, "drone": None, "cpu_s": None})
     return summary

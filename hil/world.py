@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
 from agc.hil.events import EventQueue
+from agc.hil.load import CarriedLoad
 from agc.hil.master import Participant, TimeMaster
 from agc.hil.plant import Robot, collisions
 from agc.hil.pty import PtyPort
@@ -83,6 +84,9 @@ class World:
         for spec in scenario.robots:
             self._add_robot(spec)
         self._leader_robot = self.rigs[scenario.leader.name].robot
+        self.load = None if scenario.load is None else CarriedLoad(
+            scenario.load, {name: rig.robot for name, rig in self.rigs.items()})
+        """The load the team carries (``hil/load.py``), integrated with its robots."""
         self._consumer_order: list[DevicePort] | None = None
         """Ports whose input waits for the next advance, in the order it is handed over
         (made when first needed: every port is added by then)."""
@@ -90,6 +94,7 @@ class World:
         self.collision_events: list[tuple[float, str, str]] = []
         self._touching: set[tuple[str, str]] = set()
         self.stop_reason: str | None = None
+        self._drop_stopped = False
         self.expected = 0
         """How many participants time waits for."""
         self.disconnected: list[str] = []
@@ -387,10 +392,13 @@ class World:
         start = self.physics_s
         if t <= start:
             return
+        carried = self.load.names if self.load is not None else ()
         for rig in self.rigs.values():
             rig.motors.advance(start)
             due = rig.motors.timeout_due_s()
-            if due is not None and start < due < t:
+            if rig.spec_name in carried:
+                pass  # integrated with the load, below
+            elif due is not None and start < due < t:
                 rig.robot.advance(due - start)
                 rig.motors.advance(due)
                 rig.robot.advance(t - due)
@@ -398,6 +406,12 @@ class World:
                 rig.robot.advance(t - start)
             if rig.camera is not None:
                 rig.camera.advance(t - start)
+        if self.load is not None:
+            self.load.advance_held(start, t, [self.rigs[n].motors for n in carried])
+            if self.load.dropped_s is not None and not self._drop_stopped:
+                self._drop_stopped = True  # once: draining resets stop_reason
+                self.stop_reason = f"load dropped (mount {self.load.dropped_mount}) at " \
+                                   f"{self.load.dropped_s:.2f} s"
         self.physics_s = t
         leader = self._leader_robot
         marker = Marker(1, leader.x_m, leader.y_m, MARKER_DIAMETER_M)
