@@ -309,6 +309,27 @@ def test_mounts_are_tables_and_no_robot_may_be_named_load():
     assert found.startswith("robot[2].name: expected a name the harness does not use"), found
 
 
+def test_the_transport_slots_are_the_mounts_geometry():
+    """Moving straight, eq. (17) holds z sin(theta) at z0 sin(theta0) and eq. (19) holds z at
+    z0*: at the load's geometry, so a follower sits on its mount; z0 is z0* - 2 cm."""
+    s = load("transport")
+    assert s.load is not None and not s.drone and not s.ground_station
+    assert (s.load.length_m, s.load.width_m) == (1.2, 0.8) and len(s.load.mounts) == 4
+    assert {m.robot for m in s.load.mounts} == {r.name for r in s.robots}
+    assert s.waypoints == load("paper").waypoints and s.obstacles == load("paper").obstacles
+    leader = s.leader
+    for f in s.followers:
+        p = f.params().follower
+        cam_x = f.x_m + p.camera_offset_l_m * math.cos(f.heading_rad)
+        cam_y = f.y_m + p.camera_offset_l_m * math.sin(f.heading_rad)
+        z = math.hypot(leader.x_m - cam_x, leader.y_m - cam_y)
+        bearing = math.atan2(leader.y_m - cam_y, leader.x_m - cam_x) - f.heading_rad
+        assert p.z0_star_m == pytest.approx(z, abs=1e-9), f.name
+        assert p.z0_m * math.sin(p.theta0_rad) == pytest.approx(z * math.sin(bearing),
+                                                                 abs=1e-9), f.name
+        assert p.z0_star_m - p.z0_m == pytest.approx(0.02)
+
+
 def test_drone_calibration_is_a_file_found_from_the_scenario_folder(tmp_path):
     (tmp_path / "cams").mkdir()
     (tmp_path / "cams" / "nadir.yaml").write_text((DATA / "drone_camera.yaml").read_text())
