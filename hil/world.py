@@ -388,7 +388,8 @@ class World:
 
     def _physics_to(self, t: float) -> None:
         """Integrate every robot from ``physics_s`` to ``t`` (its wheel references held, but
-        for a motor board's serial timeout falling inside: the interval is cut there)."""
+        for a motor board's serial timeout falling inside: the interval is cut there); the
+        robots under a load together with it (``hil/load.py``), a drop stopping the run."""
         start = self.physics_s
         if t <= start:
             return
