@@ -35,11 +35,13 @@ tyres' contact, with a bristle deflection zeta:
     F_wheels = -(sigma0 zeta + sigma1 dzeta/dt)
 F_s = mu_s N and F_k = mu_k N, N = (m + M / n) g (the robot's weight and an equal share of
 the load's: exact for a symmetric layout, a statically indeterminate guess otherwise). Below
-F_s a robot deflects (at most ``PRESLIDE_M`` at the limit) and stops: it does not slide nor
-creep; above it, it slides with kinetic friction F_k. (A regularised Coulomb friction,
-tanh(v / v_s), creeps under any steady force: v_s atanh(F / F_s), 5 mm/s at half the limit
-with v_s = 1 cm/s, which a sustained turn would add up to decimetres.) The ODE is
-continuous (|v| has a kink, no jump). Its stiffest modes: the stuck bristle, critically
+F_s a robot gives a few millimetres (the bristles' F / sigma0, ``PRESLIDE_M`` at the limit,
+plus the model's presliding drift while the force builds: 2 mm in all at two thirds of the
+grip, 4 mm at 85 %) and stops: it does not slide nor creep; above it, it slides with
+kinetic friction F_k. (A regularised Coulomb friction, tanh(v / v_s), creeps under any
+steady force: v_s atanh(F / F_s), 5 mm/s at half the limit with v_s = 1 cm/s, which a
+sustained turn would add up to decimetres.) The ODE is continuous (|v| has a kink, no
+jump). Its stiffest modes: the stuck bristle, critically
 damped (sigma1 = 2 sqrt(sigma0 m)), at sqrt(sigma0 / m), about 75 rad/s; sliding,
 |v| / PRESLIDE_M, 500 1/s at 1 m/s; the mounts, sqrt(k / m) + c / m. RK4's substep is the
 smallest of ``MAX_SUBSTEP_S`` and 1 / (the fastest of these, with slides up to
