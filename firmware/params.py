@@ -289,7 +289,8 @@ class FollowerSection(_Section):
     camera_offset_l_m: float = _key(0.18, Number(0.01, 2.0), "camera ahead of the axle, L")
     z0_m: float = _key(0.80, Number(0.1, 10.0), "desired range to the leader")
     theta0_rad: float = _key(math.pi / 6, Number(-math.pi / 2, math.pi / 2),
-                             "desired bearing (positive: the leader on the right); "
+                             "desired bearing of the leader (CCW; positive: the leader on "
+                             "the follower's left, the follower on the leader's right); "
                              "abs(theta0_rad) <= pan_limit_rad")
     z0_star_m: float = _key(0.82, Number(0.1, 10.0), "range the gain law aims at; z0 < z0* < z1")
     z1_m: float = _key(1.2, Number(0.1, 10.0), "upper range of the formation; z0* < z1")
