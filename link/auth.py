@@ -1,6 +1,7 @@
 """Authenticated commands: the envelope that lets a robot trust a command. No I/O.
 
-A command (waypoint, formation, stop) is sent as version 2 of its message:
+A command (waypoint, formation, stop, the leader's velocity broadcast) is sent as version 2
+of its message:
 
     type (u8) | version = 2 (u8) | key_id (u8) | sender (u16) | counter (u32) | fields | tag (16)
 
@@ -8,9 +9,10 @@ A command (waypoint, formation, stop) is sent as version 2 of its message:
 address; ``counter`` never repeats for a sender under a key (the sender keeps it across
 restarts); ``tag`` is HMAC-SHA256 under the team's key, over ``DOMAIN`` and every byte before
 the tag, cut to 16 bytes. A receiver (``Verifier``) accepts a command only with a known key
-id, a tag that checks, a sender it was told to obey, and a counter above the last it accepted
-from that sender; it counts every rejection by reason. HMAC-SHA256 from the standard library
-(``hmac``, ``hashlib``): the firmware needs nothing more (``docs/security.md`` says why).
+id, a tag that checks, a sender it was told to obey for that type of command, and a counter
+above the last it accepted from that sender; it counts every rejection by reason.
+HMAC-SHA256 from the standard library (``hmac``, ``hashlib``): the firmware needs nothing
+more (``docs/security.md`` says why).
 
 Not protected: secrecy (commands travel in clear), telemetry (robot to station, version 1,
 unauthenticated), and a replay after a robot lost its replay state (see ``docs/security.md``).
@@ -36,7 +38,7 @@ KEY_BYTES = 32
 SIMULATION_KEY_ID = 255
 """The key id of keys derived from a scenario's seed (``agc.hil.sim_keys``): anyone can derive
 them, so robots and the ground station refuse them outside the lockstep harness."""
-COMMAND_TYPES = (messages.TYPE_WAYPOINT, messages.TYPE_FORMATION, messages.TYPE_STOP)
+COMMAND_TYPES = messages.COMMAND_TYPES
 REASONS = ("bad_tag", "replay", "unknown_sender", "unknown_key", "unauthenticated", "malformed")
 """Why a command is rejected; ``malformed`` covers every framing or value error."""
 
@@ -116,14 +118,24 @@ class Rejected(MessageError):
 
 class Verifier:
     """One receiver's check of commands. ``last_counter`` (sender -> counter) is the replay
-    state; a robot keeps it across restarts (``firmware/replay_state.py``)."""
+    state; a robot keeps it across restarts (``firmware/security.py``).
+
+    ``senders`` may send every command type except those in ``type_senders`` (type byte ->
+    the only addresses that may send it): a follower obeys the ground station's commands and
+    takes the leader's velocity from the leader alone (``unknown_sender`` otherwise)."""
 
     def __init__(self, keys: list[TeamKey], senders: set[int],
-                 last_counter: dict[int, int] | None = None) -> None:
+                 last_counter: dict[int, int] | None = None,
+                 type_senders: dict[int, set[int]] | None = None) -> None:
         self.keys = {k.key_id: k for k in keys}
         self.senders = set(senders)
+        self.type_senders = {t: set(s) for t, s in (type_senders or {}).items()}
         self.last_counter: dict[int, int] = dict(last_counter or {})
         self.rejected: Counter[str] = Counter()
+
+    def allowed(self, kind: int) -> set[int]:
+        """The addresses whose commands of type ``kind`` are obeyed."""
+        return self.type_senders.get(kind, self.senders)
 
     def open(self, payload: bytes) -> Opened:
         """The command in ``payload``, or ``Rejected`` (counted) saying why."""
@@ -147,8 +159,8 @@ class Verifier:
         signed, tag = payload[:-TAG_BYTES], payload[-TAG_BYTES:]
         if not hmac.compare_digest(_tag(key.secret, signed), tag):
             raise Rejected("bad_tag", f"from 0x{sender:04X}")
-        if sender not in self.senders:
-            raise Rejected("unknown_sender", f"0x{sender:04X}")
+        if sender not in self.allowed(kind):
+            raise Rejected("unknown_sender", f"0x{sender:04X} for type 0x{kind:02X}")
         if counter <= self.last_counter.get(sender, -1):
             raise Rejected("replay", f"counter {counter} from 0x{sender:04X}")
         try:

@@ -5,7 +5,7 @@ real quantities as IEEE-754 float32 in SI units. A receiver decodes with ``Messa
 which returns ``None`` for a bad message and counts why in ``rejected``; ``decode`` itself
 raises ``MessageError`` carrying that reason.
 
-Not here yet: authentication tags and counters (the trust issue adds them as a new version).
+Commands (``COMMAND_TYPES``) also come authenticated, as version 2: ``link/auth.py``.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ TYPE_WAYPOINT = 0x01
 TYPE_TELEMETRY = 0x02
 TYPE_FORMATION = 0x03
 TYPE_STOP = 0x04
+TYPE_LEADER_VELOCITY = 0x05
 VERSION = 1
 AUTHENTICATED_VERSION = 2
 
@@ -137,10 +138,32 @@ class StopCommand:
     LAYOUT = "<HIB"
 
 
-Message = WaypointCommand | Telemetry | FormationCommand | StopCommand
-MessageClass = type[WaypointCommand] | type[Telemetry] | type[FormationCommand] | type[StopCommand]
-_BY_TYPE: dict[int, MessageClass] = {cls.TYPE: cls for cls in (WaypointCommand, Telemetry,
-                                                               FormationCommand, StopCommand)}
+@dataclass(frozen=True)
+class LeaderVelocity:
+    """Leader -> every follower (broadcast to 0xFFFF), at ``[leader] velocity_broadcast_hz``:
+    the speeds the leader has just commanded its wheels, ``u_mps`` forward and ``r_radps``
+    counter-clockwise, and its odometry heading ``heading_rad`` (in its own start frame), so
+    that a follower can turn u into its own frame (``docs/control.md``). Authenticated like a
+    command: a follower feeds it forward into its law."""
+
+    seq: int
+    t_ms: int
+    u_mps: float
+    r_radps: float
+    heading_rad: float
+
+    TYPE = TYPE_LEADER_VELOCITY
+    LAYOUT = "<HIfff"
+
+
+Message = WaypointCommand | Telemetry | FormationCommand | StopCommand | LeaderVelocity
+MessageClass = (type[WaypointCommand] | type[Telemetry] | type[FormationCommand]
+                | type[StopCommand] | type[LeaderVelocity])
+_BY_TYPE: dict[int, MessageClass] = {cls.TYPE: cls for cls in (
+    WaypointCommand, Telemetry, FormationCommand, StopCommand, LeaderVelocity)}
+LEADER_U_MAX_MPS = 10.0
+LEADER_R_MAX_RADPS = 50.0
+"""What a leader velocity may say (beyond any robot's limits: a bound, not a check of them)."""
 _FLAG_FIELDS = {"flags": WaypointFlags, "state": RobotState}
 
 
@@ -206,10 +229,19 @@ def _validate(msg: Message) -> None:
             raise MessageError("bad_value", f"formation z0={msg.z0_m} theta0={msg.theta0_rad}")
     elif isinstance(msg, StopCommand) and msg.engaged not in (0, 1):
         raise MessageError("bad_value", f"stop engaged={msg.engaged}")
+    elif isinstance(msg, LeaderVelocity):
+        values = (msg.u_mps, msg.r_radps, msg.heading_rad)
+        if not all(math.isfinite(v) for v in values):
+            raise MessageError("bad_value", "leader velocity is not finite")
+        if abs(msg.u_mps) > LEADER_U_MAX_MPS or abs(msg.r_radps) > LEADER_R_MAX_RADPS \
+                or abs(msg.heading_rad) > math.pi + 1e-6:
+            raise MessageError("bad_value", f"leader velocity u={msg.u_mps} r={msg.r_radps} "
+                               f"heading={msg.heading_rad}")
 
 
-COMMAND_TYPES = (TYPE_WAYPOINT, TYPE_FORMATION, TYPE_STOP)
-"""Messages that move robots: with a key configured, only their authenticated form (version 2,
+COMMAND_TYPES = (TYPE_WAYPOINT, TYPE_FORMATION, TYPE_STOP, TYPE_LEADER_VELOCITY)
+"""Messages that move robots (the leader's velocity moves the followers, through their
+feed-forward): with a key configured, only their authenticated form (version 2,
 ``link/auth.py``) is accepted."""
 
 

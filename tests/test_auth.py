@@ -113,3 +113,27 @@ def test_key_file_round_trip_and_fingerprint():
     (key,) = auth.parse_keys(auth.format_key(KEY), "team.key")
     assert key == KEY
     assert len(KEY.fingerprint) == 16 and KEY.secret.hex()[:16] != KEY.fingerprint
+
+
+LEADER = 0x0010
+VELOCITY = m.LeaderVelocity(1, 20, 0.25, 0.5, -1.0)
+
+
+def test_the_leader_velocity_is_sealed_like_a_command_and_taken_from_the_leader_alone():
+    sealed = auth.seal(KEY, LEADER, 1, VELOCITY)
+    assert len(sealed) == 43  # 9 header + 18 fields + 16 tag (docs/protocol.md)
+    follower = verifier(type_senders={m.TYPE_LEADER_VELOCITY: {LEADER}})
+    assert follower.open(sealed).message == VELOCITY
+    with pytest.raises(auth.Rejected, match="unknown_sender"):  # the leader commands nobody
+        follower.open(auth.seal(KEY, LEADER, 2, WAYPOINT))
+    with pytest.raises(auth.Rejected, match="unknown_sender"):  # nor speaks for the leader
+        follower.open(auth.seal(KEY, GS, 3, VELOCITY))
+    assert follower.open(auth.seal(KEY, GS, 4, STOP)).message == STOP  # the station still
+    with pytest.raises(auth.Rejected, match="replay"):
+        follower.open(sealed)
+    leader = verifier(type_senders={m.TYPE_LEADER_VELOCITY: set()})  # hears no velocity
+    with pytest.raises(auth.Rejected, match="unknown_sender"):
+        leader.open(auth.seal(KEY, LEADER, 5, VELOCITY))
+    rx = m.MessageReceiver(follower)
+    assert rx.accept(m.encode(VELOCITY)) is None  # a version-1 broadcast: anyone's
+    assert rx.rejected == {"unauthenticated": 1}

@@ -87,3 +87,22 @@ def test_property_waypoint_round_trip(seq, t_ms, wp, d, alpha):
     back = m.decode(m.encode(msg))
     assert back.t_ms == t_ms % 2**32
     assert (back.seq, back.waypoint_id, back.d_m, back.alpha_rad) == (seq, wp, d, alpha)
+
+
+VELOCITY = m.LeaderVelocity(seq=3, t_ms=2000, u_mps=0.25, r_radps=-0.5, heading_rad=1.5)
+
+
+def test_leader_velocity_layout_is_the_documented_one():
+    raw = m.encode(VELOCITY)
+    assert len(raw) == 20 and raw[:2] == bytes((m.TYPE_LEADER_VELOCITY, 1))
+    assert raw[2:] == struct.pack("<HIfff", 3, 2000, 0.25, -0.5, 1.5)
+    assert m.decode(raw) == VELOCITY
+    assert m.TYPE_LEADER_VELOCITY in m.COMMAND_TYPES  # it moves the followers
+
+
+def test_leader_velocity_out_of_bounds_is_a_bad_value():
+    rx = m.MessageReceiver()
+    for u, r, h in ((math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (11.0, 0.0, 0.0),
+                    (0.0, 51.0, 0.0), (0.0, 0.0, 3.3)):
+        assert rx.accept(m.encode(m.LeaderVelocity(1, 0, u, r, h))) is None
+    assert rx.rejected == {"bad_value": 5}
