@@ -279,6 +279,11 @@ class LeaderSection(_Section):
     r_max_radps: float = _key(1.0, Number(0.01, 20.0), "yaw rate limit")
     reached_m: float = _key(0.05, Number(0.001, 1.0), "a waypoint this close is reached")
     watchdog_s: float = _key(0.2, Number(0.02, 2.0), "stop when no command came for this long")
+    broadcast_velocity: bool = _key(False, Flag(), "broadcast the commanded (u, r) and the "
+                                    "odometry heading to the followers (authenticated; "
+                                    "docs/control.md); not the paper's")
+    velocity_broadcast_hz: float = _key(50.0, Number(1.0, 100.0), "rate of that broadcast; "
+                                        "must divide scheduler.rate_hz")
 
 
 @_documented
@@ -348,6 +353,9 @@ class SecuritySection(_Section):
     replay_state_file: str = _key("", PATH, "where the last accepted counter of each sender is "
                                   "kept across restarts (empty: not kept, and the banner says "
                                   "so); its directory must exist and be writable")
+    counter_file: str = _key("", PATH, "where this robot's own command counter is kept across "
+                             "restarts (a leader that broadcasts its velocity); empty: the "
+                             "key file's name plus .robotN.counter, N the robot_id")
 
 
 @_documented
@@ -410,12 +418,16 @@ def _build(cls: type[_Section], section: str, table: object, source: str) -> _Se
 
 
 def _between_sections(sections: dict[str, Any], source: str) -> None:
-    rate_hz, telemetry_hz = sections["scheduler"].rate_hz, sections["radio"].telemetry_rate_hz
-    ratio = rate_hz / telemetry_hz
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigError.at(source, "radio", "telemetry_rate_hz",
-                             f"expected a rate that divides scheduler.rate_hz ({rate_hz:g} "
-                             f"Hz), got {shown(telemetry_hz)}")
+    rate_hz = sections["scheduler"].rate_hz
+    rates = [("radio", "telemetry_rate_hz")]
+    if sections["robot"].role == "leader" and sections["leader"].broadcast_velocity:
+        rates.append(("leader", "velocity_broadcast_hz"))
+    for table, key in rates:
+        hz = getattr(sections[table], key)
+        ratio = rate_hz / hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError.at(source, table, key, f"expected a rate that divides "
+                                 f"scheduler.rate_hz ({rate_hz:g} Hz), got {shown(hz)}")
 
 
 def from_tables(data: dict[str, Any], source: str = "<config>", digest: str = "") -> Params:

@@ -1,10 +1,14 @@
 """The robot's side of authenticated commands: its team key from a file, its replay state
-kept across restarts, and the verifier its radio checks commands with.
+kept across restarts, the verifier its radio checks commands with, and, for a robot that
+sends commands of its own (the leader's velocity broadcast), its counter and sealer.
 
 The key file must be readable by its owner only (as ssh insists for its keys): a key others
 can read is no secret. The replay state is a small JSON file (sender -> last accepted
 counter), written atomically at most once per ``SAVE_PERIOD_S`` and at shutdown; after a
 crash, commands accepted since the last save could be replayed once (``docs/security.md``).
+The send counter file holds the first counter not yet handed out; ``SendCounter`` reserves
+``COUNTER_BLOCK`` at a time, writing the file before using any, so a crash skips counters
+and never repeats one (the ground station's ``counter_file.py`` does the same).
 """
 
 from __future__ import annotations
@@ -12,12 +16,16 @@ from __future__ import annotations
 import json
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 from agc.firmware.errors import FirmwareError
+from agc.link import auth, messages
 from agc.link.auth import SIMULATION_KEY_ID, KeyFileError, TeamKey, Verifier, parse_keys
 
 SAVE_PERIOD_S = 1.0
+COUNTER_BLOCK = 1000
+MAX_COUNTER = 0xFFFFFFFF
 
 
 class SecurityError(FirmwareError, ValueError):
@@ -83,6 +91,57 @@ class ReplayState:
         self._saved = dict(last_counter)
 
 
-def make_verifier(keys: list[TeamKey], senders: tuple[int, ...],
-                  replay: ReplayState) -> Verifier:
-    return Verifier(keys, set(senders), replay.load())
+def make_verifier(keys: list[TeamKey], senders: tuple[int, ...], replay: ReplayState,
+                  type_senders: dict[int, set[int]] | None = None) -> Verifier:
+    return Verifier(keys, set(senders), replay.load(), type_senders)
+
+
+class SendCounter:
+    """This robot's command counter, never repeated under a key across restarts. Reads the
+    file at once (``SecurityError`` if it is unreadable or holds no counter) and reserves
+    the first block at once, so a file that cannot be written fails at boot."""
+
+    def __init__(self, path: str | Path, block: int = COUNTER_BLOCK) -> None:
+        self.path, self.block = Path(path), block
+        try:
+            text = self.path.read_text().strip() if self.path.exists() else "1"
+        except (OSError, ValueError) as exc:  # ValueError: not UTF-8
+            raise SecurityError(f"counter file {path}: unreadable ({exc})") from None
+        self._next = int(text) if text.isdigit() else -1
+        if not 0 <= self._next <= MAX_COUNTER:
+            raise SecurityError(f"counter file {path}: expected a counter from 0 to "
+                                f"{MAX_COUNTER}, got {text[:40]!r}")
+        self._limit = self._next
+        self._reserve()
+
+    def next(self) -> int:
+        if self._next >= self._limit:
+            self._reserve()
+        value = self._next
+        self._next += 1
+        return value
+
+    def _reserve(self) -> None:
+        limit = self._next + self.block
+        if limit > MAX_COUNTER:
+            raise SecurityError(f"counter file {self.path}: counters used up; rotate the key")
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        try:
+            with open(tmp, "w") as f:
+                f.write(f"{limit}\n")
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            raise SecurityError(f"counter file {self.path}: {exc.strerror}") from None
+        self._limit = limit
+
+
+def make_sealer(key: TeamKey, sender16: int,
+                counter: SendCounter) -> Callable[[messages.Message], bytes]:
+    """The radio's sealer: each command authenticated under ``key`` with the next counter."""
+
+    def seal(message: messages.Message) -> bytes:
+        return auth.seal(key, sender16, counter.next(), message)
+
+    return seal

@@ -3,6 +3,7 @@ emulated motor board driving the robot's plant (``tests/bench.py``) and the emul
 one fake clock."""
 
 import math
+import struct
 
 import pytest
 
@@ -185,3 +186,64 @@ def test_with_a_key_only_authenticated_waypoints_move_the_leader(rig):
     assert app.io.rejected_counts()["rejected_malformed"] >= 20
     _run(sched, clock, 0.2)  # telemetry carries the counts and the log says why
     assert "rejected messages: unauthenticated" in log_path.read_text()
+
+
+def test_the_leader_broadcasts_its_commanded_speeds_sealed_at_50_hz(tmp_path):
+    """With ``broadcast_velocity``, each velocity task run puts the (u, r) the control task
+    just commanded and the odometry heading on the air to 0xFFFF, sealed with the leader's own
+    counter; a follower's radio on the air opens them with the leader as their only sender."""
+    from agc.firmware.security import SendCounter, make_sealer
+
+    params = parse(CONFIG + "[leader]\nbroadcast_velocity = true\n")
+    team = Team({"gs": 0x0001, "leader": 0x0010, "follower": 0x0011})
+    for name in ("gs", "leader"):
+        team.radios[name].params.values["RN"] = 3
+    board = Bench(params)
+    radio = XBeeRadio(Port("radio", EmulatorSerial(team, "leader")))
+    io = RobotIO(params, MotorBoard(board.port("motors")), radio)
+    io.boot()
+    key = auth.TeamKey(1, bytes(range(32)))
+    counter = SendCounter(tmp_path / "leader.counter")
+    radio.sealer = make_sealer(key, radio.addr16, counter)
+    app = LeaderApp(params, io, Log("leader", (tmp_path / "leader.log").open("w")))
+    assert [t.name for t in app.tasks()] == ["control", "telemetry", "velocity"]
+    clock = TeamClock(team, board)
+    sched = Scheduler(clock, app.tasks(), params.scheduler.rate_hz)
+    app.scheduler = sched
+    seq = iter(range(1, 100000))
+    commanded = []
+
+    def ground_station(tick):
+        if tick % 2 == 0:
+            _gs_send(team, 2.0, 0.6, 1, next(seq))
+        commanded.append((app.state.u_mps, app.state.r_radps))
+
+    _run(sched, clock, 2.0, ground_station)
+    follower = auth.Verifier([key], {0x0001}, type_senders={messages.TYPE_LEADER_VELOCITY:
+                                                             {0x0010}})
+    heard = [follower.open(f.data).message for f in team.hosts["follower"].frames(xbee.Rx16)]
+    # 100 sent in 2 s; a broadcast gets no ACK and no retry, and a few collide with the
+    # station's waypoints, sent at the same instants in this lockstep
+    assert 90 <= len(heard) <= 100
+    assert [m.seq for m in heard] == sorted(m.seq for m in heard)
+    assert all(isinstance(m, messages.LeaderVelocity) for m in heard)
+    f32 = {struct.unpack("<ff", struct.pack("<ff", u, r)) for u, r in commanded}
+    assert all((m.u_mps, m.r_radps) in f32 for m in heard)  # what control had just commanded
+    assert max(m.u_mps for m in heard) > 0.1 and max(m.r_radps for m in heard) > 0.1
+    assert follower.rejected == {}
+    assert int((tmp_path / "leader.counter").read_text()) > 100  # reserved before use
+
+
+def test_the_send_counter_never_repeats_across_restarts(tmp_path):
+    from agc.firmware.security import SecurityError, SendCounter
+
+    path = tmp_path / "leader.counter"
+    first = SendCounter(path, block=10)
+    used = [first.next() for _ in range(15)]  # a crash now: the file holds 21
+    again = SendCounter(path, block=10)
+    assert again.next() > max(used)
+    path.write_text("lots\n")
+    with pytest.raises(SecurityError, match="expected a counter"):
+        SendCounter(path)
+    with pytest.raises(SecurityError, match="counter file"):
+        SendCounter(tmp_path / "no-such-dir" / "leader.counter")

@@ -163,7 +163,8 @@ def test_every_key_documents_a_bounded_range_and_every_number_refuses_nan_and_in
 
 
 def test_the_watchdog_stops_the_leader_at_the_longest_watchdog_allowed():
-    longest = P.dataclasses.fields(P.LeaderSection)[-1].metadata["allowed"].hi
+    watchdog = next(f for f in P.dataclasses.fields(P.LeaderSection) if f.name == "watchdog_s")
+    longest = watchdog.metadata["allowed"].hi
     p = parse(LEADER + f"[leader]\nwatchdog_s = {longest}\n")
     state = new_state(p)
     cmd = WaypointCommand(seq=1, t_ms=0, waypoint_id=1, d_m=3.0, alpha_rad=0.0, flags=0)

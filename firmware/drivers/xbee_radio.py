@@ -10,6 +10,7 @@ by reason in ``receiver.rejected``; link quality is the last RSSI and the TX sta
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from agc.firmware.errors import FirmwareError
@@ -41,7 +42,7 @@ class XBeeRadio:
         self.addr64: int | None = None
         self._next_frame_id = 1
         self._inbox: list[Received] = []
-        self.sealer = None
+        self.sealer: Callable[[messages.Message], bytes] | None = None
         """For a sender of commands: message -> authenticated payload (``agc.link.auth.seal``)."""
 
     def _frame_id(self) -> int:

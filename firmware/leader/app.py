@@ -1,4 +1,6 @@
-"""The leader app: the task table around ``leader_step``, on the board's devices."""
+"""The leader app: the task table around ``leader_step``, on the board's devices; with
+``[leader] broadcast_velocity``, a task that broadcasts the (u, r) it just commanded and its
+odometry heading to the followers (authenticated by the radio's sealer, set at boot)."""
 
 from __future__ import annotations
 
@@ -6,10 +8,12 @@ from agc.firmware.leader.logic import LeaderInputs, leader_step, new_state
 from agc.firmware.params import Params
 from agc.firmware.robot import Log, RobotIO
 from agc.firmware.scheduler import Scheduler, Task
-from agc.link.messages import RobotState, StopCommand, WaypointCommand
+from agc.link.messages import LeaderVelocity, RobotState, StopCommand, WaypointCommand
 
 CONTROL_BUDGET_S = 0.005
 TELEMETRY_BUDGET_S = 0.002
+VELOCITY_BUDGET_S = 0.002
+BROADCAST16 = 0xFFFF
 
 
 class LeaderApp:
@@ -20,11 +24,17 @@ class LeaderApp:
         self.state = new_state(params)
         self.scheduler: Scheduler | None = None
         self._last_state = RobotState.NONE
+        self._velocity_seq = 0
 
     def tasks(self) -> list[Task]:
-        return [Task("control", self.params.scheduler.rate_hz, CONTROL_BUDGET_S, self.control),
-                Task("telemetry", self.params.radio.telemetry_rate_hz, TELEMETRY_BUDGET_S,
-                     self.telemetry)]
+        p = self.params
+        tasks = [Task("control", p.scheduler.rate_hz, CONTROL_BUDGET_S, self.control),
+                 Task("telemetry", p.radio.telemetry_rate_hz, TELEMETRY_BUDGET_S,
+                      self.telemetry)]
+        if p.leader.broadcast_velocity:
+            tasks.append(Task("velocity", p.leader.velocity_broadcast_hz, VELOCITY_BUDGET_S,
+                              self.broadcast_velocity))
+        return tasks
 
     def control(self, now_s: float) -> None:
         assert self.io.radio is not None
@@ -44,6 +54,15 @@ class LeaderApp:
         s = self.state
         self.io.send_telemetry(now_s, self.scheduler, s.odometry, dict(
             state=s.state, waypoint_id=s.waypoint_id, u_mps=s.u_mps, r_radps=s.r_radps))
+
+    def broadcast_velocity(self, now_s: float) -> None:
+        """The commanded (u, r) of this tick and the odometry heading, to every follower."""
+        assert self.io.radio is not None
+        s = self.state
+        self._velocity_seq = (self._velocity_seq + 1) & 0xFFFF
+        self.io.radio.send(BROADCAST16, LeaderVelocity(
+            self._velocity_seq, int(now_s * 1000) & 0xFFFFFFFF, s.u_mps, s.r_radps,
+            s.odometry.heading_rad))
 
     def shutdown(self) -> None:
         self.io.motors.stop()
