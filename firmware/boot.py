@@ -28,12 +28,15 @@ from agc.firmware.robot import BootError, Log, RobotIO
 from agc.firmware.scheduler import Scheduler, Task
 from agc.firmware.security import (
     ReplayState,
+    SendCounter,
     load_keys,
+    make_sealer,
     make_verifier,
     refuse_simulation_keys,
 )
 from agc.link.auth import TeamKey
 from agc.link.errors import AgcError
+from agc.link.messages import TYPE_LEADER_VELOCITY
 
 CAMERA_BAUD = 115200
 
@@ -131,6 +134,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
             raise ConfigError(f"{args.config}: robot.role: expected \"{kind}\" (this is the "
                               f"{kind} firmware), got {params.robot.role!r}")
         keys, replay = _security(args, params)
+        counter = _send_counter(kind, args, params, keys)
         clock = make_clock(args.clock)
         ports = _open_ports(kind, args, params)
         clock.bind_ports(ports)
@@ -138,10 +142,15 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         motors = MotorBoard(ports["motors"], params.motors.address, params.motors.reply_timeout_s)
         radio = XBeeRadio(ports["radio"]) if "radio" in ports else None
         if radio is not None and keys:
-            radio.receiver.verifier = make_verifier(keys, params.security.senders, replay)
+            # the leader's velocity is taken from the leader alone, and only by followers
+            leader = {params.follower.leader_addr16} if kind == "follower" else set()
+            radio.receiver.verifier = make_verifier(keys, params.security.senders, replay,
+                                                    {TYPE_LEADER_VELOCITY: leader})
         io = RobotIO(params, motors, radio, replay, log)
         app, boot_app = _make_app(kind, params, io, ports, log)
         io.boot()
+        if radio is not None and counter is not None and radio.addr16 is not None:
+            radio.sealer = make_sealer(keys[0], radio.addr16, counter)
         extra = boot_app()
         log.raw(_banner(kind, params, args, ports, io, extra, app))
     except (BootError, RadioError) as exc:  # a device that does not answer
@@ -171,6 +180,17 @@ def _security(args: argparse.Namespace, params: Params) -> tuple[list[TeamKey], 
     return keys, replay
 
 
+def _send_counter(kind: str, args: argparse.Namespace, params: Params,
+                  keys: list[TeamKey]) -> SendCounter | None:
+    """The counter of this robot's own commands (a leader that broadcasts its velocity,
+    with a key), read and first reserved before any port is opened."""
+    if kind != "leader" or not params.leader.broadcast_velocity or not keys:
+        return None
+    path = params.security.counter_file or \
+        f"{args.key or params.security.key_file}.robot{params.robot.robot_id}.counter"
+    return SendCounter(path)
+
+
 def _security_line(params: Params, io: RobotIO) -> str:
     verifier = io.radio.receiver.verifier if io.radio is not None else None
     if verifier is None:
@@ -178,8 +198,14 @@ def _security_line(params: Params, io: RobotIO) -> str:
     keys = ", ".join(f"id {k.key_id} fingerprint {k.fingerprint}" for k in
                      verifier.keys.values())
     kept = params.security.replay_state_file or "NOT KEPT across restarts"
-    return (f"security commands authenticated (HMAC-SHA256); key {keys}; senders "
+    line = (f"security commands authenticated (HMAC-SHA256); key {keys}; senders "
             f"{', '.join(f'0x{a:04X}' for a in sorted(verifier.senders))}; replay state {kept}")
+    leader = verifier.allowed(TYPE_LEADER_VELOCITY)
+    if leader:
+        line += f"; leader velocity from {', '.join(f'0x{a:04X}' for a in sorted(leader))}"
+    if io.radio is not None and io.radio.sealer is not None:
+        line += "; own commands sealed (velocity broadcast)"
+    return line
 
 
 def _make_app(kind: str, params: Params, io: RobotIO, ports: dict[str, Port],

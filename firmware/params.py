@@ -311,6 +311,35 @@ class FollowerSection(_Section):
     u_max_mps: float = _key(0.8, Number(0.01, 5.0), "forward speed limit")
     r_max_radps: float = _key(2.0, Number(0.01, 20.0), "yaw rate limit")
     exact_linearising: bool = _key(False, Flag(), "keep the rotation terms (not the paper's)")
+    feed_forward: str = _key("none", OneOf(("none", "estimate", "radio")),
+                             "the leader's velocity added to (17): none (the paper's), "
+                             "estimate (from the marker's track in the odometry frame), "
+                             "radio (the leader's broadcast, falling back to the estimate)")
+    leader_addr16: int = _key(0x0010, ADDR16, "the leader's radio address: the only sender "
+                              "whose velocity broadcast is taken")
+    leader_velocity_timeout_s: float = _key(0.1, Number(0.02, 2.0), "radio feed-forward: a "
+                                            "broadcast older than this is stale, and the "
+                                            "estimate takes over")
+    feed_forward_blend_s: float = _key(0.3, Number(0.01, 5.0), "radio feed-forward: the "
+                                       "hand-over between broadcast and estimate takes this "
+                                       "long, either way")
+    track_gamma: float = _key(0.2, Number(0.0, 1.0, above=True), "DES level factor of the "
+                              "marker's track in the odometry frame (feed-forward, reregister)")
+    track_lambda: float = _key(0.08, Number(0.0, 1.0, above=True), "DES trend factor of that "
+                               "track; its trend is the estimated leader velocity")
+    heading_offset_s: float = _key(2.0, Number(0.1, 60.0), "radio feed-forward: time constant "
+                                   "of the leader-heading offset learnt while it drives "
+                                   "straight")
+    reregister: bool = _key(False, Flag(), "re-register each measurement to now with the "
+                            "follower's odometry (a Smith predictor with an exact model); "
+                            "not the paper's")
+    gain_law: str = _key("paper", OneOf(("paper", "delay_limited")),
+                         "paper: K by eq. (19); delay_limited: K <= gain_delay_ratio / "
+                         "loop_delay_s, held there when the leader's velocity is fed forward")
+    loop_delay_s: float = _key(0.25, Number(0.01, 2.0), "the bearing loop's delay tau, for "
+                               "delay_limited: wheel lag 0.24 s (Pioneer 3-DX) + a period")
+    gain_delay_ratio: float = _key(1 / math.e, Number(0.01, 1.5), "K tau for delay_limited: "
+                                   "1/e gives no overshoot, pi/2 is the stability edge")
     marker_signature: int = _key(1, Number(1, 7), "the leader marker's Pixy2 colour signature")
     marker_diameter_m: float = _key(0.10, Number(0.01, 1.0), "the marker ball's diameter")
     camera_hfov_rad: float = _key(math.radians(60), Number(0.1, 3.0), "camera horizontal "
@@ -319,6 +348,10 @@ class FollowerSection(_Section):
     pan_gain: float = _key(0.5, Number(0.0, 1.0, above=True),
                            "fraction of the blob's offset the pan turns per frame")
     sweep_rate_radps: float = _key(1.0, Number(0.01, 20.0), "pan sweep rate, target lost")
+    pan_servo_rate_radps: float = _key(6.0, Number(0.1, 100.0), "the pan servo's slew rate; beyond "
+                                       "the paper, a frame taken before the servo can have "
+                                       "reached its command (at boot: from the centre) is "
+                                       "not used")
     target_lost_s: float = _key(0.2, Number(0.02, 2.0), "stop when the marker was not seen for "
                                 "this long")
 
@@ -338,6 +371,16 @@ class FollowerSection(_Section):
         if abs(self.theta0_rad) > self.pan_limit_rad:
             raise _Invalid("theta0_rad", f"abs(theta0_rad) <= pan_limit_rad "
                            f"({self.pan_limit_rad:g})", self.theta0_rad)
+        if self.gain_law == "delay_limited" and \
+                self.gain_delay_ratio / self.loop_delay_s < self.gain_k_min_per_s:
+            raise _Invalid("gain_delay_ratio", f"gain_delay_ratio / loop_delay_s >= "
+                           f"gain_k_min_per_s ({self.gain_k_min_per_s:g})",
+                           self.gain_delay_ratio)
+
+    @property
+    def delay_limit_k_per_s(self) -> float:
+        """The gain ``delay_limited`` allows: min(K max, gain_delay_ratio / loop_delay_s)."""
+        return min(self.gain_k_max_per_s, self.gain_delay_ratio / self.loop_delay_s)
 
 
 @_documented

@@ -64,8 +64,16 @@ def io_sink():
     return io.StringIO()
 
 
-def _rig(plant):
-    params = parse(CONFIG)
+IMPROVED = """[follower]
+exact_linearising = true
+reregister = true
+gain_law = "delay_limited"
+feed_forward = "estimate"
+"""
+
+
+def _rig(plant, config=CONFIG):
+    params = parse(config)
     bench = Bench(params, y_m=-0.5, plant=plant)
     io = RobotIO(params, MotorBoard(bench.port("motors")), None)
     io.boot()
@@ -87,26 +95,38 @@ def test_follower_keeps_the_formation_behind_a_straight_leader(rig):
     _keeps_the_formation(*rig)
 
 
-@pytest.mark.xfail(strict=True, reason="on the world's Pioneer 3-DX plant the gain law (19) "
-                   "drives K to its 10 1/s clamp behind a 0.2 m/s leader, and at that gain the "
-                   "loop limit-cycles: u -0.3..0.6 m/s, z sin(theta) 0.23..0.54 m")
-def test_follower_keeps_the_formation_behind_a_straight_leader_on_the_worlds_plant():
-    _keeps_the_formation(*_rig(PIONEER_3DX))
+@pytest.mark.parametrize("laws", [
+    pytest.param("paper", marks=pytest.mark.xfail(
+        strict=True, reason="on the world's Pioneer 3-DX plant the gain law (19) drives K to "
+        "its 10 1/s clamp behind a 0.2 m/s leader, and at that gain the loop limit-cycles: "
+        "u -0.3..0.6 m/s, z sin(theta) 0.23..0.54 m")),
+    "improved"])
+def test_follower_keeps_the_formation_behind_a_straight_leader_on_the_worlds_plant(laws):
+    """The improved laws (docs/control.md): the estimated leader velocity fed forward, K at
+    the loop delay's limit (1.47 1/s), the exact-linearising form on re-registered
+    measurements. The paper's law limit-cycles here."""
+    _keeps_the_formation(*_rig(PIONEER_3DX, CONFIG + (IMPROVED if laws == "improved" else "")))
 
 
 def _keeps_the_formation(params, world, app, sched):
+    speeds = []
     for _ in range(6000):  # 60 s
         sched.run_tick()
+        speeds.append(world.board.robot.u_mps)
     s = app.state
     assert s.state == RobotState.MOVING
-    # the gain law regulates the forecast z towards z0* = 0.82 m
-    assert s.z_m == pytest.approx(0.82, abs=0.03)
+    # the gain law regulates the forecast z towards z0* = 0.82 m; fed forward, the leader's
+    # velocity no longer needs an error to be followed, and z settles at z0 = 0.80 m
+    z_rest = 0.82 if params.follower.feed_forward == "none" else params.follower.z0_m
+    assert s.z_m == pytest.approx(z_rest, abs=0.03)
     assert params.follower.gain_k_min_per_s <= s.gain_k_per_s <= params.follower.gain_k_max_per_s
     lateral = s.z_m * math.sin(s.theta_rad)
     assert lateral == pytest.approx(s.z0_m * math.sin(s.theta0_rad), abs=0.03)
     ell, th0 = 0.18, math.pi / 6
-    rest = math.sqrt(ell**2 + 0.82**2 + 2 * ell * 0.82 * math.cos(th0))
+    rest = math.sqrt(ell**2 + z_rest**2 + 2 * ell * z_rest * math.cos(th0))
     assert sum(world.distances[-1000:]) / 1000 == pytest.approx(rest, abs=0.03)
+    # no limit cycle: over the last 10 s the body's speed stays near the leader's 0.2 m/s
+    assert min(speeds[-1000:]) > 0.1 and max(speeds[-1000:]) < 0.3
 
 
 def test_target_lost_stops_and_sweeps_then_reacquires(rig):

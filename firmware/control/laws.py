@@ -45,19 +45,35 @@ def follower_errors(z_m: float, theta_rad: float, z0_m: float,
 
 def follower_law(z_m: float, theta_rad: float, z0_m: float, theta0_rad: float,
                  gain_k_per_s: float, offset_l_m: float, limits: Limits,
-                 exact_linearising: bool = False) -> tuple[float, float]:
+                 exact_linearising: bool = False,
+                 target_velocity_mps: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
     """Eq. (17) with the smoothed z and theta: u = K e_X, r = K e_Y / L, saturated.
 
     ``exact_linearising`` keeps the rotation terms that eqs. (3)-(4) drop (PAPER-NOTES, gap 3):
     r = K e_Y / (L + q_x), u = K e_X + r q_y, with q = (z cos t, z sin t) the marker seen from
     the camera. Not the paper's law; stable for formation angles beyond +-56 deg too.
+
+    ``target_velocity_mps`` = (TV_X, TV_Y), the leader's velocity in the follower's frame,
+    is fed forward: eq. (6) solved with TV known instead of dropped (``docs/control.md``):
+    u = TV_X + K e_X, r = (TV_Y + K e_Y) / L, or exactly r = (TV_Y + K e_Y) / (L + q_x),
+    u = TV_X + K e_X + r q_y. Zero (the default) is eq. (17) as written. Not the paper's law.
     """
     e_x, e_y = follower_errors(z_m, theta_rad, z0_m, theta0_rad)
+    tv_x, tv_y = target_velocity_mps
     if not exact_linearising:
-        return limits.clip(gain_k_per_s * e_x, gain_k_per_s * e_y / offset_l_m)
+        return limits.clip(tv_x + gain_k_per_s * e_x, (tv_y + gain_k_per_s * e_y) / offset_l_m)
     q_x, q_y = z_m * math.cos(theta_rad), z_m * math.sin(theta_rad)
-    r = gain_k_per_s * e_y / (offset_l_m + q_x)
-    return limits.clip(gain_k_per_s * e_x + r * q_y, r)
+    r = (tv_y + gain_k_per_s * e_y) / (offset_l_m + q_x)
+    return limits.clip(tv_x + gain_k_per_s * e_x + r * q_y, r)
+
+
+def delay_limited_gain_per_s(loop_delay_s: float, ratio: float = 1 / math.e) -> float:
+    """The largest gain a loop with delay tau takes without overshoot: K = ratio / tau.
+
+    For e' = -K e(t - tau) the characteristic equation s + K exp(-s tau) = 0 has a real
+    double root at K tau = 1/e (no overshoot below it) and its stability edge at K tau = pi/2
+    (``docs/control.md``). Not the paper's: eq. (19) raises K without such a bound."""
+    return ratio / loop_delay_s
 
 
 def sign(x: float) -> int:

@@ -9,7 +9,7 @@ from agc.firmware.follower.logic import FollowerController, FollowerInputs, Foll
 from agc.firmware.params import Params
 from agc.firmware.robot import BootError, Log, RobotIO
 from agc.firmware.scheduler import Scheduler, Task
-from agc.link.messages import FormationCommand, RobotState, StopCommand
+from agc.link.messages import FormationCommand, LeaderVelocity, RobotState, StopCommand
 
 CONTROL_BUDGET_S = 0.005
 TELEMETRY_BUDGET_S = 0.002
@@ -27,6 +27,7 @@ class FollowerApp:
         self.scheduler: Scheduler | None = None
         self._servo = -1
         self._last_state = RobotState.NONE
+        self._radio_fresh = False
         self._dt_s = 1.0 / params.scheduler.rate_hz
 
     def boot(self) -> str:
@@ -52,6 +53,7 @@ class FollowerApp:
         received = [r.message for r in self.io.radio.poll()] if self.io.radio else []
         formation = tuple(m for m in received if isinstance(m, FormationCommand))
         stops = tuple(m for m in received if isinstance(m, StopCommand))
+        velocity = tuple(m for m in received if isinstance(m, LeaderVelocity))
         # camera and motor board are on two ports: both requests in flight at once (each
         # driver first reads what its device said to the command posted last tick)
         self.camera.begin_get_blocks(1 << (self.params.follower.marker_signature - 1))
@@ -62,8 +64,9 @@ class FollowerApp:
         encoders = self.io.motors.finish_read_encoders()
         if encoders is not None:
             self.odometry.update(*encoders)
+        o = self.odometry
         inputs = FollowerInputs(now_s, self._dt_s, None if blocks is None else tuple(blocks),
-                                formation, stops)
+                                formation, stops, (o.x_m, o.y_m, o.heading_rad), velocity)
         u, r = self.controller.step(self.state, inputs)
         servo = servo_position(self.state.pan_rad)
         if servo != self._servo:
@@ -80,6 +83,12 @@ class FollowerApp:
         if s.state != self._last_state:
             self.log(now_s, f"state {s.state.name or 'HOLDING'}")
             self._last_state = s.state
+        if self.params.follower.feed_forward == "radio" and \
+                s.radio.fresh(now_s) != self._radio_fresh:
+            self._radio_fresh = not self._radio_fresh
+            self.log(now_s, "feed-forward: the leader's broadcast" if self._radio_fresh else
+                     f"feed-forward: no broadcast for "
+                     f"{self.params.follower.leader_velocity_timeout_s:g} s, estimating")
 
     def telemetry(self, now_s: float) -> None:
         s = self.state

@@ -7,6 +7,13 @@ exact-linearising variant), saturated. Without a new frame (camera busy) the las
 holds. With no blob for ``target_lost_s``, or theta beyond the pan limits, the target is
 lost: the robot stops, the pan sweeps, and the DES restarts on reacquisition.
 
+Beyond the paper (``docs/control.md``; each a ``[follower]`` option, off by default): the
+leader's velocity fed forward into (17) (``feed_forward``: estimated from the marker's track
+in the odometry frame, or the leader's broadcast with the estimate as fallback), each
+measurement re-registered to now with odometry (``reregister``), and K bounded by the loop
+delay (``gain_law = "delay_limited"``). With any of them on, the law runs every tick on the
+latest odometry, not only on a new frame.
+
 Where to look: at boot the camera points where the leader is when the follower is in its
 slot (pan = theta0), and a sweep starts towards theta0's side; after a loss it starts
 towards the side where the leader was last seen (it left the field of view there).
@@ -19,10 +26,18 @@ from dataclasses import dataclass
 
 from agc.firmware.control.des import DoubleExponentialSmoother
 from agc.firmware.control.laws import GainTuning, Limits, follower_law
+from agc.firmware.control.tracking import (
+    MarkerTrack,
+    Pose,
+    RadioVelocity,
+    marker_from_odometry,
+    marker_in_odometry,
+    to_robot_frame,
+)
 from agc.firmware.control.vision import CameraModel, PanTracker
 from agc.firmware.drivers.pixy2_codec import Block
 from agc.firmware.params import FollowerSection
-from agc.link.messages import FormationCommand, RobotState, StopCommand
+from agc.link.messages import FormationCommand, LeaderVelocity, RobotState, StopCommand
 
 
 @dataclass
@@ -32,6 +47,10 @@ class FollowerState:
     gain_k_per_s: float
     z0_m: float
     theta0_rad: float
+    track: MarkerTrack
+    """The marker in the odometry frame (feed-forward and re-registration)."""
+    radio: RadioVelocity
+    """The leader's freshest broadcast and its weight in the feed-forward."""
     pan_rad: float = 0.0
     sweep_direction: int = 1
     last_seen_s: float | None = None
@@ -45,6 +64,12 @@ class FollowerState:
     lost_samples: int = 0
     formation_updates: int = 0
     emergency_stopped: bool = False
+    target_velocity_mps: tuple[float, float] = (0.0, 0.0)
+    """The leader's velocity fed forward, in the follower's frame (TV_X, TV_Y)."""
+    pan_ready_s: float | None = None
+    """Beyond the paper: frames before this time were taken while the pan servo was still
+    moving to its command (the bearing is not pan + offset) and are not used. None: not
+    booted (the servo is centred)."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +80,10 @@ class FollowerInputs:
     """None: no new frame this tick (camera busy or not answering)."""
     formation: tuple[FormationCommand, ...] = ()
     stops: tuple[StopCommand, ...] = ()
+    pose: Pose | None = None
+    """The follower's odometry pose this tick (None: no odometry; the options beyond the
+    paper then act as off)."""
+    leader_velocity: tuple[LeaderVelocity, ...] = ()
 
 
 class FollowerController:
@@ -70,12 +99,22 @@ class FollowerController:
         self.tuning = GainTuning(p.beta_per_s2, p.z0_star_m, p.gain_k_min_per_s,
                                  p.gain_k_max_per_s)
         self.limits = Limits(p.u_max_mps, p.r_max_radps)
+        self.every_tick = p.reregister or p.feed_forward != "none" or \
+            p.gain_law != "paper"
+        """Beyond the paper: the law runs every tick, on the latest odometry."""
 
     def new_state(self) -> FollowerState:
         p = self.p
+        k0 = p.gain_k_initial_per_s
+        if p.gain_law == "delay_limited":
+            k0 = p.delay_limit_k_per_s if p.feed_forward != "none" else \
+                min(k0, p.delay_limit_k_per_s)
         return FollowerState(DoubleExponentialSmoother(p.des_gamma_z, p.des_lambda_z),
                              DoubleExponentialSmoother(p.des_gamma_theta, p.des_lambda_theta),
-                             p.gain_k_initial_per_s, p.z0_m, p.theta0_rad,
+                             k0, p.z0_m, p.theta0_rad,
+                             MarkerTrack(p.track_gamma, p.track_lambda),
+                             RadioVelocity(p.leader_velocity_timeout_s, p.feed_forward_blend_s,
+                                           p.heading_offset_s),
                              pan_rad=self.tracker.clamp(p.theta0_rad),
                              sweep_direction=-1 if p.theta0_rad < 0 else 1)
 
@@ -86,9 +125,18 @@ class FollowerController:
                 s.formation_updates += 1
         for stop in inputs.stops:
             s.emergency_stopped = bool(stop.engaged)
+        if s.pan_ready_s is None and self.every_tick:
+            # boot: the servo is centred and turns to theta0 now. (The paper's pipeline takes
+            # those first frames as if it looked at theta0 already; its DES smooths the error.)
+            s.pan_ready_s = inputs.now_s + abs(s.pan_rad) / self.p.pan_servo_rate_radps
+        for v in inputs.leader_velocity:
+            s.radio.receive(inputs.now_s, v.u_mps, v.r_radps, v.heading_rad)
+        s.radio.step(inputs.now_s, inputs.dt_s)
         if inputs.blocks is not None:
             self._measure(s, inputs)
         lost = s.last_seen_s is None or inputs.now_s - s.last_seen_s > self.p.target_lost_s
+        if not lost and self.every_tick:
+            self._law(s, inputs)
         if lost:
             if s.state != RobotState.TARGET_LOST and s.last_bearing_rad is not None:
                 # just lost: it left the view on the side it was last seen on
@@ -96,9 +144,11 @@ class FollowerController:
             s.lost_samples += 1
             s.des_z.reset()
             s.des_theta.reset()
+            s.track.reset()
             s.u_mps = s.r_radps = 0.0
-            s.pan_rad, s.sweep_direction = self.tracker.sweep(s.pan_rad, s.sweep_direction,
-                                                              inputs.dt_s)
+            pan, s.sweep_direction = self.tracker.sweep(s.pan_rad, s.sweep_direction,
+                                                        inputs.dt_s)
+            self._turn_pan(s, inputs.now_s, pan)
             s.state = RobotState.TARGET_LOST
         else:
             s.state = RobotState.MOVING if (s.u_mps or s.r_radps) else RobotState.NONE
@@ -109,7 +159,7 @@ class FollowerController:
 
     def _measure(self, s: FollowerState, inputs: FollowerInputs) -> None:
         ours = [b for b in inputs.blocks or () if b.signature == self.p.marker_signature]
-        if not ours:
+        if not ours or s.pan_ready_s is not None and inputs.now_s < s.pan_ready_s:
             return
         blob = max(ours, key=lambda b: b.width * b.height)
         z, theta = self.camera.range_bearing(blob.x, blob.width, s.pan_rad)
@@ -121,9 +171,60 @@ class FollowerController:
                                                              inputs.now_s - s.last_seen_s)
         s.last_seen_s, s.last_bearing_rad = inputs.now_s, theta
         s.z_m, s.theta_rad = s.des_z.update(z), s.des_theta.update(theta)
-        s.gain_k_per_s = self.tuning.step(s.gain_k_per_s,
-                                          s.des_z.forecast(self.p.forecast_steps), te_s)
-        s.u_mps, s.r_radps = follower_law(s.z_m, s.theta_rad, s.z0_m, s.theta0_rad,
-                                          s.gain_k_per_s, self.p.camera_offset_l_m,
-                                          self.limits, self.p.exact_linearising)
-        s.pan_rad = self.tracker.track(s.pan_rad, self.camera.offset_rad(blob.x))
+        if inputs.pose is not None and self.every_tick:
+            s.track.update(inputs.now_s, *marker_in_odometry(inputs.pose,
+                                                             self.p.camera_offset_l_m, z, theta))
+        s.gain_k_per_s = self._gain(s.gain_k_per_s, s.des_z.forecast(self.p.forecast_steps),
+                                    te_s)
+        if not self.every_tick:
+            s.u_mps, s.r_radps = follower_law(s.z_m, s.theta_rad, s.z0_m, s.theta0_rad,
+                                              s.gain_k_per_s, self.p.camera_offset_l_m,
+                                              self.limits, self.p.exact_linearising)
+        self._turn_pan(s, inputs.now_s, self.tracker.track(s.pan_rad,
+                                                           self.camera.offset_rad(blob.x)))
+
+    def _turn_pan(self, s: FollowerState, now_s: float, pan_rad: float) -> None:
+        """Command the pan; beyond the paper, frames until the servo can be there are not used
+        (a re-registered bearing must be where the camera looked)."""
+        if self.every_tick:
+            ready_s = now_s + abs(pan_rad - s.pan_rad) / self.p.pan_servo_rate_radps
+            s.pan_ready_s = max(s.pan_ready_s or 0.0, ready_s)
+        s.pan_rad = pan_rad
+
+    def _gain(self, gain_k_per_s: float, forecast_z_m: float, te_s: float) -> float:
+        """Eq. (19); ``delay_limited``: at most ``delay_limit_k_per_s``, and held there when
+        the leader's velocity is fed forward (the bound of (10) that (19) shrinks is gone)."""
+        p = self.p
+        if p.gain_law == "delay_limited" and p.feed_forward != "none":
+            return p.delay_limit_k_per_s
+        k = self.tuning.step(gain_k_per_s, forecast_z_m, te_s)
+        return min(k, p.delay_limit_k_per_s) if p.gain_law == "delay_limited" else k
+
+    def _law(self, s: FollowerState, inputs: FollowerInputs) -> None:
+        """Eq. (17) (or its exact form) with the options beyond the paper, every tick."""
+        p = self.p
+        z, theta = s.des_z.smoothed, s.des_theta.smoothed
+        if z is None or theta is None:
+            return
+        if p.reregister and inputs.pose is not None and s.track.samples:
+            z, theta = marker_from_odometry(inputs.pose, p.camera_offset_l_m,
+                                            *s.track.position_at(inputs.now_s))
+        s.z_m, s.theta_rad = z, theta
+        s.target_velocity_mps = self._target_velocity(s, inputs)
+        s.u_mps, s.r_radps = follower_law(z, theta, s.z0_m, s.theta0_rad, s.gain_k_per_s,
+                                          p.camera_offset_l_m, self.limits,
+                                          p.exact_linearising, s.target_velocity_mps)
+
+    def _target_velocity(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
+        """(TV_X, TV_Y): the track's trend (``estimate``), or the broadcast blended into it
+        by its weight (``radio``); in the follower's frame."""
+        if self.p.feed_forward == "none" or inputs.pose is None or s.track.samples < 2:
+            return 0.0, 0.0
+        vx, vy = s.track.velocity_mps()
+        if self.p.feed_forward == "radio":
+            s.radio.learn_offset(inputs.now_s, (vx, vy), inputs.dt_s)
+            w = s.radio.weight
+            if w > 0.0:
+                bx, by = s.radio.velocity_mps(inputs.now_s)
+                vx, vy = w * bx + (1.0 - w) * vx, w * by + (1.0 - w) * vy
+        return to_robot_frame(inputs.pose[2], vx, vy)
