@@ -1,0 +1,100 @@
+"""The follower laws on the paper's route, in the world, measured: the paper's law as
+written (scenario ``paper``), the improved laws (``paper_improved``, ``docs/control.md``)
+without feed-forward, with the estimated leader velocity (a), with the leader's broadcast
+(b), and (b) at 20 % radio loss, plus (b) with a radio blackout right after a turn.
+
+    python bench/bench_follower_laws.py [--out DIR] [--only NAME ...] [--duration S]
+
+Each variant is one lockstep mission without the drone (the scripted operator sends
+(d, alpha) from the leader's true pose, as in the paper's own runs), seed 1; each costs
+about a minute of both cores here. Prints the markdown table of ``docs/results.md`` and
+writes ``figures.json`` beside the runs. The figures are ``agc.hil.follower_figures``'.
+Lockstep runs repeat bit for bit, so the table is the same on any machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from agc.hil import follower_figures
+from agc.hil.run import run
+from agc.hil.scenario import load, parse, with_ground_station
+
+BLACKOUT = "\n[[blackout]]\nt_s = 83.5\nduration_s = 3.0\n"
+"""Just after the second waypoint (reached at 83.0 s): the broadcasts stop while the leader
+turns and sets off; so do its waypoint commands, and its watchdog stops it after 0.2 s."""
+
+
+def _improved(feed_forward: str, broadcast: bool, loss: float = 0.0, extra: str = "") -> str:
+    text = load("paper_improved").text
+    text = text.replace('feed_forward = "radio"', f'feed_forward = "{feed_forward}"')
+    text = text.replace("broadcast_velocity = true", f"broadcast_velocity = "
+                                                     f"{'true' if broadcast else 'false'}")
+    return text.replace("[radio]\nloss = 0.0", f"[radio]\nloss = {loss}") + extra
+
+
+VARIANTS = {
+    "paper": ("the paper's law (17), (19)", lambda: load("paper").text),
+    "improved_none": ("improved, no feed-forward", lambda: _improved("none", False)),
+    "improved_a": ("improved + (a) estimate", lambda: _improved("estimate", False)),
+    "improved_b": ("improved + (b) broadcast", lambda: _improved("radio", True)),
+    "improved_b_loss20": ("(b) at 20 % radio loss", lambda: _improved("radio", True, 0.2)),
+    "improved_b_blackout": ("(b), 3 s blackout after a turn",
+                            lambda: _improved("radio", True, 0.0, BLACKOUT)),
+}
+
+
+def measure(name: str, out: Path, duration_s: float | None) -> dict:
+    text = VARIANTS[name][1]()
+    scenario = with_ground_station(parse(text, f"{name} (bench)"), False)
+    summary = run(scenario, out / name, duration_s=duration_s, mcap=None, force=True)
+    figures = follower_figures.from_run_dir(out / name)
+    return {"summary": {k: summary[k] for k in ("waypoints", "sim_time_s", "collisions",
+                                                "link")},
+            "followers": figures}
+
+
+def table(results: dict[str, dict]) -> str:
+    head = ("| variant | peak error at the turns, cm | RMS at the turns, cm | RMS, whole "
+            "route, cm | distance ripple, mm | theta RMS error, rad | theta envelope "
+            "(steady), rad | fallbacks (max jump, cm) |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- |")
+    rows = []
+
+    def worst(fs: list[dict], key: str, scale: float = 1.0, fmt: str = ".1f") -> str:
+        return f"{max(f[key] for f in fs) * scale:{fmt}}"
+
+    for name, r in results.items():
+        fs = list(r["followers"].values())
+
+        jumps = [f["fallback_max_jump_m"] for f in fs if f["fallback_max_jump_m"] is not None]
+        falls = sum(f["fallbacks"] for f in fs)
+        fallback = f"{falls} ({max(jumps) * 100:.1f})" if jumps else str(falls)
+        rows.append(f"| {VARIANTS[name][0]} | {worst(fs, 'turn_peak_error_m', 100)} | "
+                    f"{worst(fs, 'turn_rms_error_m', 100)} | {worst(fs, 'rms_error_m', 100)} | "
+                    f"{worst(fs, 'distance_ripple_m', 1000)} | "
+                    f"{worst(fs, 'theta_rms_error_rad', 1, '.3f')} | "
+                    f"{worst(fs, 'theta_steady_envelope_rad', 1, '.3f')} | {fallback} |")
+    return head + "\n" + "\n".join(rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("runs/bench-follower-laws"))
+    ap.add_argument("--only", nargs="*", choices=sorted(VARIANTS), default=list(VARIANTS))
+    ap.add_argument("--duration", type=float, default=None, help="simulated seconds each")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "figures.json"
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for name in args.only:
+        results[name] = measure(name, args.out, args.duration)
+        path.write_text(json.dumps(results, indent=1))
+        print(f"{name}: {json.dumps(results[name]['followers'])}", flush=True)
+    print(table({n: results[n] for n in VARIANTS if n in results}))
+
+
+if __name__ == "__main__":
+    main()
