@@ -218,3 +218,29 @@ def test_the_marker_track_gives_the_leaders_velocity_in_the_odometry_frame():
     assert track.velocity_mps() == pytest.approx((0.3, -0.1), rel=1e-3)
     track.reset()
     assert track.samples == 0
+
+
+def test_after_an_odometry_restart_the_broadcast_waits_until_the_offset_is_learnt_again():
+    """The leader's firmware restarted while it headed 1.2 rad in our frame: its odometry
+    heading is 0 again there. The broadcast would point the leader 1.2 rad wrong: the
+    follower notices, takes the estimate, and trusts the broadcast again once it agrees."""
+    radio = RadioVelocity(timeout_s=0.1, blend_s=0.3, offset_time_s=1.0)
+    track = (0.4 * math.cos(1.2), 0.4 * math.sin(1.2))
+    agreed = None
+    for n in range(300):
+        t = n * 0.01
+        radio.receive(t, 0.4, 0.0, 0.0)
+        radio.learn_offset(t, track, 0.01)
+        radio.step(t, 0.01)
+        if n == 49:  # half a second of driving straight the wrong way: a restart
+            assert not radio.trusted and radio.offset_rad == pytest.approx(-1.2)
+        if n > 49 and radio.trusted and agreed is None:
+            agreed = t
+    assert agreed == pytest.approx(2 * RadioVelocity.SETTLE_S, abs=0.03)
+    assert radio.weight == pytest.approx(1.0)
+    assert radio.velocity_mps(3.0) == pytest.approx(track)
+    radio.receive(3.0, 0.4, 0.0, 0.0)
+    wrong = (0.4 * math.cos(2.0), 0.4 * math.sin(2.0))  # a noisy moment is no restart
+    for n in range(10):
+        radio.learn_offset(3.0 + n * 0.01, wrong, 0.01)
+    assert radio.trusted and radio.offset_rad == pytest.approx(-1.2)

@@ -90,12 +90,19 @@ class MarkerTrack:
 class RadioVelocity:
     """The freshest leader broadcast and the weight the follower gives it.
 
-    The weight goes towards 1 while the freshest broadcast is at most ``timeout_s`` old, and
-    towards 0 after, by ``dt / blend_s`` each step, so the hand-over between the broadcast
-    and the estimate is a ramp, never a step. ``offset_rad`` is the leader's odometry heading
-    minus its heading in the follower's odometry frame: 0 for robots that booted aligned (the
-    team is placed in formation), and learnt (``learn_offset``) while the leader drives
-    straight, where the track's direction is its heading.
+    The weight goes towards 1 while the freshest broadcast is at most ``timeout_s`` old (and
+    the heading offset is trusted), and towards 0 otherwise, by ``dt / blend_s`` each step,
+    so the hand-over between the broadcast and the estimate is a ramp, never a step.
+
+    ``offset_rad`` is the leader's odometry heading minus its heading in the follower's
+    odometry frame: 0 for robots that booted aligned (the team is placed in formation), and
+    learnt (``learn_offset``) while the leader drives straight, where the track's direction
+    is its heading. Measured offsets more than ``MISMATCH_RAD`` from the one in use for
+    ``SETTLE_S`` of such driving mean that one of the two odometries restarted (a firmware
+    restart mid-route): the offset jumps to the measurement and is not trusted, the estimate
+    taking over, until measurements have agreed with it to within ``AGREE_RAD`` for
+    ``SETTLE_S``. (The track's direction is noisy at low speed: the trend's few cm/s of
+    noise are a tenth of a radian at 0.2 m/s, hence ``min_speed_mps`` and the persistence.)
     """
 
     timeout_s: float
@@ -107,6 +114,13 @@ class RadioVelocity:
     received_s: float | None = None
     weight: float = 0.0
     offset_rad: float = 0.0
+    trusted: bool = True
+    agreeing_s: float = 0.0
+    mismatching_s: float = 0.0
+
+    MISMATCH_RAD = 0.5
+    AGREE_RAD = 0.1
+    SETTLE_S = 0.5
 
     def receive(self, now_s: float, u_mps: float, r_radps: float, heading_rad: float) -> None:
         self.u_mps, self.r_radps, self.heading_rad = u_mps, r_radps, heading_rad
@@ -118,7 +132,7 @@ class RadioVelocity:
     def step(self, now_s: float, dt_s: float) -> float:
         """Move the weight one step; returns it."""
         rate = dt_s / self.blend_s
-        target = 1.0 if self.fresh(now_s) else 0.0
+        target = 1.0 if self.trusted and self.fresh(now_s) else 0.0
         self.weight += max(-rate, min(rate, target - self.weight))
         return self.weight
 
@@ -130,7 +144,7 @@ class RadioVelocity:
         return self.u_mps * math.cos(a), self.u_mps * math.sin(a)
 
     def learn_offset(self, now_s: float, track_mps: tuple[float, float], dt_s: float,
-                     min_speed_mps: float = 0.1, max_turn_radps: float = 0.1) -> bool:
+                     min_speed_mps: float = 0.2, max_turn_radps: float = 0.1) -> bool:
         """One step of the offset's first-order filter towards the heading minus the track's
         direction, when that direction is the heading: a fresh broadcast of a leader driving
         forward and straight, a track as fast as it says. Returns whether it learnt."""
@@ -139,7 +153,16 @@ class RadioVelocity:
                 abs(self.r_radps) > max_turn_radps or abs(speed - self.u_mps) > 0.2 * self.u_mps:
             return False
         measured = wrap_angle(self.heading_rad - math.atan2(track_mps[1], track_mps[0]))
-        gain = min(1.0, dt_s / self.offset_time_s)
-        self.offset_rad = wrap_angle(self.offset_rad + gain * wrap_angle(measured
-                                                                           - self.offset_rad))
+        error = wrap_angle(measured - self.offset_rad)
+        self.mismatching_s = self.mismatching_s + dt_s if abs(error) > self.MISMATCH_RAD \
+            else 0.0
+        if self.mismatching_s >= self.SETTLE_S:
+            self.offset_rad, self.trusted, self.agreeing_s = measured, False, 0.0
+            self.mismatching_s = 0.0
+            return True
+        if abs(error) <= self.MISMATCH_RAD:
+            gain = min(1.0, dt_s / self.offset_time_s)
+            self.offset_rad = wrap_angle(self.offset_rad + gain * error)
+        self.agreeing_s = self.agreeing_s + dt_s if abs(error) < self.AGREE_RAD else 0.0
+        self.trusted = self.trusted or self.agreeing_s >= self.SETTLE_S
         return True
