@@ -63,6 +63,7 @@ from agc.groundstation.waypoints import (
     WaypointRefused,
     anchor,
 )
+from agc.link import messages
 from agc.link.errors import AgcError
 from agc.link.messages import RobotState, Telemetry, WaypointCommand, WaypointFlags
 
@@ -378,6 +379,8 @@ def _open(args) -> Opened:
     video = open_video(args.video, serial_video, threaded=args.clock == "wall")
     clock.bind_ports(ports)
     radio = XBeeRadio(ports["radio"])
+    # the leader's velocity broadcast is for the followers (docs/control.md)
+    radio.receiver.ignore = (messages.TYPE_LEADER_VELOCITY,)
     radio.configure({"RN": 3})
     radio.sealer = signing.sealer(key, counters, radio)
     ui = None

@@ -40,14 +40,17 @@ def toml_value(v) -> str:
     return repr(v)
 
 
-def robot_config(spec: RobotSpec) -> str:
-    """The robot's config file: who it is, its key and senders, its radio address, and the
+def robot_config(spec: RobotSpec, leader_addr16: int | None = None) -> str:
+    """The robot's config file: who it is, its key and senders, its radio address, for a
+    follower the leader's (whose velocity broadcast it may use: ``leader_addr16``), and the
     scenario's overrides."""
     tables: dict[str, dict] = {
         "robot": {"role": spec.role, "robot_id": spec.robot_id, "name": spec.name},
         "security": {"key_file": KEY_FILE, "senders": list(COMMAND_SENDERS),
                      "replay_state_file": f"{spec.name}.replay.json"},
         "radio": {"addr16": spec.addr16}}
+    if spec.role == "follower" and leader_addr16 is not None:
+        tables["follower"] = {"leader_addr16": leader_addr16}
     for table, values in spec.config.items():
         tables[table] = {**tables.get(table, {}), **values}
     lines: list[str] = []

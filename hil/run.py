@@ -126,7 +126,7 @@ def _start(stage: Stage, team: Team, realtime: bool, images: bool, ui: str | Non
         calibration = scenario.drone_calibration or default_calibration()
         team.start(GS, ground_station_command(scenario, realtime, calibration, ui))
     for spec in scenario.robots:
-        (run_dir / f"{spec.name}.toml").write_text(robot_config(spec))
+        (run_dir / f"{spec.name}.toml").write_text(robot_config(spec, scenario.leader.addr16))
         team.start(spec.name, firmware_command(spec, realtime, built.get(spec.role)))
 
 

@@ -252,12 +252,20 @@ class MessageReceiver:
     With a ``verifier`` (``agc.link.auth.Verifier``), commands must come authenticated; without
     one, authenticated commands cannot be checked and are rejected as ``unknown_key``."""
 
-    def __init__(self, verifier: Verifier | None = None) -> None:
+    def __init__(self, verifier: Verifier | None = None,
+                 ignore: tuple[int, ...] = ()) -> None:
+        """``ignore``: message types this receiver does not consume (another robot's
+        broadcast): dropped unread and counted in ``ignored``, not as rejections."""
         self.rejected: Counter[str] = Counter()
         self.accepted: Counter[str] = Counter()
+        self.ignored = 0
         self.verifier = verifier
+        self.ignore = ignore
 
     def accept(self, payload: bytes) -> Message | None:
+        if payload and payload[0] in self.ignore:
+            self.ignored += 1
+            return None
         try:
             msg = self._decode(payload)
         except MessageError as exc:

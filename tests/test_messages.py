@@ -106,3 +106,14 @@ def test_leader_velocity_out_of_bounds_is_a_bad_value():
                     (0.0, 51.0, 0.0), (0.0, 0.0, 3.3)):
         assert rx.accept(m.encode(m.LeaderVelocity(1, 0, u, r, h))) is None
     assert rx.rejected == {"bad_value": 5}
+
+
+def test_a_receiver_ignores_the_types_it_does_not_consume():
+    """The ground station hears the leader's velocity broadcast (for the followers) and drops
+    it unread: counted as ignored, not as a rejection in its link panel."""
+    from agc.link import messages as m
+
+    receiver = m.MessageReceiver(ignore=(m.TYPE_LEADER_VELOCITY,))
+    assert receiver.accept(bytes((m.TYPE_LEADER_VELOCITY, 2)) + bytes(40)) is None
+    assert receiver.ignored == 1 and not receiver.rejected
+    assert receiver.accept(b"\x7f\x01") is None and receiver.rejected  # others still counted

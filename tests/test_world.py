@@ -62,3 +62,18 @@ def test_a_deep_run_directory_still_gets_its_clock_socket(tmp_path, monkeypatch)
     finally:
         master.close()
     assert not (deep / "clock.sock").exists()
+
+
+def test_a_followers_config_names_the_scenarios_leader():
+    """Its velocity broadcast is taken from the leader's address only: the scenario's."""
+    import tomllib
+
+    from agc.hil.launch import robot_config
+
+    scenario = parse(PAPER.replace("addr16 = 0x0010", "addr16 = 0x0020"), "test.toml")
+    follower = scenario.followers[0]
+    tables = tomllib.loads(robot_config(follower, scenario.leader.addr16))
+    assert tables["follower"]["leader_addr16"] == 0x0020
+    assert tables["follower"]["theta0_rad"] == follower.config["follower"]["theta0_rad"]
+    assert "follower" not in tomllib.loads(robot_config(scenario.leader,
+                                                        scenario.leader.addr16))
