@@ -8,7 +8,7 @@ counter), written atomically at most once per ``SAVE_PERIOD_S`` and at shutdown;
 crash, commands accepted since the last save could be replayed once (``docs/security.md``).
 The send counter file holds the first counter not yet handed out; ``SendCounter`` reserves
 ``COUNTER_BLOCK`` at a time, writing the file before using any, so a crash skips counters
-and never repeats one (the ground station's ``counter_file.py`` does the same).
+and never repeats one (the ground station counts its commands with the same class).
 """
 
 from __future__ import annotations

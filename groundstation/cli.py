@@ -38,7 +38,7 @@ MAX_D_M = 1000.0
 MAX_RATE_HZ = 200.0
 """More than the air carries with ACKs; the paper's experiment is 50 Hz."""
 MAX_COUNT = 0xFFFFFFFF
-"""Every command needs a counter of its own (``counter_file.MAX_COUNTER``)."""
+"""Every command needs a counter of its own (``agc.firmware.security.MAX_COUNTER``)."""
 MAX_ALTITUDE_M = 120.0
 
 

@@ -8,8 +8,7 @@ import argparse
 import os
 
 from agc.firmware.drivers.xbee_radio import XBeeRadio
-from agc.firmware.security import SecurityError, load_keys, refuse_simulation_keys
-from agc.groundstation.counter_file import CounterFile
+from agc.firmware.security import SecurityError, SendCounter, load_keys, refuse_simulation_keys
 from agc.link import auth
 
 
@@ -38,15 +37,16 @@ def team_key(args, clock_spec: str = "wall") -> auth.TeamKey | None:
     return keys[0]
 
 
-def counters(key: auth.TeamKey | None, args) -> CounterFile | None:
+def counters(key: auth.TeamKey | None, args) -> SendCounter | None:
     """The command counter file of ``args`` (None without a key), read before any port is
-    opened. Raises CounterError (one line) for a bad counter file."""
+    opened. Raises SecurityError (one line) for a bad counter file (the robots' own counter,
+    ``agc.firmware.security.SendCounter``: a block reserved on disk before any is used)."""
     if key is None:
         return None
-    return CounterFile(args.counter_file or f"{args.key}.counter")
+    return SendCounter(args.counter_file or f"{args.key}.counter")
 
 
-def sealer(key: auth.TeamKey | None, counters: CounterFile | None, radio: XBeeRadio):
+def sealer(key: auth.TeamKey | None, counters: SendCounter | None, radio: XBeeRadio):
     """The radio's sealer (None without a key), counting with ``counters``."""
     if key is None or counters is None:
         return None

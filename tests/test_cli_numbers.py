@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from agc.firmware import cliutil
+from agc.firmware.security import SecurityError, SendCounter
 from agc.groundstation import cli as gs_cli
-from agc.groundstation.counter_file import CounterError, CounterFile
 from agc.groundstation.signing import write_new_key
 from agc.hil import cli as hil_cli
 from agc.hil.drone.rig import default_calibration
@@ -190,15 +190,15 @@ def test_the_types_take_what_is_in_range():
 def test_a_counter_file_without_a_counter_is_one_line(tmp_path, text):
     path = tmp_path / "team.key.counter"
     path.write_text(text + "\n")
-    with pytest.raises(CounterError, match="expected a counter from 0 to 4294967295") as caught:
-        CounterFile(path)
+    with pytest.raises(SecurityError, match="expected a counter from 0 to 4294967295") as caught:
+        SendCounter(path)
     assert "\n" not in str(caught.value)
 
 
 def test_a_counter_file_with_a_counter_hands_it_out(tmp_path):
     path = tmp_path / "team.key.counter"
     path.write_text("41\n")
-    counters = CounterFile(path, block=10)
+    counters = SendCounter(path, block=10)
     assert [counters.next(), counters.next()] == [41, 42]
     assert path.read_text() == "51\n"  # reserved before use
 
