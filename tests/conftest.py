@@ -19,6 +19,20 @@ settings.load_profile("agc")
 START_TIMEOUT_S = 20
 
 
+def pytest_collection_modifyitems(config, items):
+    """For pytest-xdist (``-n auto``): the tests that share a module-scoped fixture (a mission
+    run once and read by several tests) form one group, run on one worker, so the mission runs
+    once; and the slow tests (missions) start first, so the short ones fill the workers' gaps
+    at the end instead of one long mission running alone."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        shared = info is not None and any(
+            d.scope == "module" for defs in info.name2fixturedefs.values() for d in defs)
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable
+
+
 class AirProcess:
     """A running ``agc-air``; ``radios`` maps each name to the JSON line it printed."""
 
