@@ -13,24 +13,38 @@ MOTOR_TIMEOUT_S = 0.5  # the firmware's default RoboClaw serial timeout
 STOPPING_S = 1.5  # the wheels run down on the plant's first-order response (tau 0.24 s)
 
 
+PAPER_ROUTE = "waypoints = [[3.5, 0.0], [3.5, 3.5], [6.0, 3.5], [6.0, -0.2], [9.5, -0.2]]"
+SHORT_ROUTE = "waypoints = [[3.5, 0.0], [3.5, 3.5], [6.0, 3.5]]"
+"""The paper's route to its third waypoint: two of its sharp turns, 128 s instead of 218 s."""
+
+
 def _paper(extra: str) -> str:
     return resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text() + extra
+
+
+def _short_paper(extra: str) -> str:
+    """The paper scenario on ``SHORT_ROUTE``, the followers' cameras projected (not rendered):
+    what is under test is the radio and the processes, not the image."""
+    text = _paper(extra)
+    assert PAPER_ROUTE in text
+    return text.replace(PAPER_ROUTE, SHORT_ROUTE).replace('camera_render = "opencv"',
+                                                         'camera_render = "geometric"')
 
 
 RESTARTS = """
 [[restart]]
 robot = "leader"
-t_s = 30.0
+t_s = 25.0
 down_s = 2.5
 
 [[restart]]
 robot = "follower1"
-t_s = 70.0
+t_s = 55.0
 down_s = 2.5
 
 [[restart]]
 robot = "follower2"
-t_s = 110.0
+t_s = 85.0
 down_s = 2.5
 """
 
@@ -47,11 +61,10 @@ def _speeds(run_dir, name):
 
 
 def test_each_firmware_killed_once_stops_restarts_and_the_mission_completes(agc_team):
-    text = _paper(RESTARTS).replace('camera_render = "opencv"', 'camera_render = "geometric"')
-    result = agc_team("restarts.toml", text=text, ground_station=False)
+    result = agc_team("restarts.toml", text=_short_paper(RESTARTS), ground_station=False)
     s = result.summary
     assert s["stop_reason"] == "mission complete" and s["collisions"] == 0
-    assert s["waypoints"]["reached"] == 5
+    assert s["waypoints"]["reached"] == 3
     assert [r["robot"] for r in s["restarts"]] == ["leader", "follower1", "follower2"]
     for r in s["restarts"]:
         name, killed, back = r["robot"], r["killed_s"], r["restarted_s"]
@@ -66,7 +79,7 @@ def test_each_firmware_killed_once_stops_restarts_and_the_mission_completes(agc_
         assert "started again by the harness" in after and "image" in after  # booted again
     assert s["exit_status"] == {"leader": 0, "follower1": 0, "follower2": 0}
     rows = (result.run_dir / "telemetry.csv").read_text().splitlines()
-    assert any(float(r.split(",")[0]) < 30.0 for r in rows[1:])  # the record before the kill
+    assert any(float(r.split(",")[0]) < 25.0 for r in rows[1:])  # the record before the kill
 
 
 def test_runs_with_a_restart_repeat_bit_for_bit(agc_team, team_key):
@@ -83,15 +96,13 @@ t_s = 40.0
 duration_s = 2.0
 
 [[blackout]]
-t_s = 120.0
+t_s = 90.0
 duration_s = 2.0
 """
 
 
 def _lossy_paper(loss: float) -> str:
-    # the followers' cameras are projected, not rendered: the radio is what is under test
-    text = _paper(BLACKOUTS).replace("loss = 0.0", f"loss = {loss}")
-    return text.replace('camera_render = "opencv"', 'camera_render = "geometric"')
+    return _short_paper(BLACKOUTS).replace("loss = 0.0", f"loss = {loss}")
 
 
 @pytest.mark.parametrize("loss", [0.1, 0.2, 0.3])
@@ -100,7 +111,7 @@ def test_lossy_radio_with_blackouts_the_mission_completes_and_failsafes_are_time
     result = agc_team(f"loss{loss}.toml", text=_lossy_paper(loss), ground_station=False)
     s = result.summary
     assert s["stop_reason"] == "mission complete", s["stop_reason"]
-    assert s["waypoints"]["reached"] == 5 and s["collisions"] == 0
+    assert s["waypoints"]["reached"] == 3 and s["collisions"] == 0
     assert s["link"]["lost"] > 0 and s["link"]["retries"] > 0
     leader = s["failsafes"]["leader"]
     # each 2 s blackout: the watchdog stops the leader 0.2 s in, until commands come back
@@ -110,7 +121,7 @@ def test_lossy_radio_with_blackouts_the_mission_completes_and_failsafes_are_time
         assert 0.95 <= s["distances_m"][f"leader-{f}"]["mean"] <= 1.05
         assert s["failsafes"][f]["watchdog_stop_s"] == 0  # followers need no radio
     stops = [e["t_s"] for e in result.events("watchdog_stop") if e["robot_id"] == 0]
-    assert any(40.0 < t < 42.0 for t in stops) and any(120.0 < t < 122.0 for t in stops)
+    assert any(40.0 < t < 42.0 for t in stops) and any(90.0 < t < 92.0 for t in stops)
 
 
 DEVICE_FAULTS = """

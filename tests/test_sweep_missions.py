@@ -94,6 +94,7 @@ def test_a_2x2_sweep_of_two_seeds_tabulates_resumes_and_repeats(client, tmp_path
     assert set(df["agc_version"]) == {"0.1.0"}
     for run_dir in df["run_dir"]:
         assert (tmp_path / "a" / run_dir / "summary.json").exists()
+        assert not (tmp_path / "a" / run_dir / "run.mcap").exists()  # a sweep keeps its table
     assert sum(e["event"] == "started" for e in events) == 8
     assert (tmp_path / "a" / "results.csv").read_text().count("\n") == 9
     report = (tmp_path / "a" / "report.md").read_text()
@@ -242,6 +243,7 @@ def test_a_built_in_study_runs_from_the_command_line_with_its_progress(tmp_path)
     df = table.read(out)
     assert df["distances_m.leader-follower1.mean"].between(0.7, 1.4).all()
     assert (out / "report" / "distances_m_leader-follower1_mean--seeds.png").exists()
+    assert all((out / run_dir / "run.mcap").stat().st_size > 0 for run_dir in df["run_dir"])
     again = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", "distances",
                             "--seeds", "2", "--duration", "2", "--out", str(out)],
                            cwd=tmp_path, capture_output=True, text=True, timeout=300)

@@ -46,6 +46,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     s.add_argument("--report", type=Path, metavar="DIR",
                    help="only draw the report of a sweep's directory")
     s.add_argument("--list", action="store_true", help="list the built-in studies")
+    s.add_argument("--mcap", action="store_true",
+                   help="each mission records its run.mcap too (off: a sweep keeps its table)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     return s
 
@@ -99,7 +101,8 @@ def _sweep(args: argparse.Namespace) -> int:
                        timeout_s=args.timeout)
     out = args.out or Path("sweeps") / sweep.name
     outcome = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,
-                        rerun_failed=args.rerun_failed, progress=not args.no_progress)
+                        rerun_failed=args.rerun_failed, progress=not args.no_progress,
+                        mcap=args.mcap)
     statuses = [r["status"] for r in outcome.rows.values()]
     counts = ", ".join(f"{statuses.count(s)} {s}" for s in ("ok", "failed", "timeout"))
     print(f"{sweep.name}: {len(sweep.missions)} missions: {counts} ({outcome.ran} run now, "

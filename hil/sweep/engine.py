@@ -107,11 +107,13 @@ def prepare(sweep: Sweep, out: Path) -> Path:
 
 def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
               scheduler: str | None = None, client=None, rerun_failed: bool = False,
-              progress: bool = True, on_event: Callable[[dict], None] | None = None) -> Outcome:
+              progress: bool = True, on_event: Callable[[dict], None] | None = None,
+              mcap: bool = False) -> Outcome:
     """Run every mission of ``sweep`` not yet done in ``out``; the rows of all of them (the
     table and ``report.md`` are written too). ``client``: a ``distributed.Client`` to use
     (else one of ``scheduler``'s, else a new local cluster of ``workers``). ``on_event``:
-    called with each mission's start and end (a dict; on the client's event loop). Raises
+    called with each mission's start and end (a dict; on the client's event loop). ``mcap``:
+    each mission records its ``run.mcap`` too. Raises
     ``SweepError`` (nothing made) when the scheduler cannot be reached."""
     out = out.resolve()
     outcome, todo = _resume(sweep, out, rerun_failed)
@@ -120,7 +122,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
         client = stack.enter_context(_connected(workers, scheduler, client)) if todo else None
         stack.enter_context(_alone(prepare(sweep, out)))
         if todo:
-            _Run(sweep, out, todo, outcome, signals, client, progress, on_event).go()
+            _Run(sweep, out, todo, outcome, signals, client, progress, on_event, mcap).go()
         outcome.killed = procs.end(out)
         if save(sweep, out, outcome):
             outcome.report = _report(out)
@@ -217,13 +219,14 @@ def _connected(workers: int | None, scheduler: str | None, client):
 class _Run:
     """The submitted missions of one sweep, until each has a row or the sweep is stopped."""
 
-    def __init__(self, sweep, out, todo, outcome, signals, client, progress, on_event):
+    def __init__(self, sweep, out, todo, outcome, signals, client, progress, on_event, mcap):
         from distributed import Event
 
         self.sweep, self.out, self.outcome, self.signals = sweep, out, outcome, signals
         self.client, self.on_event = client, on_event
         self.stop = Event(f"agc-sweep-stop-{uuid.uuid4().hex}", client=client)
-        self.ctx = Context(str(out), sweep.name, sweep.metrics, sweep.base_dir, self.stop.name)
+        self.ctx = Context(str(out), sweep.name, sweep.metrics, sweep.base_dir, self.stop.name,
+                           mcap)
         self.running: set[str] = set()
         self.counts = dict.fromkeys(("ok", "failed", "timeout"), 0)
         self.saved_s = time.monotonic()

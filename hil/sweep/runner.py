@@ -1,10 +1,10 @@
 """``python -m agc.hil.sweep.runner``: one mission of a sweep, as its task starts it (in the
 mission's directory, in a session of its own): reads one JSON line from standard input
 (``text``: the scenario, ``source``: its name in messages, ``base_dir``, ``run_dir``: best
-relative, as its task gives it, so the clock socket's path stays short), runs it
-with ``agc.hil.run.run`` (no plots) and exits 0 when it ran to its end, 1 when a process died,
-2 for a scenario it refuses, 130/143 when stopped by SIGINT/SIGTERM, 70 when the harness
-itself failed (the traceback is in its log).
+relative, as its task gives it, so the clock socket's path stays short; ``mcap``: record
+``run.mcap`` too), runs it with ``agc.hil.run.run`` (no plots) and exits 0 when it ran to
+its end, 1 when a process died, 2 for a scenario it refuses, 130/143 when stopped by
+SIGINT/SIGTERM, 70 when the harness itself failed (the traceback is in its log).
 
 The task that started it keeps its standard input open: when that closes without a word
 (the task's worker process died, however it died), the runner sends itself SIGTERM and the
@@ -56,11 +56,12 @@ def main() -> int:
               file=sys.stderr)
         return 2
     threading.Thread(target=_stop_when_orphaned, name="orphan-watch", daemon=True).start()
-    from agc.hil.run import run
+    from agc.hil.run import DEFAULT_MCAP, run
 
     try:
         scenario = parse(job["text"], job["source"], Path(job["base_dir"]))
-        summary = run(scenario, Path(job["run_dir"]))
+        summary = run(scenario, Path(job["run_dir"]),
+                      mcap=DEFAULT_MCAP if job.get("mcap") else None)
     except ScenarioError as exc:
         print(f"agc-sweep runner: error: {exc}", file=sys.stderr)
         return 2

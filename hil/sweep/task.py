@@ -55,6 +55,9 @@ class Context:
     base_dir: str
     stop_event: str | None = None
     """The name of the ``distributed.Event`` that stops the sweep."""
+    mcap: bool = False
+    """Each mission records its ``run.mcap`` (off by default: a sweep keeps its table; the
+    recording adds about a fifth to a mission's time and megabytes to its directory)."""
 
 
 @cache
@@ -76,7 +79,7 @@ def run_mission(mission: Mission, ctx: Context) -> dict:
     # its clock socket at RUN_DIR/clock.sock, and a Unix socket's path is at most 107 bytes,
     # which a sweep's directory on a cluster's shared file system can leave far behind.
     job = {"text": mission.text, "source": f"{ctx.sweep} {mission.label}",
-           "base_dir": ctx.base_dir, "run_dir": "run"}
+           "base_dir": ctx.base_dir, "run_dir": "run", "mcap": ctx.mcap}
     start = time.monotonic()
     with (mission_dir / "harness.log").open("wb") as log:
         proc = subprocess.Popen([sys.executable, "-m", "agc.hil.sweep.runner"],
