@@ -2,6 +2,7 @@
 
     agc-gs send --radio PORT --d METRES --alpha RADIANS --key FILE [--rate 50] [--count N] ...
     agc-gs keygen FILE [--key-id N]
+    agc-gs passwd --file FILE [--name NAME] [--stdin | --remove]
     agc-gs detect IMAGE --calib FILE --altitude METRES [--yaw RADIANS] [--json]
     agc-gs run --radio PORT --mavlink PORT --video harness:PORT --calib FILE [--clicks PORT] ...
 
@@ -65,6 +66,16 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--key-id", type=integer(0, SIMULATION_KEY_ID - 1), default=1,
                    help=f"0-{SIMULATION_KEY_ID - 1} ({SIMULATION_KEY_ID} is the harness's "
                         f"simulation-only id); a new id for each rotation")
+    pw = sub.add_parser("passwd", help="set an operator's password for the page (agc-gs run "
+                                       "--operators FILE)")
+    pw.add_argument("--file", required=True, metavar="FILE",
+                    help="the operators' file (made with mode 600 if missing)")
+    pw.add_argument("--name", default="operator", help="the operator's name (default "
+                                                       "operator): 1-32 of A-Z a-z 0-9 . _ -")
+    how = pw.add_mutually_exclusive_group()
+    how.add_argument("--stdin", action="store_true",
+                     help="read the password from standard input's first line (no prompt)")
+    how.add_argument("--remove", action="store_true", help="remove the operator")
     sub.add_parser("run", help="the whole ground station: radio, drone, video, waypoints "
                               "(agc-gs run --help)", add_help=False)
     d = sub.add_parser("detect", help="find the robots in one drone image")
@@ -117,6 +128,28 @@ def _keygen(args) -> int:
     return 0
 
 
+def _passwd(args) -> int:
+    from agc.groundstation.page.operators import OperatorsError, set_password
+
+    if args.remove:
+        password = None
+    elif args.stdin:
+        password = sys.stdin.readline().rstrip("\r\n")
+    else:
+        import getpass
+
+        if not sys.stdin.isatty():
+            raise OperatorsError("no terminal to ask for the password: give it with --stdin")
+        password = getpass.getpass(f"password for {args.name}: ")
+        if getpass.getpass("again: ") != password:
+            raise OperatorsError("the two passwords differ; nothing changed")
+    existed = set_password(args.file, args.name, password)
+    done = "removed" if password is None else "changed" if existed else "added"
+    print(f"agc-gs: operator {args.name} {done} in {args.file} (mode 600); agc-gs run --ui "
+          f"HOST:PORT --operators {args.file}", file=sys.stderr)
+    return 0
+
+
 def _detect(args) -> int:
     import cv2
 
@@ -161,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "keygen":
             return _keygen(args)
+        if args.command == "passwd":
+            return _passwd(args)
         return _send(args) if args.command == "send" else _detect(args)
     except AgcError as exc:
         print(f"agc-gs: error: {exc}", file=sys.stderr)

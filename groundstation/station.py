@@ -50,7 +50,9 @@ from agc.groundstation.mavlink_port import (
 )
 from agc.groundstation.page.console import Console
 from agc.groundstation.page.desk import Desk
-from agc.groundstation.page.web import WebUi, is_loopback, parse_listen
+from agc.groundstation.page.page_options import add_arguments as add_page_arguments
+from agc.groundstation.page.page_options import page_security
+from agc.groundstation.page.web import WebUi, parse_listen
 from agc.groundstation.pinhole import Calibration, load_calibration
 from agc.groundstation.site_map import SiteMap, load_site
 from agc.groundstation.video import VideoSource, open_video
@@ -262,8 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every MAVLink packet, in pymavlink's tlog format")
     p.add_argument("--ui", default="127.0.0.1:8080", metavar="HOST:PORT", type=_listen,
                    help="serve the operator's web page there (default 127.0.0.1:8080, "
-                        "loopback only; port 0 picks a free one)")
+                        "loopback only; port 0 picks a free one; beyond loopback it needs "
+                        "--operators)")
     p.add_argument("--no-ui", action="store_true", help="no web page")
+    add_page_arguments(p)
     p.add_argument("--site", metavar="FILE",
                    help="the site map ([site] extent_m and obstacles, TOML): waypoints off "
                         "the ground or on an obstacle are refused, from every source (the page, "
@@ -343,8 +347,8 @@ class Opened:
     mavlink_secret: bytes | None
     epoch_at_zero_s: float
     """Unix time at the clock's zero: the wall's, or the lockstep harness's fixed date."""
-    ui: tuple[Desk, str, str] | None
-    """The page's desk, URL and listening host, when there is a page."""
+    ui: tuple[Desk, str, list[str]] | None
+    """The page's desk, URL and warnings about how it listens, when there is a page."""
     followers: dict[int, int]
 
 
@@ -355,6 +359,7 @@ def _open(args) -> Opened:
     counters = signing.counters(key, args)
     followers = dict(args.follower)
     listen = None if args.no_ui else parse_listen(args.ui)
+    page = None if listen is None else page_security(args, listen[0])
     site = load_site(args.site) if args.site else SiteMap()
     mavlink_secret = None
     if args.mavlink_key:
@@ -384,9 +389,10 @@ def _open(args) -> Opened:
     radio.configure({"RN": 3})
     radio.sealer = signing.sealer(key, counters, radio)
     ui = None
-    if listen is not None:
+    if listen is not None and page is not None:
         desk = Desk()
-        ui = (desk, WebUi(desk, cal.width_px, cal.height_px).start(*listen), listen[0])
+        web_ui = WebUi(desk, cal.width_px, cal.height_px, page.guard)
+        ui = (desk, web_ui.start(*listen, page.ssl_context), page.warnings)
     sources = LineSources(ports.get("clicks"), planned,
                           stdin_lines() if args.waypoints == "-" else None)
     return Opened(cal, site, sources, clock, ports, mavlink, video, radio, mavlink_secret, epoch,
@@ -411,12 +417,11 @@ def main(argv: list[str] | None = None) -> int:
     station = GroundStation(o.cal, o.radio, client, site=o.site, leader_addr16=args.leader,
                             mavlink=o.mavlink, video=o.video, sources=o.sources)
     if o.ui is not None:
-        desk, url, host = o.ui
+        desk, url, warnings = o.ui
         station.console = Console(station, desk, o.followers, leader_addr16=args.leader)
         print(f"agc-gs: operator's page at {url}", file=sys.stderr, flush=True)
-        if not is_loopback(host):
-            print(f"agc-gs: warning: the page listens on {host}: anyone who can reach this "
-                  "machine can command the robots", file=sys.stderr, flush=True)
+        for warning in warnings:
+            print(f"agc-gs: warning: {warning}", file=sys.stderr, flush=True)
     stop = {"flag": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.update(flag=True))

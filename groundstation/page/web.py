@@ -5,7 +5,8 @@ messages, at least 10 per second) and each new camera frame (binary messages: an
 little-endian float64, the wall-clock millisecond the station took the frame in, then the
 JPEG); ``/api/`` is the JSON API the page itself uses (``docs/ui.md``). Every command goes
 through the desk to the station's loop, which answers it; a bad request gets a 4xx with
-``{"error": reason}`` and never reaches the station. Listens on loopback unless told.
+``{"error": reason}`` and never reaches the station. Listens on loopback unless told. Who
+may ask is the guard's business (``auth.py``: login, sessions, CSRF), in front of every route.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import asyncio
 import contextlib
 import json
 import math
+import ssl
 import struct
 import threading
 from importlib import resources
@@ -22,10 +24,13 @@ from aiohttp import WSMsgType, web
 
 from agc.groundstation.errors import GroundStationError
 from agc.groundstation.page import desk as d
+from agc.groundstation.page.auth import Guard
 
 COMMAND_TIMEOUT_S = 5.0
 PUMP_WAIT_S = 0.5
 MAX_BODY_BYTES = 4096
+WS_CLOSE_LOGGED_OUT = 4401
+"""The close code of a page's WebSocket whose session ended (4000-4999: the application's)."""
 
 
 class UiError(GroundStationError, OSError):
@@ -53,8 +58,11 @@ def _bool(body: dict, key: str) -> bool:
 
 
 class WebUi:
-    def __init__(self, desk: d.Desk, width_px: int, height_px: int) -> None:
+    def __init__(self, desk: d.Desk, width_px: int, height_px: int,
+                 guard: Guard | None = None) -> None:
+        """``guard``: who may use the page (default: open, loopback names only)."""
         self.desk, self.width_px, self.height_px = desk, width_px, height_px
+        self.guard = guard or Guard()
         self.app = web.Application(client_max_size=MAX_BODY_BYTES,
                                    middlewares=[self._errors])
         r = self.app.router
@@ -71,6 +79,7 @@ class WebUi:
         r.add_post("/api/estop", self._estop)
         r.add_post("/api/mission", self._mission)
         r.add_post("/api/drone", self._drone)
+        self.guard.install(self.app)
         self._changed: asyncio.Event | None = None
         self._stopping = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -148,7 +157,7 @@ class WebUi:
     async def _ws(self, request) -> web.WebSocketResponse:
         ws = web.WebSocketResponse(heartbeat=10.0)
         await ws.prepare(request)
-        sender = asyncio.ensure_future(self._push(ws))
+        sender = asyncio.ensure_future(self._push(ws, request))
         try:
             async for msg in ws:  # the page sends nothing; this notices it going away
                 if msg.type == WSMsgType.ERROR:
@@ -157,11 +166,15 @@ class WebUi:
             sender.cancel()
         return ws
 
-    async def _push(self, ws: web.WebSocketResponse) -> None:
-        """Newest state and newest frame, whenever either changes; a slow page skips frames."""
+    async def _push(self, ws: web.WebSocketResponse, request: web.Request) -> None:
+        """Newest state and newest frame, whenever either changes; a slow page skips frames.
+        Each push keeps the page's session alive; a session ended (logout) closes it."""
         sent_state = sent_frame = -1
         with contextlib.suppress(ConnectionResetError, asyncio.CancelledError):
             while not ws.closed:
+                if not self.guard.session_alive(request):
+                    await ws.close(code=WS_CLOSE_LOGGED_OUT, message=b"logged out")
+                    return
                 changed = self._changed  # taken before reading: no publication is missed
                 assert changed is not None  # made when the server started
                 state_seq, state = self.desk.state()
@@ -230,8 +243,9 @@ class WebUi:
         return await self._command(d.DroneAction(action))
 
     # -- running ------------------------------------------------------------------------------
-    def start(self, host: str, port: int) -> str:
-        """Serve on a thread of its own; returns the page's URL. Raises ``UiError``."""
+    def start(self, host: str, port: int, ssl_context: ssl.SSLContext | None = None) -> str:
+        """Serve on a thread of its own (HTTPS with ``ssl_context``); returns the page's URL.
+        Raises ``UiError``."""
         started = threading.Event()
         result: dict = {}
 
@@ -243,7 +257,7 @@ class WebUi:
             async def begin() -> None:
                 self._changed = asyncio.Event()
                 await runner.setup()
-                site = web.TCPSite(runner, host, port)
+                site = web.TCPSite(runner, host, port, ssl_context=ssl_context)
                 await site.start()
                 result["port"] = runner.addresses[0][1]
 
@@ -266,7 +280,7 @@ class WebUi:
         if "error" in result or "port" not in result:
             raise UiError(result.get("error", f"--ui {host}:{port}: did not start"))
         shown = f"[{host}]" if ":" in host else host
-        return f"http://{shown}:{result['port']}/"
+        return f"{'https' if ssl_context else 'http'}://{shown}:{result['port']}/"
 
     def stop(self) -> None:
         """Close every page's connection and the server."""
@@ -283,7 +297,3 @@ def parse_listen(text: str) -> tuple[str, int]:
     if not host or not (port.isascii() and port.isdigit()) or not 0 <= int(port) <= 65535:
         raise ValueError(f"--ui: expected HOST:PORT with a port from 0 to 65535, got {text!r}")
     return host, int(port)
-
-
-def is_loopback(host: str) -> bool:
-    return host in ("localhost", "::1") or host.startswith("127.")

@@ -15,14 +15,36 @@ let image = null;          // the newest frame, an ImageBitmap
 let frameStampMs = null;   // when the station took that frame in (wall clock, ms)
 let latencyMs = null;
 let drag = null;           // {id, u, v} while a waypoint is dragged
+let csrfToken = null;      // this session's, for every command (GET /api/session)
 const history = new Map(); // follower name -> [[t_s, z_m], ...]
 
 // -- talking to the station ---------------------------------------------------------------
+// The session first: its CSRF token goes with every command; no session: the login page.
+async function begin() {
+  const response = await fetch("/api/session");
+  if (response.status === 401) { location.replace("/login"); return; }
+  const session = await response.json();
+  csrfToken = session.csrf_token;
+  if (session.operator) {
+    const who = document.getElementById("operator");
+    who.textContent = session.operator;
+    who.hidden = false;
+    document.getElementById("logout").hidden = false;
+  }
+  connect();
+}
+
+async function reconnect() {
+  const response = await fetch("/api/session").catch(() => null);
+  if (response && response.status === 401) { location.replace("/login"); return; }
+  setTimeout(connect, 1000);
+}
+
 function connect() {
   const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`);
   ws.binaryType = "arraybuffer";
   ws.onopen = () => setConnection(true);
-  ws.onclose = () => { setConnection(false); setTimeout(connect, 1000); };
+  ws.onclose = () => { setConnection(false); reconnect(); };
   ws.onmessage = async (event) => {
     if (typeof event.data === "string") {
       state = JSON.parse(event.data);
@@ -47,10 +69,12 @@ function setConnection(ok) {
 }
 
 async function api(method, path, body) {
+  const headers = { "Content-Type": "application/json" };
+  if (csrfToken) headers["X-CSRF-Token"] = csrfToken;
   const response = await fetch(path, {
-    method, headers: { "Content-Type": "application/json" },
-    body: body === undefined ? undefined : JSON.stringify(body),
+    method, headers, body: body === undefined ? undefined : JSON.stringify(body),
   });
+  if (response.status === 401) { location.replace("/login"); return null; }
   const reply = await response.json().catch(() => ({}));
   showMessage(response.ok ? "" : (reply.error || `${method} ${path}: ${response.status}`));
   return response.ok ? reply : null;
@@ -308,5 +332,9 @@ document.getElementById("land").onclick = () => api("POST", "/api/drone", { acti
 document.getElementById("estop").onclick = () => api("POST", "/api/estop", { engaged: true });
 document.getElementById("release").onclick = () => api("POST", "/api/estop", { engaged: false });
 document.getElementById("clear").onclick = () => api("DELETE", "/api/waypoints");
+document.getElementById("logout").onclick = async () => {
+  await api("POST", "/logout");
+  location.replace("/login");
+};
 
-connect();
+begin();
