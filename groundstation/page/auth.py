@@ -35,8 +35,6 @@ CSRF_HEADER = "X-CSRF-Token"
 UNSAFE_METHODS = frozenset({"POST", "PUT", "DELETE", "PATCH"})
 PUBLIC_PATHS = frozenset({"/login", "/ui/style.css"})
 """What is served without a session: the login page and its one asset."""
-SESSION_KEY = "agc.session"
-"""Where the middleware leaves the request's ``Session`` (``request[SESSION_KEY]``)."""
 LOGIN_MESSAGE = '<p id="login-message" role="alert"></p>'
 MAX_NAME_CHARS = 64
 
@@ -83,11 +81,13 @@ class Guard:
         r.add_post("/logout", self._logout)
         r.add_get("/api/session", self._session)
 
+    def session_of(self, request: web.Request) -> Session | None:
+        """The request's live session (its idle time restarted), or None."""
+        return self.sessions.use(request.cookies.get(self.cookie))
+
     def session_alive(self, request: web.Request) -> bool:
-        """The request's session still live (an open page asks with every push)."""
-        session = request.get(SESSION_KEY)
-        return self.operators is None or (
-            session is not None and self.sessions.use(session.session_id) is not None)
+        """The request's session still live, or no login (an open page asks every push)."""
+        return self.operators is None or self.session_of(request) is not None
 
     # -- every request ------------------------------------------------------------------
     @web.middleware
@@ -101,15 +101,14 @@ class Guard:
             return await handler(request)
         if request.path in PUBLIC_PATHS:
             return await handler(request)
-        session = self.sessions.use(request.cookies.get(self.cookie))
+        session = self.session_of(request)
         if session is None:
-            if request.path == "/" and request.method == "GET":
+            if request.path == "/" and request.method in ("GET", "HEAD"):
                 raise web.HTTPSeeOther("/login")
             return _error(401, "log in first (POST /login)")
         if request.method in UNSAFE_METHODS and not csrf_ok(session,
                                                             request.headers.get(CSRF_HEADER)):
             return _error(403, f"missing or wrong {CSRF_HEADER} header (GET /api/session)")
-        request[SESSION_KEY] = session
         return await handler(request)
 
     @staticmethod
@@ -122,12 +121,12 @@ class Guard:
 
     # -- the routes ---------------------------------------------------------------------
     async def _login_page(self, request: web.Request) -> web.Response:
-        if self.operators is None or self.sessions.use(request.cookies.get(self.cookie)):
+        if self.operators is None or self.session_of(request):
             raise web.HTTPSeeOther("/")
         return _login_html("", 200)
 
     async def _session(self, request: web.Request) -> web.Response:
-        session: Session | None = request.get(SESSION_KEY)
+        session = self.session_of(request)
         return web.json_response({
             "login": self.operators is not None,
             "operator": session.operator if session else None,
@@ -160,7 +159,7 @@ class Guard:
         return response
 
     async def _logout(self, request: web.Request) -> web.Response:
-        session: Session | None = request.get(SESSION_KEY)
+        session = self.session_of(request)
         if session is not None:
             self.sessions.end(session.session_id)
         response = web.json_response({"logged_out": session is not None})
