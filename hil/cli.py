@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve the ground station's operator page there (e.g. 127.0.0.1:8080); "
                         "you are then the operator: the scripted one is off. Use with "
                         "--realtime")
+    r.add_argument("--operators", type=Path, metavar="FILE",
+                   help="the page asks for a login, as one of these operators (agc-gs passwd "
+                        "--file FILE); needed for --ui beyond loopback")
     r.add_argument("--key", type=Path, metavar="FILE",
                    help="the team key to authenticate commands with (agc-gs keygen); by "
                         "default a simulation-only key derived from the scenario and seed "
@@ -157,7 +160,8 @@ def _run(args) -> int:
     scenario = load(args.scenario)
     if args.ground_station is not None:
         scenario = with_ground_station(scenario, args.ground_station)
-    duration, _keys = check(scenario, args.duration, args.realtime, args.ui, args.key)
+    duration, _keys = check(scenario, args.duration, args.realtime, args.ui, args.key,
+                            args.operators)
     ui = None
     if args.ui is not None:
         from agc.groundstation.page.web import parse_listen
@@ -180,7 +184,7 @@ def _run(args) -> int:
     try:
         summary = run(scenario, out, seed=args.seed, duration_s=duration,
                       realtime=args.realtime, images=args.images, on_progress=update, ui=ui,
-                      key_file=args.key, mcap=mcap)
+                      key_file=args.key, operators=args.operators, mcap=mcap)
     except AgcError as exc:  # everything given was checked: the run itself failed
         bar.close()
         print(f"agc-hil: error: {exc}", file=sys.stderr)

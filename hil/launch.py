@@ -75,9 +75,9 @@ def firmware_command(spec: RobotSpec, realtime: bool = False,
 
 
 def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
-                           ui: str | None = None) -> list[str]:
+                           ui: str | None = None, operators: Path | None = None) -> list[str]:
     """``agc-gs run`` as the harness starts it in the run directory; ``ui``: HOST:PORT of the
-    operator's page (else none)."""
+    operator's page (else none), ``operators``: who may log in to it (else an open page)."""
     args = [sys.executable, "-m", "agc.groundstation.station", "--radio", f"dev/{GS}-radio",
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
@@ -86,6 +86,8 @@ def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
     for f in scenario.followers:
         args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
     args += ["--ui", ui] if ui else ["--no-ui"]
+    if ui and operators is not None:
+        args += ["--operators", str(operators.resolve())]  # the run directory is its cwd
     return args if realtime else [*args, "--clock", CLOCK]
 
 

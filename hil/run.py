@@ -68,15 +68,26 @@ class _Signals:
 
 
 def check(scenario: Scenario, duration_s: float | None, realtime: bool, ui: str | None,
-          key_file: Path | None) -> tuple[float, list | None]:
+          key_file: Path | None, operators: Path | None = None) -> tuple[float, list | None]:
     """Everything about a run that can be wrong before anything starts: (duration, the keys
-    given or None). Raises ``ScenarioError`` or ``SecurityError`` (one line)."""
+    given or None). Raises ``ScenarioError``, ``SecurityError`` or ``OperatorsError`` (one
+    line)."""
     duration = scenario.duration_s if duration_s is None else duration_s
     if not 0 < duration <= MAX_DURATION_S:
         raise ScenarioError(f"--duration: expected 0 < S <= {MAX_DURATION_S:g} s of simulated "
                             f"time, got {duration}")
     if ui and not scenario.ground_station:
         raise ScenarioError("--ui needs the ground station in the loop")
+    from agc.groundstation.page.auth import is_loopback
+    from agc.groundstation.page.operators import load_operators
+
+    if operators is not None and not ui:
+        raise ScenarioError("--operators is for the page: give --ui HOST:PORT too")
+    if operators is not None:
+        load_operators(operators)  # its errors now, not in the ground station's log
+    if ui and operators is None and not is_loopback(ui.rpartition(":")[0].strip("[]")):
+        raise ScenarioError(f"--ui {ui}: listening beyond loopback needs --operators FILE "
+                            f"(make one with agc-gs passwd --file FILE)")
     if scenario.restarts and realtime:
         raise ScenarioError(f"{scenario.source}: [[restart]] needs lockstep (no --realtime)")
     return duration, load_keys(key_file) if key_file is not None else None
@@ -85,6 +96,7 @@ def check(scenario: Scenario, duration_s: float | None, realtime: bool, ui: str 
 def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         duration_s: float | None = None, realtime: bool = False, images: bool = False,
         mjpeg_port: int = 0, ui: str | None = None, key_file: Path | None = None,
+        operators: Path | None = None,
         on_progress: Callable[[float, World, ScriptedOperator], None] | None = None,
         profile: TickProfile | None = None, force: bool = False,
         mcap: McapOptions | None = DEFAULT_MCAP) -> dict:
@@ -92,12 +104,13 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     ``run_dir`` (new or empty; ``force`` empties it); returns the summary (also
     ``run_dir/summary.json``). With a drone, real-time runs serve its camera as MJPEG on
     ``mjpeg_port`` (0: any free port). ``ui``: HOST:PORT for the ground station's page; a
-    person there is then the operator. ``key_file``: the team key (copied into the run
-    directory); by default a simulation-only key derived from the scenario and seed, or a
-    fresh one in real time. ``profile``: time the world's parts (``world_profile``).
-    ``mcap``: the MCAP recording (``run.mcap``, on by default; None: none) and its live
-    WebSocket (``hil/mcap/``)."""
-    duration, team_keys = check(scenario, duration_s, realtime, ui, key_file)
+    person there is then the operator, logging in as one of ``operators`` (the page's
+    operators' file; without it the page is open, on loopback only). ``key_file``: the team
+    key (copied into the run directory); by default a simulation-only key derived from the
+    scenario and seed, or a fresh one in real time. ``profile``: time the world's parts
+    (``world_profile``). ``mcap``: the MCAP recording (``run.mcap``, on by default; None:
+    none) and its live WebSocket (``hil/mcap/``)."""
+    duration, team_keys = check(scenario, duration_s, realtime, ui, key_file, operators)
     run_dir = rundir.prepare(run_dir, force)
     (run_dir / "scenario.toml").write_text(scenario.text)
     cv2.setNumThreads(1)  # the world's frames are small: OpenCV's threads only spin
@@ -108,7 +121,7 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     try:
         with _Signals() as signals, Team(run_dir) as team:
             wall_start = time.monotonic()
-            _start(stage, team, realtime, images, ui)
+            _start(stage, team, realtime, images, ui, operators)
             outcome = _serve(stage, team, duration, signals, on_progress, profile)
             wall = time.monotonic() - wall_start
             summary = _summary(stage, team, outcome, wall, profile)
@@ -117,14 +130,15 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
     return summary
 
 
-def _start(stage: Stage, team: Team, realtime: bool, images: bool, ui: str | None) -> None:
+def _start(stage: Stage, team: Team, realtime: bool, images: bool, ui: str | None,
+           operators: Path | None) -> None:
     scenario, run_dir = stage.world.scenario, stage.run_dir
     built = {role: run_dir / f"{role}.pyz" for role in ("leader", "follower")} if images else {}
     for role, path in built.items():
         build(role, path)
     if scenario.ground_station:
         calibration = scenario.drone_calibration or default_calibration()
-        team.start(GS, ground_station_command(scenario, realtime, calibration, ui))
+        team.start(GS, ground_station_command(scenario, realtime, calibration, ui, operators))
     for spec in scenario.robots:
         (run_dir / f"{spec.name}.toml").write_text(robot_config(spec, scenario.leader.addr16))
         team.start(spec.name, firmware_command(spec, realtime, built.get(spec.role)))

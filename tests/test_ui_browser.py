@@ -1,6 +1,7 @@
 """The operator's page in a real browser (headless Chromium through Playwright) on a real-time
-HIL run started as a user starts it: ``agc-hil run --realtime --ui HOST:PORT``. A person's
-clicks drive the mission: the scripted operator is off."""
+HIL run started as a user starts it: ``agc-hil run --realtime --ui HOST:PORT --operators
+FILE``. A person logs in on the login form, then their clicks drive the mission: the scripted
+operator is off."""
 
 from __future__ import annotations
 
@@ -22,12 +23,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agc.groundstation.page.operators import set_password
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration, pixels_to_ground
 from agc.hil.drone.rig import default_calibration
 
 pytestmark = [pytest.mark.slow, pytest.mark.peer]
 EVENT_TIMEOUT_MS = 60_000
 SCREENSHOT = Path(__file__).parent.parent / "docs" / "ui.png"
+OPERATOR, PASSWORD = "ada", "the page's own password"
 
 
 def _free_port() -> int:
@@ -69,10 +72,12 @@ def team_with_a_person(tmp_path):
                         reason="playwright is not installed (pip install '.[test]')")
     port = _free_port()
     run_dir = tmp_path / "run"
+    operators = tmp_path / "operators"
+    set_password(operators, OPERATOR, PASSWORD)
     proc = subprocess.Popen([sys.executable, "-m", "agc.hil.cli", "run", "--realtime", "--ui",
-                             f"127.0.0.1:{port}", "--duration", "300", "--no-plots",
-                             "--out", str(run_dir)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                             f"127.0.0.1:{port}", "--operators", str(operators),
+                             "--duration", "300", "--no-plots", "--out", str(run_dir)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     url = f"http://127.0.0.1:{port}/"
     try:
         _wait_for_page(proc)
@@ -93,8 +98,16 @@ def test_a_person_drives_the_team_from_the_page(team_with_a_person, tmp_path):
         page = browser.new_page(viewport={"width": 1280, "height": 900})
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(url)
+        page.goto(url)  # no session yet: the login page
+        page.wait_for_selector("form#login", timeout=EVENT_TIMEOUT_MS)
+        page.locator("input[name=name]").type(OPERATOR)
+        page.locator("input[name=password]").type(PASSWORD)
+        page.locator("form#login button[type=submit]").click()
         page.wait_for_selector("#connection.ok", timeout=EVENT_TIMEOUT_MS)
+        assert page.locator("#operator").text_content() == OPERATOR
+        (cookie,) = page.context.cookies()
+        assert cookie["httpOnly"] and cookie["sameSite"] == "Strict"
+        session = {"Cookie": f"{cookie['name']}={cookie['value']}"}
 
         # the video updates
         page.wait_for_function("(window.agcFrames || 0) > 5", timeout=EVENT_TIMEOUT_MS)
@@ -112,7 +125,8 @@ def test_a_person_drives_the_team_from_the_page(team_with_a_person, tmp_path):
                          box["y"] + v * box["height"] / cal.height_px)
         page.wait_for_function("window.agcState.waypoints.length === 1",
                                timeout=EVENT_TIMEOUT_MS)
-        with urllib.request.urlopen(url + "api/state") as r:
+        with urllib.request.urlopen(urllib.request.Request(url + "api/state",
+                                                           headers=session)) as r:
             api_state = json.loads(r.read())
         (wp,) = api_state["waypoints"]
         d = state["drone"]
