@@ -18,6 +18,8 @@ from urllib.parse import urlencode, urlsplit
 import aiohttp
 import pytest
 from argon2 import PasswordHasher
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from agc.groundstation.page.auth import CSRF_HEADER, PUBLIC_PATHS, Guard
 from agc.groundstation.page.console import Console
@@ -228,6 +230,33 @@ def test_after_five_failed_logins_the_next_waits_and_the_wait_grows(page, clock)
     clock.t_s += 1.0
     assert client.login().status == 200
     assert client.login(password="one more guess").status == 401  # a success cleared it
+
+
+LOGIN_BODIES = st.one_of(
+    st.dictionaries(st.sampled_from(["name", "password", "x"]),
+                    st.none() | st.booleans() | st.integers() | st.text(max_size=70),
+                    max_size=3),
+    st.lists(st.text(max_size=5), max_size=3), st.text(max_size=20))
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(body=LOGIN_BODIES | st.binary(max_size=60),
+       kind=st.sampled_from(["application/json", "application/x-www-form-urlencoded",
+                             "multipart/form-data; boundary=x", "text/plain"]))
+def test_any_login_body_is_refused_cleanly(page, body, kind):
+    client, _, _ = page
+    raw = body if isinstance(body, bytes) else json.dumps(body).encode()
+    reply = _post_raw(client, raw, kind)
+    assert reply.status in (400, 401, 429), reply
+    assert "Set-Cookie" not in reply.headers
+
+
+def _post_raw(client: Client, raw: bytes, kind: str) -> Reply:
+    connection = http.client.HTTPConnection(client.host, client.port, timeout=10)
+    with contextlib.closing(connection):
+        connection.request("POST", "/login", raw, {"Content-Type": kind})
+        response = connection.getresponse()
+        return Reply(response.status, response.headers, response.read())
 
 
 def test_a_session_ends_after_its_idle_timeout_and_use_keeps_it(page, clock):
