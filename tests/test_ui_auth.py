@@ -216,6 +216,17 @@ def test_form_login_redirects_and_a_wrong_password_shows_why(page):
     assert client.request("POST", "/login", {"name": "ada"}).status == 400
 
 
+def test_logins_failures_and_logouts_are_logged(operators, clock):
+    lines: list[str] = []
+    with serving(Guard(operators, now_s=clock.now_s, log=lines.append)) as (url, _, _):
+        client = Client(url)
+        client.login("eve\x1b[2J", "a guess at it")
+        client.login()
+        client.command("POST", "/logout")
+    assert lines == ["failed login as 'eve\\x1b[2J' from 127.0.0.1",  # escaped, one line
+                     "operator ada logged in from 127.0.0.1", "operator ada logged out"]
+
+
 def test_after_five_failed_logins_the_next_waits_and_the_wait_grows(page, clock):
     client, _, _ = page
     for _ in range(FREE_FAILURES):

@@ -65,9 +65,11 @@ class Guard:
     """The page's doorkeeper; ``operators`` None: an open page (loopback only)."""
 
     def __init__(self, operators: Operators | None = None, tls: bool = False,
-                 now_s: Callable[[], float] | None = None) -> None:
+                 now_s: Callable[[], float] | None = None,
+                 log: Callable[[str], None] = lambda _line: None) -> None:
+        """``log``: told of every login, failed login and logout (one line each)."""
         now_s = now_s or WallClock().now_s
-        self.operators, self.tls = operators, tls
+        self.operators, self.tls, self.log = operators, tls, log
         self.sessions, self.throttle = Sessions(now_s), LoginThrottle(now_s)
         self.cookie = "__Host-agc-session" if tls else "agc-session"
         self._hashing = ThreadPoolExecutor(1, "login-hash")  # one 64 MiB hash at a time
@@ -142,6 +144,7 @@ class Guard:
         address = request.remote or "unknown"
         wait_s = self.throttle.wait_s(address, name)
         if wait_s > 0:
+            self.log(f"login as {name!r} from {address} refused: too many failed logins")
             return _refused(form, 429, f"too many failed logins: try again in "
                             f"{retry_after_header(wait_s)} s",
                             {hdrs.RETRY_AFTER: retry_after_header(wait_s)})
@@ -149,9 +152,11 @@ class Guard:
         ok = await asyncio.get_running_loop().run_in_executor(
             self._hashing, self.operators.verify, name, password)
         if not ok:
+            self.log(f"failed login as {name!r} from {address}")
             return _refused(form, 401, "wrong name or password", {})
         self.throttle.succeeded(address, name)
         session = self.sessions.start(name)
+        self.log(f"operator {name} logged in from {address}")
         response = web.Response(status=303, headers={hdrs.LOCATION: "/"}) if form else \
             web.json_response({"operator": name, "csrf_token": session.csrf_token})
         response.set_cookie(self.cookie, session.session_id, httponly=True, samesite="Strict",
@@ -162,6 +167,7 @@ class Guard:
         session = self.session_of(request)
         if session is not None:
             self.sessions.end(session.session_id)
+            self.log(f"operator {session.operator} logged out")
         response = web.json_response({"logged_out": session is not None})
         response.del_cookie(self.cookie, path="/", secure=self.tls, httponly=True,
                             samesite="Strict")

@@ -14,6 +14,7 @@ import argparse
 import os
 import ssl
 import stat
+import sys
 from dataclasses import dataclass, field
 
 from agc.groundstation.errors import GroundStationError
@@ -53,7 +54,12 @@ def page_security(args: argparse.Namespace, host: str) -> PageSecurity:
     if not is_loopback(host) and context is None:
         warnings.append(f"the page listens on {host} without TLS: passwords and session "
                         f"cookies cross the network in clear (--tls-cert, --tls-key)")
-    return PageSecurity(Guard(operators, tls=context is not None), context, warnings)
+    guard = Guard(operators, tls=context is not None, log=_log)
+    return PageSecurity(guard, context, warnings)
+
+
+def _log(line: str) -> None:
+    print(f"agc-gs: page: {line}", file=sys.stderr, flush=True)
 
 
 def tls_context(cert_path: str | None, key_path: str | None) -> ssl.SSLContext | None:
