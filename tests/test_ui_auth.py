@@ -333,8 +333,11 @@ def test_an_open_page_answers_loopback_names_only():
         client = Client(url)
         assert client.request("GET", "/api/state").status == 200
         assert client.request("GET", "/api/session").json()["login"] is False
-        assert client.request("GET", "/api/state", headers={"Host": "evil.example:80"}
-                              ).status == 403
+        for host in ("evil.example:80", "evil.example@127.0.0.1", "127.0.0.1.evil.example",
+                     "[::2]:80", ""):
+            assert client.request("GET", "/api/state", headers={"Host": host}).status == 403
+        assert client.request("GET", "/api/state", headers={"Host": "localhost:1"}).status \
+            == 200
         assert client.request("POST", "/api/estop", {"engaged": True},
                               headers={"Origin": "http://evil.example"}).status == 403
         assert client.request("POST", "/api/estop", {"engaged": True}).status == 200

@@ -24,7 +24,6 @@ from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 
 from aiohttp import hdrs, web
-from yarl import URL
 
 from agc.firmware.clock import WallClock
 from agc.groundstation.page.login_throttle import LoginThrottle, retry_after_header
@@ -49,6 +48,14 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def _host_name(host_header: str) -> str:
+    """``127.0.0.1:8080`` -> ``127.0.0.1``, ``[::1]:8080`` -> ``::1``: no URL parsing, which
+    would read ``evil.example@127.0.0.1`` as the second."""
+    if host_header.startswith("["):
+        return host_header[1:].partition("]")[0]
+    return host_header.partition(":")[0]
 
 
 def same_origin(request: web.Request) -> bool:
@@ -98,7 +105,7 @@ class Guard:
                 not same_origin(request):
             return _error(403, "a request from another site's page is refused")
         if self.operators is None:
-            if not is_loopback(URL(f"http://{request.host}").host or ""):
+            if not is_loopback(_host_name(request.host)):
                 return _error(403, "an open page (no --operators) answers loopback names only")
             return await handler(request)
         if request.path in PUBLIC_PATHS:
