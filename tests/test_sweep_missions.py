@@ -234,7 +234,7 @@ def test_ctrl_c_stops_the_sweep_keeps_what_finished_and_leaves_nothing(tmp_path)
 def test_a_built_in_study_runs_from_the_command_line_with_its_progress(tmp_path):
     out = tmp_path / "distances"
     proc = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", "distances",
-                           "--seeds", "2", "--duration", "2", "--out", str(out)],
+                           "--seeds", "2", "--duration", "2", "--out", str(out), "--mcap"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "distances: 2 missions (1 point x 2 seeds); 2 to run" in proc.stderr
