@@ -239,6 +239,9 @@ class RadioSection(_Section):
         "together collide")
     telemetry_rate_hz: float = _key(10.0, Number(0.1, 50.0),
                                     "telemetry rate; must divide scheduler.rate_hz")
+    seq_start: int = _key(1, Number(0, 0xFFFF), "first sequence number of its telemetry and "
+                          "broadcasts (they count modulo 2^16; a soak test starts them near "
+                          "the wrap)")
 
     def _relations(self) -> None:
         if self.ground_station_addr16 == self.addr16:

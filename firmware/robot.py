@@ -44,7 +44,8 @@ class RobotIO:
         self.replay = replay
         self.log = log
         self.motor_version = ""
-        self._telemetry_seq = 0
+        self._telemetry_seq = (params.radio.seq_start - 1) & 0xFFFF
+        """The last telemetry ``seq`` sent: the first one sent is ``[radio] seq_start``."""
         self._rejected_logged: dict[str, int] = {}
         self._next_reject_log_s = 0.0
 

@@ -24,7 +24,7 @@ class LeaderApp:
         self.state = new_state(params)
         self.scheduler: Scheduler | None = None
         self._last_state = RobotState.NONE
-        self._velocity_seq = 0
+        self._velocity_seq = (params.radio.seq_start - 1) & 0xFFFF
 
     def tasks(self) -> list[Task]:
         p = self.params
