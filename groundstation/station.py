@@ -54,6 +54,8 @@ from agc.groundstation.page.page_options import add_arguments as add_page_argume
 from agc.groundstation.page.page_options import page_security
 from agc.groundstation.page.web import WebUi, parse_listen
 from agc.groundstation.pinhole import Calibration, load_calibration
+from agc.groundstation.saved_state import Keeper, SavedState
+from agc.groundstation.saved_state import load as load_state
 from agc.groundstation.site_map import SiteMap, load_site
 from agc.groundstation.video import VideoSource, open_video
 from agc.groundstation.waypoints import (
@@ -121,6 +123,13 @@ class GroundStation:
         self.waypoints_refused = 0
         """Waypoints the site map refused, from every source."""
         self._seq = 0
+        self._keeper: Keeper | None = None
+
+    def resume(self, saved: SavedState, path: str) -> None:
+        """Go on from a saved state (``--state``, ``saved_state.py``): its waypoint queue and
+        ``seq``; saved to ``path`` again whenever they change."""
+        self._seq = saved.restore(self.queue)
+        self._keeper = Keeper(path, saved)
 
     @property
     def ready(self) -> bool:
@@ -199,6 +208,8 @@ class GroundStation:
         out = self.client.take_output()
         if out:
             self.mavlink.write(out)
+        if self._keeper is not None:
+            self._keeper.maybe_save(now_s, self.queue, self._seq)
 
     def _leader_offset(self) -> tuple[float, float] | None:
         """The leader's ground position from the point under the camera (metres east, north),
@@ -280,6 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sign the MAVLink link with this key (a key file as agc-gs keygen "
                         "writes; the drone must hold the same key); unsigned without it")
     p.add_argument("--clock", default="wall", help=f"{', '.join(sorted(CLOCKS))}")
+    p.add_argument("--state", metavar="FILE",
+                   help="keep the waypoint queue here across restarts (read at start, "
+                        "written atomically as it changes)")
     signing.add_arguments(p)
     return p
 
@@ -350,11 +364,14 @@ class Opened:
     ui: tuple[Desk, str, list[str]] | None
     """The page's desk, URL and warnings about how it listens, when there is a page."""
     followers: dict[int, int]
+    saved: SavedState | None = None
+    """What ``--state`` held (a fresh state for a new file); None without ``--state``."""
 
 
 def _open(args) -> Opened:
     """Everything the station needs, or an error the user can act on (one line)."""
     _check_tlog(args.tlog)
+    saved = load_state(args.state) if args.state else None
     key = signing.team_key(args, args.clock)
     counters = signing.counters(key, args)
     followers = dict(args.follower)
@@ -396,7 +413,7 @@ def _open(args) -> Opened:
     sources = LineSources(ports.get("clicks"), planned,
                           stdin_lines() if args.waypoints == "-" else None)
     return Opened(cal, site, sources, clock, ports, mavlink, video, radio, mavlink_secret, epoch,
-                  ui, followers)
+                  ui, followers, saved)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -416,6 +433,8 @@ def main(argv: list[str] | None = None) -> int:
                          signing_key=o.mavlink_secret, epoch_at_zero_s=o.epoch_at_zero_s)
     station = GroundStation(o.cal, o.radio, client, site=o.site, leader_addr16=args.leader,
                             mavlink=o.mavlink, video=o.video, sources=o.sources)
+    if o.saved is not None:
+        station.resume(o.saved, args.state)
     if o.ui is not None:
         desk, url, warnings = o.ui
         station.console = Console(station, desk, o.followers, leader_addr16=args.leader)

@@ -15,7 +15,6 @@ pinhole model's), an obstacle the site map does not list.
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -117,16 +116,29 @@ class LeaderCommand:
 
 
 class WaypointQueue:
-    def __init__(self) -> None:
+    def __init__(self, first_id: int = 1) -> None:
+        """Ids go ``first_id``, ``first_id + 1``, ... 65535, then 1 again (the message's 16
+        bits; 0 is the leader's "none"): ids are told apart from the current one only, so
+        a wrap is harmless while fewer than 65535 are pending."""
         self.pending: list[Waypoint] = []
         self.reached: list[Waypoint] = []
-        self._ids = itertools.count(1)
+        self.next_id = first_id
+        self.placed = 0
+        """Waypoints ever added (``saved_state.py`` keeps it across a restart)."""
 
     def add(self, point: GroundPoint) -> Waypoint:
         """A point on the ground, as ``anchor`` gives (and checks) it."""
-        wp = Waypoint(next(self._ids), point.x_m, point.y_m, point.u_px, point.v_px)
+        wp = Waypoint(self.next_id, point.x_m, point.y_m, point.u_px, point.v_px)
+        self.next_id = self.next_id % 0xFFFF + 1
+        self.placed += 1
         self.pending.append(wp)
         return wp
+
+    def restore(self, pending: list[Waypoint], reached: list[Waypoint], next_id: int,
+                placed: int) -> None:
+        """The queue as it was saved (``saved_state.py``), in a new queue."""
+        self.pending, self.reached = list(pending), list(reached)
+        self.next_id, self.placed = next_id, placed
 
     @property
     def current(self) -> Waypoint | None:
