@@ -137,7 +137,7 @@ def _progress(duration_s: float):
         bar.update(round(now_s) - bar.n)
         shown["t"] = now_s
         wall = time.monotonic() - start
-        total = len(operator.scenario.waypoints)
+        total = operator.total
         task = f"waypoint {min(operator.current + 1, total)}/{total}" if operator.scripted \
             else "you are the operator"
         bar.set_postfix_str(f"x{now_s / wall:.1f} real time, {task}", refresh=False)

@@ -20,6 +20,8 @@ KEY_FILE = "team.key"
 MAVLINK_KEY_FILE = "mavlink.key"
 CLOCK = "lockstep:unix:clock.sock"
 GS = "groundstation"
+GS_STATE_FILE = "groundstation.state.json"
+"""The station's waypoint queue and seq, kept across its restarts (``--state``)."""
 GS_ADDR16 = 0x0001
 OPERATOR_ADDR16_WITH_GS = 0x0002
 COMMAND_SENDERS = (GS_ADDR16, OPERATOR_ADDR16_WITH_GS)
@@ -40,15 +42,18 @@ def toml_value(v) -> str:
     return repr(v)
 
 
-def robot_config(spec: RobotSpec, leader_addr16: int | None = None) -> str:
+def robot_config(spec: RobotSpec, leader_addr16: int | None = None, seq_start: int = 1) -> str:
     """The robot's config file: who it is, its key and senders, its radio address, for a
-    follower the leader's (whose velocity broadcast it may use: ``leader_addr16``), and the
-    scenario's overrides."""
+    follower the leader's (whose velocity broadcast it may use: ``leader_addr16``), its
+    first ``seq`` when not the default (``[soak] seq_start``), and the scenario's
+    overrides."""
     tables: dict[str, dict] = {
         "robot": {"role": spec.role, "robot_id": spec.robot_id, "name": spec.name},
         "security": {"key_file": KEY_FILE, "senders": list(COMMAND_SENDERS),
                      "replay_state_file": f"{spec.name}.replay.json"},
         "radio": {"addr16": spec.addr16}}
+    if seq_start != 1:
+        tables["radio"]["seq_start"] = seq_start
     if spec.role == "follower" and leader_addr16 is not None:
         tables["follower"] = {"leader_addr16": leader_addr16}
     for table, values in spec.config.items():
@@ -82,7 +87,8 @@ def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
             "--calib", calibration, "--leader", f"0x{scenario.leader.addr16:04X}",
-            "--site", "scenario.toml", "--key", KEY_FILE, "--mavlink-key", MAVLINK_KEY_FILE]
+            "--site", "scenario.toml", "--key", KEY_FILE, "--mavlink-key", MAVLINK_KEY_FILE,
+            "--state", GS_STATE_FILE]
     for f in scenario.followers:
         args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
     args += ["--ui", ui] if ui else ["--no-ui"]

@@ -9,6 +9,13 @@ A participant is *ready* when it waits and the world has consumed every byte it 
 wrote. The counts in its records are its own, from zero when it said hello; the master turns
 them into the ports' absolute totals once, when a record comes, so checking readiness (the
 world does after every input) is a comparison per port.
+
+``epoch_s`` shifts the participants' time from the world's: they read ``epoch_s + world
+time`` (a soak starts their clocks just before a counter wraps, ``[soak] clock_start_ms``).
+For ``epoch_s`` larger than the run, ``until_s - epoch_s`` is exact (Sterbenz), so a deadline
+a participant asks for is woken at exactly that time on its clock; what it costs is world
+times off their round values by the float's last bit there (0.5 ns at 2^22 s), so a
+participant's ticks and the world's periodic tasks may take separate advances.
 """
 
 from __future__ import annotations
@@ -80,11 +87,11 @@ MAX_SOCKET_PATH_BYTES = 100
 
 
 class TimeMaster:
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, epoch_s: float = 0.0) -> None:
         """Listen at ``path``; a path too long for a Unix socket (a deep run directory)
         becomes a link there to a socket in a short temporary directory (connecting
         follows it)."""
-        self.path = path
+        self.path, self.epoch_s = path, epoch_s
         self._short_dir: str | None = None
         if os.path.lexists(path):
             os.unlink(path)
@@ -137,7 +144,7 @@ class TimeMaster:
             if tag != WAIT:
                 raise MasterError(f"participant {p.name}: expected a wait record, got {tag!r}")
             ports = list(p.ports.values())
-            p.waiting, p.until_s = True, until_s
+            p.waiting, p.until_s = True, until_s - self.epoch_s
             p.need_consumed = [(port, base + w) for port, base, w in
                                zip(ports, p.base_consumed, counts[0::2], strict=True)]
             p.wake_at = [(port, base + w) for port, base, w in
@@ -155,7 +162,8 @@ class TimeMaster:
             wp.participant = p
         self.participants.append(p)
         self.participants.sort(key=lambda x: x.name)
-        self._send(p, (json.dumps({"welcome": {"now_s": now_s}}) + "\n").encode())
+        self._send(p, (json.dumps({"welcome": {"now_s": now_s + self.epoch_s}}) + "\n")
+                   .encode())
 
     def mark_gone(self, p: Participant) -> None:
         """``p`` is gone now (killed by the harness), whenever its socket's end is noticed."""
@@ -172,7 +180,7 @@ class TimeMaster:
 
     def wake(self, p: Participant, now_s: float) -> None:
         p.waiting = p.ready = False
-        self._send(p, p.wake_record.pack(WAKE, now_s, *(
+        self._send(p, p.wake_record.pack(WAKE, now_s + self.epoch_s, *(
             wp.delivered - base for wp, base in zip(p.ports.values(), p.base_delivered,
                                                     strict=True))))
 

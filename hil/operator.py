@@ -9,6 +9,16 @@ follower a few times (the follower's telemetry echoes it: the acknowledgement).
 The record (``telemetry``, ``telemetry_log``) is every telemetry frame put on the air, as a
 perfect monitor hears it, so a blackout or loss shows in it as what the robots said; the
 mission itself moves only on what the operator's own radio hears.
+
+With ``[operator] laps``, the route is driven that many times: waypoint ``i`` of the whole
+mission is ``waypoints[i % n]``, its id ``waypoint_id(i)`` (16 bits, from ``[soak]
+waypoint_id_start``, 65535 followed by 1), as the ground station numbers its waypoints too.
+Beside a ground station it clicks at most one lap ahead of the leader, and none while the
+station is down (``station_down``: killed by ``hil/restarts.py``) until the restarted
+station commands the leader again: clicks are pixels on the image of their moment, so a
+click the station reads late would land elsewhere. A restarted station keeps the waypoints
+it had (``groundstation/saved_state.py``); the operator goes on from the number it had
+placed, so clicks the station never read are clicked again.
 """
 
 from __future__ import annotations
@@ -29,6 +39,11 @@ OWN_ADDR16_WITH_GS = 0x0002
 CLICK_MARGIN_PX = 20
 RATE_HZ = 50.0
 FORMATION_REPEATS = 5
+
+
+def waypoint_id(index: int, first_id: int = 1) -> int:
+    """The id of the mission's waypoint ``index`` (0 the first): 1..65535, then 1 again."""
+    return (first_id - 1 + index) % 0xFFFF + 1
 
 
 class ScriptedOperator:
@@ -53,12 +68,17 @@ class ScriptedOperator:
         self.addr_of = {r.name: r.addr16 for r in scenario.robots}
         self.id_of = {r.name: r.robot_id for r in scenario.robots}
         self.current = 0
+        """How many of the mission's waypoints the leader has reached (as the operator
+        heard): the index of the current one."""
+        self.total = len(scenario.waypoints) * scenario.laps
+        self._first_id = scenario.soak.waypoint_id_start
+        self._station_up = True
         self.reached_s: list[float] = []
         self.complete_s: float | None = None
         self.telemetry: dict[int, messages.Telemetry] = {}
         self.telemetry_log: list[tuple[float, messages.Telemetry]] = []
         self.tx_status: Counter[int] = Counter()
-        self._seq = 0
+        self._seq = (scenario.soak.seq_start - 1) & 0xFFFF
         self._frame_id = 0
         self._formation_sends: list[tuple[float, str, float, float, int]] = [
             (c.t_s, c.robot, c.z0_m, c.theta0_rad, FORMATION_REPEATS)
@@ -69,7 +89,18 @@ class ScriptedOperator:
 
     @property
     def waypoint_id(self) -> int:
-        return min(self.current, len(self.scenario.waypoints) - 1) + 1
+        return waypoint_id(min(self.current, self.total - 1), self._first_id)
+
+    def point(self, index: int) -> tuple[float, float]:
+        """Where the mission's waypoint ``index`` is."""
+        wps = self.scenario.waypoints
+        return wps[index % len(wps)]
+
+    def station_down(self, placed: int) -> None:
+        """The ground station was killed; when it is back it has the first ``placed`` of the
+        mission's waypoints (what it had saved). No clicks until it commands again."""
+        self._station_up = False
+        self.clicked = placed
 
     def tick(self, now_s: float) -> None:
         if not self.scripted:
@@ -84,12 +115,13 @@ class ScriptedOperator:
 
     def _click(self, _now_s: float) -> None:
         """Click the next waypoint where it is on the drone's current image, once in view."""
-        if self.clicked >= len(self.scenario.waypoints):
+        if self.clicked >= self.total or not self._station_up or \
+                self.clicked - self.current >= len(self.scenario.waypoints):
             return
         c = self.camera.autopilot.copter
         if c.altitude_m < 1.0:
             return
-        wx, wy = self.scenario.waypoints[self.clicked]
+        wx, wy = self.point(self.clicked)
         (u, v), = ground_to_pixels(self.camera.renderer.cal,
                                    np.array([[wx - c.east_m, wy - c.north_m]]), c.altitude_m,
                                    c.yaw_rad)
@@ -101,6 +133,9 @@ class ScriptedOperator:
 
     def _sniff(self, frame) -> None:
         """Telemetry off the air; a retransmission repeats its sender's last sequence number."""
+        if frame.payload[:1] == bytes((messages.TYPE_WAYPOINT,)) and \
+                frame.src_addr == ADDR16 and self.clicks is not None:
+            self._station_up = True  # the ground station commands the leader (again)
         if frame.payload[:1] != bytes((messages.TYPE_TELEMETRY,)):
             return  # commands and the rest: not the record's
         src = (int(frame.src_mode), frame.src_addr or 0)
@@ -116,10 +151,10 @@ class ScriptedOperator:
                 self._progress(now_s, msg)
 
     def _send_waypoint(self, now_s: float) -> None:
-        last = len(self.scenario.waypoints) - 1
+        last = self.total - 1
         d, alpha = bearing_in_robot_frame((self.leader.x_m, self.leader.y_m),
                                           self.leader.heading_rad,
-                                          self.scenario.waypoints[min(self.current, last)])
+                                          self.point(min(self.current, last)))
         flags = WaypointFlags.LAST if self.current >= last else WaypointFlags.NONE
         self._seq = (self._seq + 1) & 0xFFFF
         self._send(self.leader_addr, WaypointCommand(self._seq, int(now_s * 1000),
@@ -159,9 +194,9 @@ class ScriptedOperator:
     def _progress(self, now_s: float, msg: messages.Telemetry) -> None:
         """The mission moves on what the operator hears (over its radio, with the loss)."""
         if (self.scripted and msg.robot_id == 0 and msg.state & RobotState.WAYPOINT_REACHED
-                and msg.waypoint_id == self.current + 1
-                and self.current < len(self.scenario.waypoints)):
+                and self.current < self.total
+                and msg.waypoint_id == waypoint_id(self.current, self._first_id)):
             self.reached_s.append(now_s)
             self.current += 1
-            if self.current == len(self.scenario.waypoints):
+            if self.current == self.total:
                 self.complete_s = now_s

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import termios
 import tty
 
 
@@ -54,6 +55,15 @@ class PtyPort:
         """Forget output the host has not taken (its reader is gone); returns how much."""
         n = len(self._pending)
         self._pending.clear()
+        return n
+
+    def discard_unread(self) -> int:
+        """Forget every byte the host has not read: the output not yet handed to the pty
+        (``drop_pending``) and what waits in the pty itself (a host that opens the port
+        next reads only what is sent from now). Returns how much was not yet handed over."""
+        n = self.drop_pending()
+        with contextlib.suppress(OSError):
+            termios.tcflush(self._slave_fd, termios.TCIFLUSH)
         return n
 
     @property

@@ -143,7 +143,8 @@ class Recorder:
         timeouts = {n: r.motors.timeouts for n, r in world.rigs.items()}
         summary = figures.build(world.scenario, world.seed, world.now_s, self.names, self.rows,
                                 op.telemetry_log, self.all_events(), final_reports,
-                                self._hash.hexdigest(), timeouts, self._mount_record())
+                                self._hash.hexdigest(), timeouts, self._mount_record(),
+                                figures.read_logs(self.run_dir, world.scenario))
         summary["link"] = {"sent": sum(r.stats.tx_requests for r in radios),
                            "delivered": sum(r.stats.rx_delivered for r in radios),
                            "lost": sum(world.air.stats.lost.values()),

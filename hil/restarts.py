@@ -1,29 +1,40 @@
-"""Killing a firmware process mid-run and starting it again, as a crash and a watchdog
-reboot would (lockstep only).
+"""Killing a process mid-run and starting it again, as a crash and a watchdog reboot (or the
+operator restarting the ground station) would (lockstep only).
 
 At the first moment at or after ``t_s`` of world time when every participant waits (the
 world's ``before_advance``: the process dies at a well-defined point) it gets SIGKILL and is
-dropped from the lockstep at once; the world goes on without it (its motor board
-stops the wheels when the serial timeout passes), for ``down_s``; then the harness drops
-what the world still held for the dead process's ports (bytes a real UART would have lost)
+dropped from the lockstep at once; the world goes on without it (a robot's motor board
+stops the wheels when the serial timeout passes; without the ground station the leader's
+link watchdog stops it, and the drone lands after its GCS timeout), for ``down_s``; then the
+harness forgets every byte the world sent the dead process that it had not read (a real
+UART would have lost them: the pty's buffer too, so the new process reads nothing stale)
 and starts the same command again, and time waits for its hello before going on. The log
 file gets a line at each step, and is appended to, never truncated. Same scenario, same
 seed: same run.
+
+``on_kill`` (by process name) is told of each kill: the scripted operator stops clicking
+for a ground station that is down.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from agc.hil.scenario import Restart
 from agc.hil.team import Team
-from agc.hil.world import World
+from agc.hil.world import DevicePort, World
 
 
 class Restarter:
-    def __init__(self, world: World, restarts: tuple[Restart, ...], team: Team) -> None:
-        self.world, self.team = world, team
+    def __init__(self, world: World, restarts: tuple[Restart, ...], team: Team,
+                 ports: dict[str, list[DevicePort]],
+                 on_kill: dict[str, Callable[[], None]] | None = None) -> None:
+        """``ports``: by process name, the world's ends of its serial lines."""
+        self.world, self.team, self.ports = world, team, ports
+        self.on_kill = on_kill or {}
         self.pending = sorted(restarts, key=lambda r: r.t_s)
         self.down: dict[str, float] = {}
-        """Robots without their firmware now -> when it starts again."""
+        """Processes not running now -> when they start again."""
         self.record: list[dict] = []
 
     def __call__(self, now_s: float) -> None:
@@ -40,13 +51,15 @@ class Restarter:
             self._log(r.robot, now_s, f"killed (SIGKILL) by the harness; restart in "
                                       f"{r.down_s:g} s")
             self.record.append({"robot": r.robot, "killed_s": now_s})
+            if r.robot in self.on_kill:
+                self.on_kill[r.robot]()
         for name, at_s in list(self.down.items()):
             if at_s <= now_s and name not in self.world.expected_deaths:
                 self._start(name, now_s)
 
     def _start(self, name: str, now_s: float) -> None:
-        for port in self.world.rigs[name].ports.values():
-            port.pty.drop_pending()
+        for port in self.ports[name]:
+            port.pty.discard_unread()
             port.inbox.clear()
         self._log(name, now_s, "started again by the harness")
         self.team.start(name, self.team.commands[name], append=True)

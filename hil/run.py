@@ -21,11 +21,14 @@ import cv2
 
 from agc.firmware.build import build
 from agc.firmware.security import load_keys
+from agc.groundstation import saved_state
 from agc.hil import rundir
 from agc.hil.clock import WallClock
 from agc.hil.drone.rig import default_calibration
 from agc.hil.launch import (
     GS,
+    GS_STATE_FILE,
+    KEY_FILE,
     final_report,
     firmware_command,
     ground_station_command,
@@ -35,6 +38,7 @@ from agc.hil.mcap.record import McapOptions
 from agc.hil.operator import ScriptedOperator
 from agc.hil.realtime import serve_realtime
 from agc.hil.restarts import Restarter
+from agc.hil.rss import RssSampler, growth
 from agc.hil.scenario import Scenario, ScenarioError
 from agc.hil.stage import Stage
 from agc.hil.team import Team
@@ -88,6 +92,9 @@ def check(scenario: Scenario, duration_s: float | None, realtime: bool, ui: str 
     if ui and operators is None and not is_loopback(ui.rpartition(":")[0].strip("[]")):
         raise ScenarioError(f"--ui {ui}: listening beyond loopback needs --operators FILE "
                             f"(make one with agc-gs passwd --file FILE)")
+    if scenario.soak.clock_start_ms and realtime:
+        raise ScenarioError(f"{scenario.source}: [soak] clock_start_ms needs lockstep (no "
+                            f"--realtime)")
     if scenario.restarts and realtime:
         raise ScenarioError(f"{scenario.source}: [[restart]] needs lockstep (no --realtime)")
     return duration, load_keys(key_file) if key_file is not None else None
@@ -138,18 +145,38 @@ def _start(stage: Stage, team: Team, realtime: bool, images: bool, ui: str | Non
         build(role, path)
     if scenario.ground_station:
         calibration = scenario.drone_calibration or default_calibration()
+        _soak_files(scenario, run_dir)
         team.start(GS, ground_station_command(scenario, realtime, calibration, ui, operators))
     for spec in scenario.robots:
-        (run_dir / f"{spec.name}.toml").write_text(robot_config(spec, scenario.leader.addr16))
+        (run_dir / f"{spec.name}.toml").write_text(robot_config(spec, scenario.leader.addr16,
+                                                                scenario.soak.seq_start))
         team.start(spec.name, firmware_command(spec, realtime, built.get(spec.role)))
+
+
+def _soak_files(scenario: Scenario, run_dir: Path) -> None:
+    """The ground station's state and counter files where ``[soak]`` starts them: its first
+    waypoint command's ``seq``, its first waypoint id, its first command counter."""
+    soak = scenario.soak
+    saved_state.save(run_dir / GS_STATE_FILE, saved_state.SavedState(
+        seq=(soak.seq_start - 1) & 0xFFFF, next_id=soak.waypoint_id_start))
+    if soak.counter_start:
+        (run_dir / f"{KEY_FILE}.counter").write_text(f"{soak.counter_start}\n")
 
 
 def _serve(stage: Stage, team: Team, duration: float, signals: _Signals, on_progress,
            profile: TickProfile | None) -> dict:
     """Until the run ends; then stop the team in order. What happened, for the summary."""
     world, realtime = stage.world, stage.realtime
-    restarter = Restarter(world, world.scenario.restarts, team)
+    def station_down() -> None:  # what the killed station had kept, it will have again
+        placed = saved_state.load(stage.run_dir / GS_STATE_FILE).placed
+        stage.operator.station_down(placed)
+
+    restarter = Restarter(world, world.scenario.restarts, team, stage.process_ports(),
+                          {GS: station_down})
     world.before_advance = restarter
+    sampler = RssSampler(stage.run_dir / "rss.csv", lambda: {
+        n: p.pid for n, p in team.procs.items() if not team.is_down(n) and p.poll() is None})
+    world.every(world.scenario.soak.rss_period_s, sampler.sample)
     page = _PageWatch(team.log_path(GS), world) if not stage.operator.scripted else None
 
     def should_stop() -> bool:
@@ -176,10 +203,12 @@ def _serve(stage: Stage, team: Team, duration: float, signals: _Signals, on_prog
     reason = "interrupted" if signals.caught is not None else world.stop_reason
     feed_at_stop = stage.drone.feed_frames if stage.drone is not None else None
     gone = set(team.exited()) | set(world.disconnected)  # before anybody was asked to stop
+    sampler.close()
     team.stop(lambda done: _drain(world, clock if realtime else None, done))
     died = {n: code for n, code in team.exit_statuses().items() if n in gone}
     return {"reason": reason or "process died", "died": died, "cpu": cpu,
             "feed_at_stop": feed_at_stop, "restarts": restarter.record,
+            "rss": growth(sampler.rows),
             "signal": signals.caught.name if signals.caught is not None else None}
 
 
@@ -207,6 +236,7 @@ def _summary(stage: Stage, team: Team, outcome: dict, wall: float,
         "drone": stage.drone_summary(outcome["feed_at_stop"]),
         "attacker": None if stage.attacker is None else stage.attacker.summary(),
         "restarts": outcome["restarts"], "device_faults": stage.faults,
+        "rss": outcome["rss"], "counters": stage.counters.report(),
         "rejected": stage.rejected(), "cpu_s": outcome["cpu"],
         "world_profile": None if profile is None else profile.report(
             round(world.now_s * 100))}, reports)

@@ -38,6 +38,7 @@ from agc.firmware.params import (
     unit_of,
     unknown,
 )
+from agc.firmware.security import MAX_COUNTER
 from agc.groundstation.site_map import DEFAULT_MARGIN_M
 from agc.hil import formation
 from agc.hil.attacker import ADDR16 as ATTACKER_ADDR16
@@ -58,6 +59,26 @@ class Restart:
     t_s: float
     down_s: float = 1.0
     """How long the robot stays without its firmware before the harness starts it again."""
+
+
+@dataclass(frozen=True)
+class SoakStart:
+    """Where the clocks and counters of a run start (``[soak]``), to bring their wraps into
+    a short run; the defaults are a fresh boot's."""
+
+    clock_start_ms: int = 0
+    """Every process's lockstep clock reads this (as seconds / 1000) at world time 0, so its
+    32-bit ``t_ms`` wraps (2**32 ms: 49.7 days) as early in the run as wanted."""
+    seq_start: int = 1
+    """The first 16-bit ``seq`` of every sender: the robots' telemetry and broadcasts, the
+    ground station's and the scripted operator's commands."""
+    counter_start: int = 0
+    """The ground station's first command counter (its counter file, 32 bits, never
+    wraps: used up, the station stops; ``docs/security.md``); 0: a fresh file."""
+    waypoint_id_start: int = 1
+    """The first waypoint id (16 bits; the ids go 1..65535 and round again, skipping 0)."""
+    rss_period_s: float = 10.0
+    """Every process's resident memory is sampled this often (world time) into ``rss.csv``."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +135,10 @@ class Scenario:
     pixel_noise_dn: float = 4.0
     lighting: float = 1.0
     settle_s: float = 5.0
+    laps: int = 1
+    """The operator goes round ``waypoints`` this many times (each lap's waypoints are new
+    ones, with new ids)."""
+    soak: SoakStart = SoakStart()
     stop_on_collision: bool = False
     drone: bool = False
     """Put the drone (emulated ArduCopter and its camera) in the world."""
@@ -182,7 +207,9 @@ ROBOT_CLEARANCE = (Robot.radius_m, "a robot's radius: else it starts in contact"
 WAYPOINT_CLEARANCE = (DEFAULT_MARGIN_M, "the ground station refuses nearer ones")
 ROBOT_NAME = Text(r"[A-Za-z0-9_-]{1,32}", "1-32 letters, digits, '_' or '-' (safe as a file "
                   "name)")
-RESERVED_NAMES = ("groundstation", "drone", "operator", "attacker", "scenario", "summary",
+GROUND_STATION = "groundstation"
+"""The ground station's process name (``hil/launch.py`` GS): a ``[[restart]]`` may name it."""
+RESERVED_NAMES = (GROUND_STATION, "drone", "operator", "attacker", "scenario", "summary",
                   "load")
 """Names the run directory, the air or the records already use (``hil/run.py``,
 ``hil/operator.py``; the load's columns in ``trajectories.csv``)."""
@@ -232,7 +259,22 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      f"1-1000 points [x_m, y_m] on the site, {WAYPOINT_CLEARANCE[0]:g} m or more "
                      f"from every obstacle"),
                                   "the operator's clicks, in order", "m"),
-                 "settle_s": Key(float, 5.0, Number(0.0, 600.0), "wait after the last waypoint")},
+                 "settle_s": Key(float, 5.0, Number(0.0, 600.0), "wait after the last waypoint"),
+                 "laps": Key(int, 1, Number(1, 100_000), "go round the waypoints this many "
+                             "times (new waypoints, new ids, each lap); the route should end "
+                             "where its first waypoint can follow")},
+    "soak": {"clock_start_ms": Key(int, 0, Number(0, 2**33), "every process's lockstep clock "
+                                   "at world time 0, ms (2^32 - 30000: t_ms wraps at 30 s)",
+                                   "ms"),
+             "seq_start": Key(int, 1, Number(0, 0xFFFF), "first 16-bit seq of every sender "
+                              "(robots, ground station, scripted operator)"),
+             "counter_start": Key(int, 0, Number(0, MAX_COUNTER), "the ground station's "
+                                  "first command counter (0: a fresh counter file); it never "
+                                  "wraps: used up, the station stops"),
+             "waypoint_id_start": Key(int, 1, Number(1, 0xFFFF), "first waypoint id (16 "
+                                      "bits: after 65535 comes 1)"),
+             "rss_period_s": Key(float, 10.0, Number(0.1, 3600.0), "every process's resident "
+                                 "memory into rss.csv this often (world time)")},
     "attacker": {"start_s": Key(float, 5.0, TIME, "first attack; <= duration_s"),
                  "rate_hz": Key(float, 10.0, Number(0.1, 100.0), "attack frames per second"),
                  "replay_delay_s": Key(float, 2.0, Number(0.0, 3600.0), "replay frames this old"),
@@ -255,7 +297,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "blackout": {"t_s": Key(float, REQUIRED, TIME, "start; <= duration_s"),
                  "duration_s": Key(float, REQUIRED, Number(0.0, DAY_S, above=True),
                                    "every frame on the air lost for this long")},
-    "restart": {"robot": Key(str, REQUIRED, ROBOT_NAME, "a robot's name"),
+    "restart": {"robot": Key(str, REQUIRED, ROBOT_NAME, "a robot's name, or groundstation "
+                             "(in the loop)"),
                 "t_s": Key(float, REQUIRED, Number(0.0, DAY_S, above=True),
                            "SIGKILL at; <= duration_s"),
                 "down_s": Key(float, 1.0, Number(0.0, 600.0, above=True),
@@ -300,7 +343,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                    "slip_limit_m": Key(float, 0.06, Number(0.001, 1.0), "stretched past this, "
                                        "the mount drops the load (the mission fails)")},
 }
-TABLES = ("site", "radio", "noise", "drone", "ground_station", "operator", "attacker", "load")
+TABLES = ("site", "radio", "noise", "drone", "ground_station", "operator", "attacker", "load",
+          "soak")
 ARRAYS = ("robot", "formation_change", "blackout", "restart", "device_fault")
 
 
@@ -532,11 +576,17 @@ def _blackouts(r: _Reader, data: dict, duration_s: float):
     return tuple(out)
 
 
-def _restarts(r: _Reader, data: dict, robots, duration_s: float) -> tuple[Restart, ...]:
+def _restarts(r: _Reader, data: dict, robots, duration_s: float,
+              ground_station: bool) -> tuple[Restart, ...]:
     out = []
     for where, t in r.array(data, "restart"):
         v = r.values(t, where, "restart")
-        _named(r, f"{where}.robot", v["robot"], robots)
+        if v["robot"] == GROUND_STATION and not ground_station:
+            raise r.fail(f"{where}.robot", "expected a robot's name: the ground station is "
+                                           "not in the loop ([ground_station] enabled), got "
+                                           f"{GROUND_STATION!r}")
+        if v["robot"] != GROUND_STATION:
+            _named(r, f"{where}.robot", v["robot"], robots)
         _in_run(r, f"{where}.t_s", v["t_s"], duration_s)
         out.append(Restart(v["robot"], v["t_s"], v["down_s"]))
     return tuple(out)
@@ -629,7 +679,11 @@ def parse(text: str, source: str, base_dir: Path | None = None) -> Scenario:
         formation_changes=_formation_changes(r, data, robots, duration_s),
         attacker=_attacker(r, data, robots, duration_s),
         blackouts_s=_blackouts(r, data, duration_s),
-        restarts=_restarts(r, data, robots, duration_s),
+        restarts=_restarts(r, data, robots, duration_s,
+                           r.values(r.table(data, "ground_station"), "ground_station",
+                                    "ground_station")["enabled"]),
+        laps=r.get(op, "operator", "operator", "laps"),
+        soak=SoakStart(**r.values(r.table(data, "soak"), "soak", "soak")),
         device_faults=_device_faults(r, data, robots, duration_s),
         load=parse_load(r, data, robots, site),
         **_settings(r, data, site, base_dir))

@@ -16,6 +16,7 @@ from agc.groundstation import mavlink_signing
 from agc.groundstation.signing import write_new_key
 from agc.hil import device_faults, sim_keys
 from agc.hil.attacker import Attacker
+from agc.hil.counters import CounterWatch
 from agc.hil.drone.mjpeg import start_mjpeg
 from agc.hil.drone.rig import DroneRig
 from agc.hil.launch import GS, GS_ADDR16, KEY_FILE, MAVLINK_KEY_FILE
@@ -64,6 +65,9 @@ class Stage:
                 self.attacker = Attacker(world, scenario.attacker, target.addr16, world.seed,
                                          lambda: self.operator.complete_s is not None)
             self.recorder = Recorder(world, self.operator, run_dir)
+            self.counters = CounterWatch(lambda: world.events.now_s,
+                                         scenario.soak.clock_start_ms)
+            world.air.sniffers.append(self.counters)
             if mcap is not None and mcap.active:
                 self.mcap = McapRecording(world, self.operator, self.recorder, self.drone,
                                           run_dir, mcap)
@@ -123,6 +127,14 @@ class Stage:
             link_path.unlink()
         os.symlink(port.pty.path, link_path)
         self.world.alias(f"dev/{name}", port)
+
+    def process_ports(self) -> dict[str, list[DevicePort]]:
+        """By process name, the world's ends of its serial lines (what a restart flushes)."""
+        out = {name: list(rig.ports.values()) for name, rig in self.world.rigs.items()}
+        if self.clicks is not None:
+            drone = list(self.drone.ports.values()) if self.drone is not None else []
+            out[GS] = [self._gs_radio, self.clicks, *drone]
+        return out
 
     def rejected(self) -> dict:
         """What each robot's radio rejected, by reason, as its last telemetry reported it."""

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agc.hil import laps as lapping
+from agc.hil import rss
 from agc.hil.launch import final_report
 from agc.hil.scenario import Scenario, parse
 from agc.link.messages import RobotState, Telemetry
@@ -139,13 +141,22 @@ def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
           rows: list[tuple], telemetry: Sequence[tuple[float, Telemetry]], events: list[dict],
           final: dict[str, dict], trajectory_sha256: str,
           motor_timeouts: dict[str, int] | None = None,
-          mounts: MountRecord | None = None) -> dict:
+          mounts: MountRecord | None = None, logs: dict[str, str] | None = None) -> dict:
+    """``logs``: the text of the leader's and the ground station's logs, by process name
+    (the failsafe timings of ``hil/laps.py``)."""
     reached = [e["t_s"] for e in events if e["event"] == "waypoint_reached"]
+    dists = distances(scenario, names, rows)
+    logs = logs or {}
+    losses = lapping.timed(lapping.link_losses(scenario, logs.get("groundstation", "")),
+                           lapping.leader_states(logs.get(scenario.leader.name, ""),
+                                                 scenario.soak.clock_start_ms / 1000.0))
     return {
         "scenario": scenario.name, "seed": seed, "sim_time_s": sim_time_s,
-        "waypoints": {"total": len(scenario.waypoints), "reached": len(reached),
-                      "times_s": reached},
-        "distances_m": {k: stats(v) for k, v in distances(scenario, names, rows).items()},
+        "waypoints": {"total": len(scenario.waypoints) * scenario.laps,
+                      "reached": len(reached), "times_s": reached},
+        "distances_m": {k: stats(v) for k, v in dists.items()},
+        "laps": lapping.laps(scenario, [r[0] for r in rows], dists, reached, losses),
+        "link_losses": losses,
         "followers": followers(scenario, telemetry),
         "deadlines": deadlines(scenario, final, telemetry),
         "collisions": sum(1 for e in events if e["event"] == "collision"),
@@ -218,6 +229,15 @@ def _mounts_from_csv(path: Path, names: list[str]) -> MountRecord:
     return MountRecord(names, rows)
 
 
+def read_logs(run_dir: Path, scenario: Scenario) -> dict[str, str]:
+    """The leader's and the ground station's logs (empty when missing)."""
+    out = {}
+    for name in (scenario.leader.name, "groundstation"):
+        path = run_dir / f"{name}.log"
+        out[name] = path.read_text(errors="replace") if path.exists() else ""
+    return out
+
+
 def from_run_dir(run_dir: Path) -> dict:
     """The summary of a run from what its directory holds (a run killed mid-way included),
     marked ``incomplete``: the figures only the live world knew (radio link counts, motor
@@ -237,7 +257,9 @@ def from_run_dir(run_dir: Path) -> dict:
     mounts = None if scenario.load is None else _mounts_from_csv(
         run_dir / "mounts.csv", [m.robot for m in scenario.load.mounts])
     summary = build(scenario, started.get("seed", scenario.seed), sim_time_s, names, rows,
-                    telemetry, events, final, digest, mounts=mounts)
+                    telemetry, events, final, digest, mounts=mounts, logs=read_logs(
+                        run_dir, scenario))
+    summary["rss"] = rss.growth(rss.read_csv(run_dir / "rss.csv"))
     summary.update({"incomplete": True, "stop_reason": "unknown (rebuilt from the records)",
                     "link": None, "drone": None, "cpu_s": None})
     return summary

@@ -90,7 +90,7 @@ class World:
         self._consumer_order: list[DevicePort] | None = None
         """Ports whose input waits for the next advance, in the order it is handed over
         (made when first needed: every port is added by then)."""
-        self.master = TimeMaster(clock_path)
+        self.master = TimeMaster(clock_path, scenario.soak.clock_start_ms / 1000.0)
         self.collision_events: list[tuple[float, str, str]] = []
         self._touching: set[tuple[str, str]] = set()
         self.stop_reason: str | None = None

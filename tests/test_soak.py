@@ -1,0 +1,157 @@
+"""A short soak (issue 17): a looped route, two laps, with the clocks and counters started
+just before their wraps (``[soak]``: ``t_ms`` wraps at 20 s, the station's ``seq`` at 3 s,
+the robots' at 15 s, the waypoint ids in the first lap), 10 % radio loss, the leader's
+firmware and the ground station killed and started again. The mission goes on across the
+wraps, the station comes back with its queue and its counters (the robots accept it), and
+the run records every process's memory and the distances lap by lap.
+
+The ground station is in the loop (its restart is under test), so the drone is too; the
+followers' cameras are projected (what is under test is time and counters, not images),
+and there is one follower: leader-follower distances are enough to show the laps. The
+leader's gain is raised (0.1 -> 0.4 1/s) so that a 2 m leg takes seconds, not half a minute.
+"""
+
+import re
+
+import pytest
+
+from agc.hil import laps as lapping
+from agc.hil.scenario import parse
+
+pytest_plugins = ["agc.hil.testing"]
+pytestmark = pytest.mark.slow
+
+ROUTE = [[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]]
+SHORT_SOAK = f"""
+name = "soak-short"
+seed = 5
+duration_s = 150.0
+
+[site]
+extent_m = [-4.0, -4.0, 8.0, 6.0]
+
+[radio]
+loss = 0.1
+
+[noise]
+camera_render = "geometric"
+
+[drone]
+enabled = true
+
+[ground_station]
+enabled = true
+altitude_m = 8.0
+
+[operator]
+waypoints = {ROUTE}
+laps = 2
+settle_s = 1.0
+
+[soak]
+clock_start_ms = {2**32 - 20_000}
+seq_start = {65536 - 150}
+waypoint_id_start = 65534
+rss_period_s = 2.0
+
+[[restart]]
+robot = "leader"
+t_s = 12.0
+down_s = 1.0
+
+[[restart]]
+robot = "groundstation"
+t_s = 30.0
+down_s = 1.0
+
+[[robot]]
+name = "leader"
+role = "leader"
+x_m = -0.5
+y_m = 0.0
+addr16 = 0x0010
+[robot.leader]
+gain_k_per_s = 0.4
+
+[[robot]]
+name = "follower1"
+role = "follower"
+robot_id = 1
+x_m = -1.373
+y_m = -0.4
+addr16 = 0x0011
+[robot.follower]
+theta0_rad = 0.5235987755982988
+"""
+
+
+@pytest.fixture(scope="module")
+def soak(tmp_path_factory):
+    from agc.hil.run import run
+    from agc.hil.testing import TeamRun
+
+    run_dir = tmp_path_factory.mktemp("soak") / "run"
+    summary = run(parse(SHORT_SOAK, "soak-short.toml"), run_dir, mcap=None)
+    return TeamRun(summary, run_dir)
+
+
+def test_the_mission_goes_round_twice_across_the_wraps(soak):
+    s = soak.summary
+    assert s["stop_reason"] == "mission complete" and s["died"] == {}
+    assert s["waypoints"] == {**s["waypoints"], "total": 8, "reached": 8}
+    assert s["collisions"] == 0
+    assert s["failsafes"]["follower1"]["target_lost_s"] < 10.0  # it kept the leader in view
+    counters = s["counters"]
+    for name in ("telemetry robot 0", "telemetry robot 1", "commands 0x0001 type 0x01"):
+        assert counters["seq"][name]["wraps"] >= 1, name  # each seq wrapped...
+        assert counters["t_ms"][name]["wraps"] == 1, name  # ...and every clock's t_ms
+        assert 0 <= counters["t_ms"][name]["lag_min_ms"] <= counters["t_ms"][name][
+            "lag_max_ms"] < 100, name  # the stamps kept to the clock across the wrap
+
+
+def test_the_only_watchdog_stop_is_the_station_s_restart(soak):
+    s = soak.summary
+    (loss,) = s["link_losses"]
+    assert loss["cause"] == "groundstation restart"
+    assert 0.2 <= loss["watchdog_stop_delay_s"] <= 0.3  # [leader] watchdog_s, 10 ms ticks
+    assert loss["resumed_after_s"] is not None
+    log = (soak.run_dir / "leader.log").read_text()
+    stops = [t for t, state in lapping.leader_states(log, (2**32 - 20_000) / 1000.0)
+             if state == "WATCHDOG_STOP"]
+    assert stops and all(loss["start_s"] <= t <= loss["end_s"] for t in stops)
+
+
+def test_the_station_resumes_its_queue_and_its_counters(soak):
+    s = soak.summary
+    gs = next(r for r in s["restarts"] if r["robot"] == "groundstation")
+    assert gs["restarted_s"] > gs["killed_s"]
+    log = (soak.run_dir / "groundstation.log").read_text()
+    before, after = log.split("killed (SIGKILL) by the harness")
+    ids = [int(i) for i in re.findall(r"agc-gs: waypoint (\d+) at", log)]
+    assert ids == [65534, 65535, 1, 2, 3, 4, 5, 6]  # each placed once, across the restart
+    assert re.search(r"agc-gs: waypoint \d+ at", after)  # it went on placing them
+    assert "waypoints reached" in after
+    assert all(r["replay"] == 0 and r["bad_tag"] == 0 for r in s["rejected"].values())
+    counter = s["counters"]["counter"]["0x0001"]
+    assert counter["backwards"] == 0  # never a counter used twice
+    assert s["counters"]["seq"]["commands 0x0001 type 0x01"]["backwards"] == 0
+
+
+def test_memory_is_recorded_for_every_process(soak):
+    rss = soak.summary["rss"]
+    assert set(rss) == {"world", "leader", "follower1", "groundstation"}
+    for name, r in rss.items():
+        assert r["samples"] >= 5 and r["last_kib"] > 1000, name
+        assert r["growth_kib_per_h"] is not None, name
+    rows = (soak.run_dir / "rss.csv").read_text().splitlines()
+    assert rows[0] == "t_s,process,rss_kib" and len(rows) > 20
+
+
+def test_distances_are_recorded_lap_by_lap(soak):
+    laps = soak.summary["laps"]
+    assert [lap["lap"] for lap in laps] == [1, 2] and all(lap["complete"] for lap in laps)
+    assert laps[0]["end_s"] == laps[1]["start_s"]
+    for lap in laps:
+        assert 0.6 < lap["distance_mean_m"]["leader-follower1"] < 1.4
+    assert [c["cause"] for c in laps[0]["link_losses"] + laps[1]["link_losses"]] == [
+        "groundstation restart"]
