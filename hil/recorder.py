@@ -20,6 +20,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from array import array
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TextIO
 
@@ -35,11 +37,34 @@ STATE_EVENTS = ((RobotState.TARGET_LOST, "target_lost"),
                 (RobotState.EMERGENCY_STOP, "emergency_stop"))
 
 
+class Rows(Sequence):
+    """The trajectory rows kept for the summary, 8 bytes a value in one array (a tuple of
+    float objects costs 5 times that: 135 MB for a two-hour run of three robots, the
+    soak's finding); read back as tuples."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self._values = array("d")
+
+    def append(self, row: Iterable[float]) -> None:
+        self._values.extend(row)
+
+    def __len__(self) -> int:
+        return len(self._values) // self.width
+
+    def __getitem__(self, i):  # an int: one row (slices are not needed)
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(i)
+        i %= n
+        return tuple(self._values[i * self.width:(i + 1) * self.width])
+
+
 class Recorder:
     def __init__(self, world: World, operator: ScriptedOperator, run_dir: Path) -> None:
         self.world, self.operator, self.run_dir = world, operator, run_dir
         self.names = sorted(world.rigs)
-        self.rows: list[tuple] = []
+        self.rows = Rows(1 + 3 * (len(self.names) + (world.load is not None)))
         self.events: list[dict] = []
         self._last_state: dict[int, RobotState] = {}
         self._hash = hashlib.sha256()
@@ -74,7 +99,7 @@ class Recorder:
             self.mount_rows.append(tuple(mounts))
             assert self._mounts is not None
             self._mounts.write(",".join(repr(v) for v in mounts) + "\n")
-        self.rows.append(tuple(row))
+        self.rows.append(row)
         self._write_trajectory(",".join(repr(v) for v in row) + "\n")
         self.world.check_collisions(now_s)
         for robot_id, t in self.operator.telemetry.items():

@@ -75,7 +75,8 @@ def stats(values: Sequence[float]) -> dict:
             "p95": s[min(len(s) - 1, int(0.95 * len(s)))]}
 
 
-def distances(scenario: Scenario, names: list[str], rows: list[tuple]) -> dict[str, list]:
+def distances(scenario: Scenario, names: list[str],
+              rows: Sequence[tuple]) -> dict[str, list]:
     """Centre-to-centre distances, leader to each follower and between followers (the
     paper's Figures 7-9), at every trajectory row."""
     idx = {n: 1 + 3 * i for i, n in enumerate(names)}
@@ -138,7 +139,8 @@ def deadlines(scenario: Scenario, final: dict[str, dict],
 
 
 def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
-          rows: list[tuple], telemetry: Sequence[tuple[float, Telemetry]], events: list[dict],
+          rows: Sequence[tuple], telemetry: Sequence[tuple[float, Telemetry]],
+          events: list[dict],
           final: dict[str, dict], trajectory_sha256: str,
           motor_timeouts: dict[str, int] | None = None,
           mounts: MountRecord | None = None, logs: dict[str, str] | None = None) -> dict:
