@@ -12,6 +12,7 @@ leader's gain is raised (0.1 -> 0.4 1/s) so that a 2 m leg takes seconds, not ha
 """
 
 import re
+import signal
 
 import pytest
 
@@ -155,3 +156,25 @@ def test_distances_are_recorded_lap_by_lap(soak):
         assert 0.6 < lap["distance_mean_m"]["leader-follower1"] < 1.4
     assert [c["cause"] for c in laps[0]["link_losses"] + laps[1]["link_losses"]] == [
         "groundstation restart"]
+
+
+def test_the_station_running_out_of_counters_stops_cleanly_and_never_wraps(agc_team):
+    """``[soak] counter_start`` a block and a half below the top: the station's first block
+    lasts 20 s of commands, the next cannot be reserved, and the station stops with one
+    line; the harness ends the run for it, and the leader's watchdog stops the leader."""
+    from agc.firmware.security import COUNTER_BLOCK, MAX_COUNTER
+
+    text = SHORT_SOAK.replace("rss_period_s = 2.0", f"counter_start = "
+                              f"{MAX_COUNTER - COUNTER_BLOCK * 3 // 2}\nrss_period_s = 2.0")
+    text = text[:text.index("[[restart]]")] + text[text.index("[[robot]]"):]
+    result = agc_team("out-of-counters.toml", text=text)
+    s = result.summary
+    assert s["stop_reason"] == "process groundstation disconnected"
+    assert list(s["died"]) == ["groundstation"]
+    # it exits 1; its clock's socket closes first, and the harness's SIGTERM to the team
+    # can then reach it in its last moments
+    assert s["died"]["groundstation"]["exit_status"] in (1, -signal.SIGTERM)
+    assert "counters used up; rotate the key" in s["died"]["groundstation"]["log_tail"]
+    counter = s["counters"]["counter"]["0x0001"]
+    assert counter["backwards"] == 0 and counter["last"] < MAX_COUNTER - COUNTER_BLOCK // 2
+    assert int((result.run_dir / "team.key.counter").read_text()) <= MAX_COUNTER
