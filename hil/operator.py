@@ -73,6 +73,9 @@ class ScriptedOperator:
         self.total = len(scenario.waypoints) * scenario.laps
         self._first_id = scenario.soak.waypoint_id_start
         self._station_up = True
+        self._station_running = True
+        """False from the ground station's kill until it is started again: a frame of its
+        on the air meanwhile is one its radio still had, not a sign it is back."""
         self.reached_s: list[float] = []
         self.complete_s: float | None = None
         self.telemetry: dict[int, messages.Telemetry] = {}
@@ -99,8 +102,12 @@ class ScriptedOperator:
     def station_down(self, placed: int) -> None:
         """The ground station was killed; when it is back it has the first ``placed`` of the
         mission's waypoints (what it had saved). No clicks until it commands again."""
-        self._station_up = False
+        self._station_up = self._station_running = False
         self.clicked = placed
+
+    def station_started(self) -> None:
+        """The ground station is started again: its next command says it is up."""
+        self._station_running = True
 
     def tick(self, now_s: float) -> None:
         if not self.scripted:
@@ -134,7 +141,8 @@ class ScriptedOperator:
     def _sniff(self, frame) -> None:
         """Telemetry off the air; a retransmission repeats its sender's last sequence number."""
         if frame.payload[:1] == bytes((messages.TYPE_WAYPOINT,)) and \
-                frame.src_addr == ADDR16 and self.clicks is not None:
+                frame.src_addr == ADDR16 and self.clicks is not None and \
+                self._station_running:
             self._station_up = True  # the ground station commands the leader (again)
         if frame.payload[:1] != bytes((messages.TYPE_TELEMETRY,)):
             return  # commands and the rest: not the record's

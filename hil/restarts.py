@@ -12,8 +12,8 @@ and starts the same command again, and time waits for its hello before going on.
 file gets a line at each step, and is appended to, never truncated. Same scenario, same
 seed: same run.
 
-``on_kill`` (by process name) is told of each kill: the scripted operator stops clicking
-for a ground station that is down.
+``on_kill`` and ``on_start`` (by process name) are told of each kill and start: the scripted
+operator clicks nothing for a ground station that is down.
 """
 
 from __future__ import annotations
@@ -28,10 +28,11 @@ from agc.hil.world import DevicePort, World
 class Restarter:
     def __init__(self, world: World, restarts: tuple[Restart, ...], team: Team,
                  ports: dict[str, list[DevicePort]],
-                 on_kill: dict[str, Callable[[], None]] | None = None) -> None:
+                 on_kill: dict[str, Callable[[], None]] | None = None,
+                 on_start: dict[str, Callable[[], None]] | None = None) -> None:
         """``ports``: by process name, the world's ends of its serial lines."""
         self.world, self.team, self.ports = world, team, ports
-        self.on_kill = on_kill or {}
+        self.on_kill, self.on_start = on_kill or {}, on_start or {}
         self.pending = sorted(restarts, key=lambda r: r.t_s)
         self.down: dict[str, float] = {}
         """Processes not running now -> when they start again."""
@@ -63,6 +64,8 @@ class Restarter:
             port.inbox.clear()
         self._log(name, now_s, "started again by the harness")
         self.team.start(name, self.team.commands[name], append=True)
+        if name in self.on_start:
+            self.on_start[name]()
         self.world.expected += 1
         del self.down[name]
         next(r for r in reversed(self.record) if r["robot"] == name)["restarted_s"] = now_s

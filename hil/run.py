@@ -172,7 +172,7 @@ def _serve(stage: Stage, team: Team, duration: float, signals: _Signals, on_prog
         stage.operator.station_down(placed)
 
     restarter = Restarter(world, world.scenario.restarts, team, stage.process_ports(),
-                          {GS: station_down})
+                          {GS: station_down}, {GS: stage.operator.station_started})
     world.before_advance = restarter
     sampler = RssSampler(stage.run_dir / "rss.csv", lambda: {
         n: p.pid for n, p in team.procs.items() if not team.is_down(n) and p.poll() is None})
