@@ -147,6 +147,8 @@ class Scenario:
     drone_calibration: str = ""
     """An absolute path (a relative one in the file is taken from the file's folder)."""
     drone_fps: float = 30.0
+    drone_battery_s: float = 1200.0
+    """The drone's flight time on its battery; its failsafe lands it at 20 % left."""
     ground_station: bool = False
     """Run ``agc-gs run`` in the loop (needs the drone); the scripted operator then clicks."""
     gs_altitude_m: float = 8.0
@@ -251,6 +253,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "existing file (relative: from the scenario's folder)"),
                                  "camera calibration (empty: the built-in one)"),
               "fps": Key(float, 30.0, Number(1.0, 120.0), "drone camera frame rate", "frames/s"),
+              "battery_s": Key(float, 1200.0, Number(60.0, 30 * DAY_S), "flight time on a "
+                               "full battery (the failsafe lands it at 20 % left: 16 min "
+                               "into the default's); a tethered drone: longer than the run"),
               "mavlink_loss": Key(float, 0.0, Number(0.0, 1.0), "probability that a 10 ms burst "
                                   "of MAVLink is lost", "probability")},
     "ground_station": {"enabled": Key(bool, False, FLAG, "agc-gs in the loop (needs the drone)"),
@@ -641,6 +646,7 @@ def _settings(r: _Reader, data: dict, site: _Site, base_dir: Path | None) -> dic
                 drone=drone["enabled"], drone_x_m=drone["x_m"], drone_y_m=drone["y_m"],
                 drone_calibration=_calibration(r, drone["calibration"], base_dir),
                 drone_fps=drone["fps"], mavlink_loss=drone["mavlink_loss"],
+                drone_battery_s=drone["battery_s"],
                 ground_station=gs["enabled"], gs_altitude_m=gs["altitude_m"])
 
 

@@ -57,7 +57,8 @@ class DroneRig:
         cal = load_calibration(scenario.drone_calibration or default_calibration())
         self.autopilot = Autopilot(signing_key=signing_key, epoch_at_zero_s=epoch_at_zero_s,
                                    copter=Quadcopter(north_m=scenario.drone_y_m,
-                                                     east_m=scenario.drone_x_m))
+                                                     east_m=scenario.drone_x_m,
+                                                     battery_capacity_s=scenario.drone_battery_s))
         self.renderer = DroneCameraRenderer(cal, scenario.obstacles,
                                             zlib.crc32(f"drone:{world.seed}".encode()),
                                             scenario.site_extent_m)
