@@ -6,6 +6,9 @@ its report, ``docs/soak.md`` with ``docs/soak_rss.png``.
     nice -n 10 python bench/bench_soak.py [--duration S] [--out DIR]
     python bench/bench_soak.py --report RUN_DIR     # the report again, from a run's records
 
+``RUN_DIR/notes.md``, when there is one, goes into the report after its first lines: what
+the run showed, written by whoever read it.
+
 The report: every process's resident memory over time (a table, the plot) and its growth
 after the warm-up, the counters across their wraps (``seq``, ``t_ms`` and the station's
 command counter), the distances lap by lap, and the failsafe timings (the leader's
@@ -135,7 +138,8 @@ def failsafes_section(s: dict) -> list[str]:
                    "moving again after (s)"],
                   [[c["cause"], lap_of.get(c["start_s"], "-"), f"{c['start_s']:.2f}",
                     _num(c["end_s"], ".2f"), _num(c["watchdog_stop_delay_s"]),
-                    _num(c["resumed_after_s"])] for c in s["link_losses"]])
+                    _num(c["resumed_after_s"])] for c in s["link_losses"]
+                   if c["start_s"] < s["sim_time_s"]])
     out += ["Restarts (SIGKILL, then the same command again) and each motor board's serial "
             "timeouts over the run (0.5 s without a command: the board stops the wheels):", ""]
     out += _table(["process", "killed (s)", "started again (s)"],
@@ -156,7 +160,8 @@ def report(run_dir: Path, docs: Path) -> Path:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True, cwd=Path(__file__).parent).stdout.strip()
     plot(samples, docs / "soak_rss.png")
-    lines = ["# The soak: two simulated hours", "",
+    hours = s["sim_time_s"] / 3600
+    lines = [f"# The soak: {hours:.3g} simulated hour{'' if hours == 1 else 's'}", "",
              f"`python bench/bench_soak.py` (commit {commit}): the built-in `soak` scenario "
              "(`hil/scenarios/soak.toml`; `docs/hil.md`, *The soak*). "
              f"{s['sim_time_s']:.0f} s simulated in {s['wall_time_s']:.0f} s of wall time "
@@ -166,6 +171,9 @@ def report(run_dir: Path, docs: Path) -> Path:
              f"{s['collisions']} collisions; processes that died: "
              f"{', '.join(s['died']) or 'none'}.", "",
              "![RSS over time](soak_rss.png)", ""]
+    notes = run_dir / "notes.md"
+    if notes.exists():  # what the run showed, written by whoever read it
+        lines += [notes.read_text().rstrip(), ""]
     lines += rss_section(samples, s["rss"])
     lines += counters_section(s["counters"])
     lines += laps_section(s["laps"])
