@@ -129,10 +129,11 @@ def drone_camera(east_m: float, north_m: float, altitude_m: float,
     return Transform("site", "drone/camera", east_m, north_m, altitude_m, q)
 
 
-def drone_pose(copter) -> Pose:
-    """The copter (north/east/heading clockwise from north, roll and pitch FRD) in ``site``."""
-    return Pose("drone", copter.east_m, copter.north_m, copter.altitude_m,
-                math.pi / 2 - copter.yaw_rad, copter.roll_rad, -copter.pitch_rad)
+def drone_pose(east_m: float, north_m: float, altitude_m: float, yaw_cw_rad: float,
+               roll_rad: float, pitch_rad: float) -> Pose:
+    """The copter (heading clockwise from north, roll and pitch FRD) in ``site``."""
+    return Pose("drone", east_m, north_m, altitude_m, math.pi / 2 - yaw_cw_rad, roll_rad,
+                -pitch_rad)
 
 
 def distance_pairs(leader: str, followers: list[str]) -> list[tuple[str, str, str]]:

@@ -285,7 +285,8 @@ class McapRecording:
                 tfs.append(model.follower_camera(ros, cam.offset_m, cam.pan_rad))
         if self.drone is not None:
             c = self.drone.autopilot.copter
-            p = model.drone_pose(c)
+            p = model.drone_pose(c.east_m, c.north_m, c.altitude_m, c.yaw_rad, c.roll_rad,
+                                 c.pitch_rad)
             sink.pose(t_ns, p)
             tfs += [model.robot_transform(p),
                     model.drone_camera(c.east_m, c.north_m, c.altitude_m, c.yaw_rad)]

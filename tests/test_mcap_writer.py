@@ -1,0 +1,120 @@
+"""The recording's writer process and its pipe: records become the messages they stand for; a
+stream that ends without its last record (a world that was killed) still leaves a whole
+file; a writer that stops reading never blocks the world."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import marshal
+import math
+import os
+import pickle
+import signal
+import time
+
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from agc.hil.mcap import pipe, topics, wire
+from agc.hil.mcap.writer import Writer, serve
+from agc.hil.plant import Obstacle
+from agc.link import mac, messages
+
+HEADER = wire.Header("leader", ("follower1",), {0: "leader", 1: "follower1"},
+                     (wire.Body("leader"), wire.Body("follower1", 0.2)), False,
+                     (Obstacle(1.0, 1.0, 2.0, 2.0),), ((3.0, 4.0),))
+
+
+class Calls:
+    """A sink that keeps every call: (method, args)."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, tuple]] = []
+
+    def __getattr__(self, name: str):
+        return lambda *args: self.calls.append((name, args))
+
+    def of(self, name: str) -> list[tuple]:
+        return [args for n, args in self.calls if n == name]
+
+
+TELEMETRY = messages.Telemetry(1, 7, 1000, messages.RobotState.MOVING, 1, 1.0, 2.0, 0.5, 0.3,
+                               0.0, 1.2, 0.1, 0.8, 1.0, 0.0, 0, 0)
+
+
+def _fields(msg) -> tuple:
+    """A message's fields as a TELEMETRY record has them (flags as int)."""
+    return tuple(int(v) if isinstance(v, messages.RobotState) else v
+                 for v in (getattr(msg, f.name) for f in dataclasses.fields(msg)))
+
+
+def test_records_become_their_messages(tmp_path):
+    (tmp_path / "leader.log").write_text("leader firmware\n[   0.500] leader: waypoint 1\n")
+    sink = Calls()
+    writer = Writer(sink, HEADER, tmp_path)
+    psdu = mac.encode(mac.data_frame(5, 0x3332, 0x0001, mac.AddrMode.SHORT, 0x0010,
+                                     mac.AddrMode.SHORT, messages.encode(TELEMETRY), True))
+    batch = [(wire.SAMPLE, 0.0, (0.0, 0.0, 0.0, 3.0, 4.0, math.pi, 0.25)),
+             (wire.RADIO, 0.01, psdu),
+             (wire.TELEMETRY, 0.02, _fields(TELEMETRY)),
+             (wire.EVENT, 0.03, {"t_s": 0.03, "event": "waypoint_reached", "waypoint": 1}),
+             (wire.FILES, 0.04), (wire.END, 0.05)]
+    for rec in marshal.loads(marshal.dumps(batch)):  # as the pipe carries them
+        writer.record(rec)
+    poses = sink.of("pose")
+    assert [(t, p.name, p.x_m, p.y_m, p.yaw_rad) for t, p in poses] == [
+        (0, "leader", 0.0, 0.0, 0.0), (0, "follower1", 3.0, 4.0, math.pi)]
+    (t_ns, tfs), = sink.of("transforms")
+    camera = next(tf for tf in tfs if tf.child == "follower1/camera")
+    assert (camera.parent, camera.x_m) == ("follower1", 0.2)
+    assert sink.of("distances") == [(0, {"leader_follower1": 5.0})]
+    assert len(sink.of("scene")) == 1  # with the first sample
+    (t_ns, frame), = sink.of("radio")
+    assert t_ns == 10_000_000 and frame["seq"] == 5 and frame["src"] == 0x0010
+    assert frame["message"] == "Telemetry" and frame["fields"]["t_ms"] == 1000
+    (t_ns, robot, fields), = sink.of("telemetry")
+    assert (t_ns, robot, fields["seq"], fields["states"]) == (20_000_000, "follower1", 7,
+                                                              ["MOVING"])
+    assert sink.of("formation")[0][2]["z_error_m"] == pytest.approx(0.2)
+    assert sink.of("event") == [(30_000_000, {"event": "waypoint_reached", "waypoint": 1})]
+    assert [(t, text) for t, _, _, text in sink.of("log")] == [
+        (40_000_000, "leader firmware"), (500_000_000, "waypoint 1")]  # unstamped: now
+    assert writer.ended
+
+
+def _frames(*batches: list) -> bytes:
+    out = io.BytesIO()
+    for payload in [pickle.dumps(HEADER)] + [marshal.dumps(b) for b in batches]:
+        out.write(wire.length_prefix(payload) + payload)
+    return out.getvalue()
+
+
+def test_a_stream_cut_short_still_leaves_a_whole_file(tmp_path):
+    samples = [(wire.SAMPLE, i / 50, (i / 50, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)) for i in range(10)]
+    data = _frames(samples[:5], samples[5:])
+    out = io.StringIO()
+    path = tmp_path / "run.mcap"
+    done = serve(io.BytesIO(data[:-7]), out, tmp_path, path, "foxglove", None)  # no END
+    assert out.getvalue().startswith('{"ready": true}') and done["complete"] is False
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        poses = list(reader.iter_decoded_messages(topics=[topics.pose("leader")]))
+    assert len(poses) == 5  # the whole first batch; the cut one is dropped
+
+
+def test_a_writer_that_stops_reading_never_blocks_the_world(tmp_path):
+    writer = pipe.WriterProcess(tmp_path, "foxglove", file=False, live=None)
+    try:
+        writer.send(pickle.dumps(HEADER))
+        os.kill(writer.proc.pid, signal.SIGSTOP)
+        start = time.monotonic()
+        for _ in range(8):
+            writer.send(b"\x00" * (1 << 20))
+        assert time.monotonic() - start < 0.5
+        assert writer.backlog_bytes > 0 and writer.failed is None
+        assert writer.close(timeout_s=0.3) == {}
+        assert "writer" in writer.failed and writer.proc.returncode == -signal.SIGKILL
+    finally:
+        writer.kill()
