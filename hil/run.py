@@ -193,7 +193,7 @@ def _summary(stage: Stage, team: Team, outcome: dict, wall: float,
         "drone": stage.drone_summary(outcome["feed_at_stop"]),
         "attacker": None if stage.attacker is None else stage.attacker.summary(),
         "restarts": outcome["restarts"], "device_faults": stage.faults,
-        "rejected": stage.rejected(), "cpu_s": outcome["cpu"],
+        "rejected": stage.rejected(), "cpu_s": outcome["cpu"], "mcap": stage.finish_mcap(),
         "world_profile": None if profile is None else profile.report(
             round(world.now_s * 100))}, reports)
 

@@ -148,6 +148,11 @@ class Stage:
                 if self.world.scenario.ground_station else None,
                 "video_url": self.world.video_url}
 
+    def finish_mcap(self) -> dict | None:
+        """End the MCAP recording (the team has stopped: every record is whole) and wait
+        for its writer; what became of it (the summary's ``mcap``), None without one."""
+        return None if self.mcap is None else self.mcap.close()
+
     def close(self) -> None:
         if self.video is not None:
             self.video.shutdown()

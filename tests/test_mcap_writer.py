@@ -1,6 +1,7 @@
 """The recording's writer process and its pipe: records become the messages they stand for; a
 stream that ends without its last record (a world that was killed) still leaves a whole
-file; a writer that stops reading never blocks the world."""
+file; a writer that stops reading never blocks the world; a writer that dies mid-run fails
+the recording, not the run."""
 
 from __future__ import annotations
 
@@ -118,3 +119,31 @@ def test_a_writer_that_stops_reading_never_blocks_the_world(tmp_path):
         assert "writer" in writer.failed and writer.proc.returncode == -signal.SIGKILL
     finally:
         writer.kill()
+
+
+@pytest.mark.slow
+def test_a_writer_killed_mid_run_fails_the_recording_not_the_run(tmp_path, monkeypatch, capsys):
+    from agc.hil.run import run
+    from agc.hil.scenario import load, with_ground_station
+
+    started: list[pipe.WriterProcess] = []
+
+    class Watched(pipe.WriterProcess):
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            started.append(self)
+
+    monkeypatch.setattr("agc.hil.mcap.record.WriterProcess", Watched)
+
+    def kill_writer(now_s, _world, _operator) -> None:
+        if now_s >= 0.5 and started[0].proc.poll() is None:
+            os.kill(started[0].proc.pid, signal.SIGKILL)
+
+    sc = with_ground_station(load("paper"), False)
+    summary = run(sc, tmp_path / "killed", duration_s=2.0, on_progress=kill_writer)
+    plain = run(sc, tmp_path / "plain", duration_s=2.0, mcap=None)
+    assert summary["stop_reason"] == "duration reached"
+    assert "SIGKILL" in summary["mcap"]["error"]
+    assert "the recording failed" in capsys.readouterr().err
+    assert summary["trajectory_sha256"] == plain["trajectory_sha256"]
+    assert summary["sim_time_s"] == plain["sim_time_s"]
