@@ -1,8 +1,10 @@
 """Recordings for robotics tools: ``run.mcap`` (Foxglove's schemas, or ROS 2 messages for
 ``ros2 bag``), the same channels live over Foxglove's WebSocket, and the export of an
-existing run directory. ``record.py`` watches the world; ``foxglove_sink.py`` and ``ros2.py``
-encode; ``export.py`` reads a run directory back; ``layout.py`` writes the Foxglove layout
-in ``docs/``. The world never imports this package: the stage hooks it in.
+existing run directory. ``record.py`` watches the world and only collects raw records, which
+``pipe.py`` hands (in ``wire.py``'s format) to the writer process, ``writer.py``: it builds the
+messages, which ``foxglove_sink.py`` and ``ros2.py`` encode, writes the file and serves the
+live channels. ``export.py`` feeds the same writer from a run directory; ``layout.py`` writes
+the Foxglove layout in ``docs/``. The world never imports this package: the stage hooks it in.
 """
 
 

@@ -3,8 +3,8 @@ encoded by ``foxglove-sdk`` in Rust) where one fits, JSON with a JSON Schema for
 
 One ``FoxgloveSink`` logs into one ``foxglove.Context``; whatever sinks the context has get
 every message: the MCAP file (``open_mcap``), the live WebSocket server (``live.py``), or
-both. Which thread calls: the world's (poses, radio, telemetry, ...), the recording's image
-worker (images); the SDK's channels are thread-safe. Channels are made on first use.
+both. Which process calls: the recording's writer (``writer.py``, one thread), or
+``agc-hil export``. Channels are made on first use.
 """
 
 from __future__ import annotations

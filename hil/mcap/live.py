@@ -1,10 +1,10 @@
 """The recording served live over Foxglove's WebSocket protocol (``agc-hil run --foxglove
-[HOST:PORT]``): foxglove-sdk's server on its own threads, fed by the same channels as the
-file. Open Foxglove, "Open connection", ``ws://HOST:PORT``. Every channel is advertised as
-it is made; a client subscribes by channel id and gets each message as it is logged (none
-from before it subscribed: a lockstep run may be seconds ahead of a viewer that joins late;
-the site is logged again every few seconds for it). Not provided: playback control,
-services, parameters.
+[HOST:PORT]``): foxglove-sdk's server on its own threads in the recording's writer process
+(``writer.py``), fed by the same channels as the file. Open Foxglove, "Open connection",
+``ws://HOST:PORT``. Every channel is advertised as it is made; a client subscribes by
+channel id and gets each message as it is logged (none from before it subscribed: a lockstep
+run may be seconds ahead of a viewer that joins late; the site is logged again every few
+seconds for it). Not provided: playback control, services, parameters.
 """
 
 from __future__ import annotations
