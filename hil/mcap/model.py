@@ -20,7 +20,6 @@ import re
 import struct
 from dataclasses import dataclass, fields
 
-from agc.hil.summary import TELEMETRY_KEYS
 from agc.link import auth, mac, messages
 
 CAMERA_HEIGHT_M = 0.30
@@ -193,13 +192,22 @@ def _message(payload: bytes) -> dict:
             "fields": message_fields(msg)}
 
 
+TELEMETRY_FIELDS = tuple(f.name for f in fields(messages.Telemetry))
+_STATE_NAMES = tuple((f, f.name) for f in messages.RobotState if f)
+
+
 def telemetry(msg) -> dict:
     """A telemetry frame's fields, with its state's flag names (``msg``: a ``Telemetry``, or
     a row of telemetry.csv, which has no ``seq`` and ``t_ms``)."""
-    names = [f.name for f in fields(msg)] if hasattr(msg, "__dataclass_fields__") \
-        else TELEMETRY_KEYS
+    if isinstance(msg, messages.Telemetry):
+        names: tuple[str, ...] = TELEMETRY_FIELDS
+    else:
+        from agc.hil.summary import TELEMETRY_KEYS  # (importing it costs the writer 0.1 s)
+
+        names = TELEMETRY_KEYS
     out = {k: plain(getattr(msg, k)) for k in names}
-    out["states"] = [f.name for f in messages.RobotState if f and msg.state & f]
+    state = msg.state
+    out["states"] = [name for flag, name in _STATE_NAMES if state & flag]
     return out
 
 

@@ -3,10 +3,10 @@ Foxglove's WebSocket (``--foxglove``), stamped with simulated time.
 
 The world's process only collects: on the world's thread, plain tuples of what it already
 has (``wire.py`` lists them), appended to a list and handed every ``BATCH_PERIOD_S`` of
-simulated time to the writer process (``writer.py``, through ``pipe.py``), which does all
-the rest (decoding, messages, images, the file, the live server) on another core. What it
-watches, none of it changing the run (the same bytes with and without it,
-``tests/test_mcap_record.py``):
+simulated time (``LIVE_BATCH_PERIOD_S`` with a live viewer) to the writer process
+(``writer.py``, through ``pipe.py``), which does all the rest (decoding, messages, images,
+the file, the live server) on another core. What it watches, none of it changing the run
+(the same bytes with and without it, ``tests/test_mcap_record.py``):
 - every body's pose and each follower camera's pan, at the recorder's instants
   (``recorder.RATE_HZ``: the physics is already brought up to them, so no new integration
   step is cut), and the drone's;
@@ -34,6 +34,7 @@ import marshal
 import mmap
 import pickle
 import sys
+import time
 import zlib
 from dataclasses import dataclass, fields
 from operator import attrgetter
@@ -47,7 +48,9 @@ from agc.hil.mcap.pipe import WriterProcess
 from agc.link.messages import Telemetry
 
 PROFILES = ("foxglove", "ros2")
-BATCH_PERIOD_S = 0.1
+BATCH_PERIOD_S = 1.0
+LIVE_BATCH_PERIOD_S = 0.1
+"""With ``--foxglove``: a viewer sees the run a tenth of a simulated second late at most."""
 FILE_PERIOD_S = 1.0
 TELEMETRY_FIELDS = tuple(f.name for f in fields(Telemetry))
 
@@ -110,6 +113,8 @@ class McapRecording:
         self._telemetry_done = 0
         self._events_done = 0
         self._next_batch_s = self._next_file_s = 0.0
+        self._batch_period_s = BATCH_PERIOD_S if options.foxglove is None else \
+            LIVE_BATCH_PERIOD_S
         self._next_image_s: dict[str, float] = {}
         self._ring: mmap.mmap | None = None
         self._ring_path = ""
@@ -236,15 +241,14 @@ class McapRecording:
             return
         values: list[float] = []
         for r, cam in self._bodies:
-            values += (r.x_m, r.y_m, r.heading_rad)
+            values += _POSE(r)
             if cam is not None:
                 values.append(cam.pan_rad)
         if self.drone is not None:
-            c = self.drone.autopilot.copter
-            values += (c.east_m, c.north_m, c.altitude_m, c.yaw_rad, c.roll_rad, c.pitch_rad)
+            values += _COPTER(self.drone.autopilot.copter)
         self.records.append((wire.SAMPLE, now_s, tuple(values)))
         if now_s >= self._next_batch_s:
-            self._next_batch_s = now_s + BATCH_PERIOD_S
+            self._next_batch_s = now_s + self._batch_period_s
             self._hand_over(now_s)
         elif self.pipe.backlog_bytes:
             self.pipe.flush()
@@ -300,14 +304,17 @@ class McapRecording:
         if self.collecting:
             self._hand_over(self.world.now_s, final=True)
         self.collecting = False
+        start_s = time.monotonic()
         done = self.pipe.close()
+        wait_s = time.monotonic() - start_s
         if self._ring is not None:
             self._ring.close()
             self._ring = None
         o = self.options
         self.report = {"file": "run.mcap" if o.file else None, "profile": o.profile,
                        "foxglove": o.foxglove, "error": self.pipe.failed,
-                       "writer_cpu_s": done.get("cpu_s"), "sent_bytes": self.pipe.sent_bytes}
+                       "writer_cpu_s": done.get("cpu_s"), "sent_bytes": self.pipe.sent_bytes,
+                       "close_wait_s": round(wait_s, 3)}
         if self.pipe.failed is not None:
             print(f"agc-hil: the recording failed: {self.pipe.failed}"
                   f"{'; run.mcap holds what came before' if o.file else ''}", file=sys.stderr)
@@ -316,3 +323,5 @@ class McapRecording:
 
 _STATE = TELEMETRY_FIELDS.index("state")
 _BLOCK_FIELDS = attrgetter(*(f.name for f in fields(Block)))
+_POSE = attrgetter("x_m", "y_m", "heading_rad")
+_COPTER = attrgetter("east_m", "north_m", "altitude_m", "yaw_rad", "roll_rad", "pitch_rad")

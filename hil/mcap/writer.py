@@ -33,6 +33,8 @@ SCENE_PERIOD_S = 5.0
 """The site again every so often, so a viewer that joins late has it."""
 OBSTACLE_HEIGHT_M = 0.5
 JPEG_QUALITY = 80
+RADIO_CACHE = 4096
+"""Distinct PSDUs whose decoded fields are kept (the sinks only read them)."""
 NICE = 5
 """How much lower the writer's share of the CPU is than the run's processes' (the lockstep
 run waits for its slowest process; the writer only has to keep up, with the run's idle
@@ -110,6 +112,7 @@ class Writer:
         self._logs: dict[str, LogTail] = {}
         self._log_last_ns = 0
         self._tlog: TlogReader | None = None
+        self._radio_fields: dict[bytes, dict] = {}
         self._tlog_offset = 0
         self._dispatch: dict[int, Callable] = {
             wire.SAMPLE: self.sample, wire.RADIO: self.radio, wire.BLOCKS: self._blocks,
@@ -165,7 +168,14 @@ class Writer:
 
     # -- what the team said ---------------------------------------------------------------
     def radio(self, t_s: float, psdu: bytes) -> None:
-        self.sink.radio(ns(t_s), model.radio_frame(psdu))
+        """A frame's fields, decoded once per distinct PSDU (half the air is ACKs, and
+        retries repeat their frame)."""
+        fields = self._radio_fields.get(psdu)
+        if fields is None:
+            if len(self._radio_fields) >= RADIO_CACHE:
+                self._radio_fields.clear()
+            fields = self._radio_fields[psdu] = model.radio_frame(psdu)
+        self.sink.radio(ns(t_s), fields)
 
     def _telemetry(self, t_s: float, values) -> None:
         from agc.link.messages import RobotState, Telemetry
@@ -264,16 +274,16 @@ def _jpeg(image) -> bytes:
 
 
 # -- the process ------------------------------------------------------------------------------
-def _yield_to_the_run() -> None:
+def _yield_to_the_run(nice: int) -> None:
     """A lower share of the CPU than the run's own processes (best effort: Linux's
     autogroup, which a new session gets, and the process's nice value)."""
     import contextlib
     import os
 
     with contextlib.suppress(OSError), open("/proc/self/autogroup", "w") as f:
-        f.write(str(NICE))
+        f.write(str(nice))
     with contextlib.suppress(OSError):
-        os.nice(NICE)
+        os.nice(nice)
 
 
 def serve(stdin, out, run_dir: Path, path: Path | None, profile: str,
@@ -311,11 +321,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--profile", choices=("foxglove", "ros2"), default="foxglove")
     p.add_argument("--no-file", action="store_true", help="write no run.mcap (serve only)")
     p.add_argument("--foxglove", metavar="HOST:PORT", help="serve the channels live")
+    p.add_argument("--nice", type=int, default=NICE, choices=range(20), metavar="0-19",
+                   help=f"how much lower its CPU share is than the run's (default {NICE})")
     args = p.parse_args(argv)
     import cv2
 
     cv2.setNumThreads(1)
-    _yield_to_the_run()
+    _yield_to_the_run(args.nice)
     path = None if args.no_file else args.run_dir / "run.mcap"
     try:
         done = serve(sys.stdin.buffer, sys.stdout, args.run_dir, path, args.profile,
