@@ -18,8 +18,10 @@ file, so ``run.mcap`` is whole up to what it was given.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import marshal
+import os
 import pickle
 import sys
 import time
@@ -277,9 +279,6 @@ def _jpeg(image) -> bytes:
 def _yield_to_the_run(nice: int) -> None:
     """A lower share of the CPU than the run's own processes (best effort: Linux's
     autogroup, which a new session gets, and the process's nice value)."""
-    import contextlib
-    import os
-
     with contextlib.suppress(OSError), open("/proc/self/autogroup", "w") as f:
         f.write(str(nice))
     with contextlib.suppress(OSError):
@@ -336,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     done["cpu_s"] = time.process_time()
-    print(json.dumps(done), flush=True)
+    with contextlib.suppress(OSError):  # the world is gone (killed): the file is whole
+        os.write(sys.stdout.fileno(), json.dumps(done).encode() + b"\n")
     return 0
 
 
