@@ -279,6 +279,11 @@ class LeaderSection(_Section):
     r_max_radps: float = _key(1.0, Number(0.01, 20.0), "yaw rate limit")
     reached_m: float = _key(0.05, Number(0.001, 1.0), "a waypoint this close is reached")
     watchdog_s: float = _key(0.2, Number(0.02, 2.0), "stop when no command came for this long")
+    broadcast_velocity: bool = _key(False, Flag(), "broadcast the commanded (u, r) and the "
+                                    "odometry heading to the followers (authenticated; "
+                                    "docs/control.md); not the paper's")
+    velocity_broadcast_hz: float = _key(50.0, Number(1.0, 100.0), "rate of that broadcast; "
+                                        "must divide scheduler.rate_hz")
 
 
 @_documented
@@ -289,7 +294,8 @@ class FollowerSection(_Section):
     camera_offset_l_m: float = _key(0.18, Number(0.01, 2.0), "camera ahead of the axle, L")
     z0_m: float = _key(0.80, Number(0.1, 10.0), "desired range to the leader")
     theta0_rad: float = _key(math.pi / 6, Number(-math.pi / 2, math.pi / 2),
-                             "desired bearing (positive: the leader on the right); "
+                             "desired bearing of the leader (CCW; positive: the leader on "
+                             "the follower's left, the follower on the leader's right); "
                              "abs(theta0_rad) <= pan_limit_rad")
     z0_star_m: float = _key(0.82, Number(0.1, 10.0), "range the gain law aims at; z0 < z0* < z1")
     z1_m: float = _key(1.2, Number(0.1, 10.0), "upper range of the formation; z0* < z1")
@@ -306,6 +312,35 @@ class FollowerSection(_Section):
     u_max_mps: float = _key(0.8, Number(0.01, 5.0), "forward speed limit")
     r_max_radps: float = _key(2.0, Number(0.01, 20.0), "yaw rate limit")
     exact_linearising: bool = _key(False, Flag(), "keep the rotation terms (not the paper's)")
+    feed_forward: str = _key("none", OneOf(("none", "estimate", "radio")),
+                             "the leader's velocity added to (17): none (the paper's), "
+                             "estimate (from the marker's track in the odometry frame), "
+                             "radio (the leader's broadcast, falling back to the estimate)")
+    leader_addr16: int = _key(0x0010, ADDR16, "the leader's radio address: the only sender "
+                              "whose velocity broadcast is taken")
+    leader_velocity_timeout_s: float = _key(0.1, Number(0.02, 2.0), "radio feed-forward: a "
+                                            "broadcast older than this is stale, and the "
+                                            "estimate takes over")
+    feed_forward_blend_s: float = _key(0.3, Number(0.01, 5.0), "radio feed-forward: the "
+                                       "hand-over between broadcast and estimate takes this "
+                                       "long, either way")
+    track_gamma: float = _key(0.2, Number(0.0, 1.0, above=True), "DES level factor of the "
+                              "marker's track in the odometry frame (feed-forward, reregister)")
+    track_lambda: float = _key(0.08, Number(0.0, 1.0, above=True), "DES trend factor of that "
+                               "track; its trend is the estimated leader velocity")
+    heading_offset_s: float = _key(2.0, Number(0.1, 60.0), "radio feed-forward: time constant "
+                                   "of the leader-heading offset learnt while it drives "
+                                   "straight")
+    reregister: bool = _key(False, Flag(), "re-register each measurement to now with the "
+                            "follower's odometry (a Smith predictor with an exact model); "
+                            "not the paper's")
+    gain_law: str = _key("paper", OneOf(("paper", "delay_limited")),
+                         "paper: K by eq. (19); delay_limited: K <= gain_delay_ratio / "
+                         "loop_delay_s, held there when the leader's velocity is fed forward")
+    loop_delay_s: float = _key(0.25, Number(0.01, 2.0), "the bearing loop's delay tau, for "
+                               "delay_limited: wheel lag 0.24 s (Pioneer 3-DX) + a period")
+    gain_delay_ratio: float = _key(1 / math.e, Number(0.01, 1.5), "K tau for delay_limited: "
+                                   "1/e gives no overshoot, pi/2 is the stability edge")
     marker_signature: int = _key(1, Number(1, 7), "the leader marker's Pixy2 colour signature")
     marker_diameter_m: float = _key(0.10, Number(0.01, 1.0), "the marker ball's diameter")
     camera_hfov_rad: float = _key(math.radians(60), Number(0.1, 3.0), "camera horizontal "
@@ -314,6 +349,10 @@ class FollowerSection(_Section):
     pan_gain: float = _key(0.5, Number(0.0, 1.0, above=True),
                            "fraction of the blob's offset the pan turns per frame")
     sweep_rate_radps: float = _key(1.0, Number(0.01, 20.0), "pan sweep rate, target lost")
+    pan_servo_rate_radps: float = _key(6.0, Number(0.1, 100.0), "the pan servo's slew rate; beyond "
+                                       "the paper, a frame taken before the servo can have "
+                                       "reached its command (at boot: from the centre) is "
+                                       "not used")
     target_lost_s: float = _key(0.2, Number(0.02, 2.0), "stop when the marker was not seen for "
                                 "this long")
 
@@ -333,6 +372,16 @@ class FollowerSection(_Section):
         if abs(self.theta0_rad) > self.pan_limit_rad:
             raise _Invalid("theta0_rad", f"abs(theta0_rad) <= pan_limit_rad "
                            f"({self.pan_limit_rad:g})", self.theta0_rad)
+        if self.gain_law == "delay_limited" and \
+                self.gain_delay_ratio / self.loop_delay_s < self.gain_k_min_per_s:
+            raise _Invalid("gain_delay_ratio", f"gain_delay_ratio / loop_delay_s >= "
+                           f"gain_k_min_per_s ({self.gain_k_min_per_s:g})",
+                           self.gain_delay_ratio)
+
+    @property
+    def delay_limit_k_per_s(self) -> float:
+        """The gain ``delay_limited`` allows: min(K max, gain_delay_ratio / loop_delay_s)."""
+        return min(self.gain_k_max_per_s, self.gain_delay_ratio / self.loop_delay_s)
 
 
 @_documented
@@ -348,6 +397,9 @@ class SecuritySection(_Section):
     replay_state_file: str = _key("", PATH, "where the last accepted counter of each sender is "
                                   "kept across restarts (empty: not kept, and the banner says "
                                   "so); its directory must exist and be writable")
+    counter_file: str = _key("", PATH, "where this robot's own command counter is kept across "
+                             "restarts (a leader that broadcasts its velocity); empty: the "
+                             "key file's name plus .robotN.counter, N the robot_id")
 
 
 @_documented
@@ -410,12 +462,16 @@ def _build(cls: type[_Section], section: str, table: object, source: str) -> _Se
 
 
 def _between_sections(sections: dict[str, Any], source: str) -> None:
-    rate_hz, telemetry_hz = sections["scheduler"].rate_hz, sections["radio"].telemetry_rate_hz
-    ratio = rate_hz / telemetry_hz
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigError.at(source, "radio", "telemetry_rate_hz",
-                             f"expected a rate that divides scheduler.rate_hz ({rate_hz:g} "
-                             f"Hz), got {shown(telemetry_hz)}")
+    rate_hz = sections["scheduler"].rate_hz
+    rates = [("radio", "telemetry_rate_hz")]
+    if sections["robot"].role == "leader" and sections["leader"].broadcast_velocity:
+        rates.append(("leader", "velocity_broadcast_hz"))
+    for table, key in rates:
+        hz = getattr(sections[table], key)
+        ratio = rate_hz / hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError.at(source, table, key, f"expected a rate that divides "
+                                 f"scheduler.rate_hz ({rate_hz:g} Hz), got {shown(hz)}")
 
 
 def from_tables(data: dict[str, Any], source: str = "<config>", digest: str = "") -> Params:

@@ -40,14 +40,17 @@ def toml_value(v) -> str:
     return repr(v)
 
 
-def robot_config(spec: RobotSpec) -> str:
-    """The robot's config file: who it is, its key and senders, its radio address, and the
+def robot_config(spec: RobotSpec, leader_addr16: int | None = None) -> str:
+    """The robot's config file: who it is, its key and senders, its radio address, for a
+    follower the leader's (whose velocity broadcast it may use: ``leader_addr16``), and the
     scenario's overrides."""
     tables: dict[str, dict] = {
         "robot": {"role": spec.role, "robot_id": spec.robot_id, "name": spec.name},
         "security": {"key_file": KEY_FILE, "senders": list(COMMAND_SENDERS),
                      "replay_state_file": f"{spec.name}.replay.json"},
         "radio": {"addr16": spec.addr16}}
+    if spec.role == "follower" and leader_addr16 is not None:
+        tables["follower"] = {"leader_addr16": leader_addr16}
     for table, values in spec.config.items():
         tables[table] = {**tables.get(table, {}), **values}
     lines: list[str] = []
@@ -72,9 +75,9 @@ def firmware_command(spec: RobotSpec, realtime: bool = False,
 
 
 def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
-                           ui: str | None = None) -> list[str]:
+                           ui: str | None = None, operators: Path | None = None) -> list[str]:
     """``agc-gs run`` as the harness starts it in the run directory; ``ui``: HOST:PORT of the
-    operator's page (else none)."""
+    operator's page (else none), ``operators``: who may log in to it (else an open page)."""
     args = [sys.executable, "-m", "agc.groundstation.station", "--radio", f"dev/{GS}-radio",
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
@@ -83,6 +86,8 @@ def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
     for f in scenario.followers:
         args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
     args += ["--ui", ui] if ui else ["--no-ui"]
+    if ui and operators is not None:
+        args += ["--operators", str(operators.resolve())]  # the run directory is its cwd
     return args if realtime else [*args, "--clock", CLOCK]
 
 
