@@ -134,7 +134,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
             raise ConfigError(f"{args.config}: robot.role: expected \"{kind}\" (this is the "
                               f"{kind} firmware), got {params.robot.role!r}")
         keys, replay = _security(args, params)
-        counter = _send_counter(kind, args, params, keys)
+        counter = _send_counter(args, params, keys)
         clock = make_clock(args.clock)
         ports = _open_ports(kind, args, params)
         clock.bind_ports(ports)
@@ -180,11 +180,13 @@ def _security(args: argparse.Namespace, params: Params) -> tuple[list[TeamKey], 
     return keys, replay
 
 
-def _send_counter(kind: str, args: argparse.Namespace, params: Params,
+def _send_counter(args: argparse.Namespace, params: Params,
                   keys: list[TeamKey]) -> SendCounter | None:
-    """The counter of this robot's own commands (a leader that broadcasts its velocity,
-    with a key), read and first reserved before any port is opened."""
-    if kind != "leader" or not params.leader.broadcast_velocity or not keys:
+    """The counter of this robot's own sealed messages (its telemetry; the leader's velocity
+    broadcast), one per robot, kept across restarts; read and first reserved before any
+    port is opened. None without a key (no radio, or ``authenticate = false``): telemetry
+    then goes unauthenticated, version 1."""
+    if not keys:
         return None
     path = params.security.counter_file or \
         f"{args.key or params.security.key_file}.robot{params.robot.robot_id}.counter"
@@ -204,7 +206,9 @@ def _security_line(params: Params, io: RobotIO) -> str:
     if leader:
         line += f"; leader velocity from {', '.join(f'0x{a:04X}' for a in sorted(leader))}"
     if io.radio is not None and io.radio.sealer is not None:
-        line += "; own commands sealed (velocity broadcast)"
+        line += "; telemetry sealed" + (" (and the velocity broadcast)"
+                                        if params.leader.broadcast_velocity and
+                                        params.robot.role == "leader" else "")
     return line
 
 

@@ -397,9 +397,10 @@ class SecuritySection(_Section):
     replay_state_file: str = _key("", PATH, "where the last accepted counter of each sender is "
                                   "kept across restarts (empty: not kept, and the banner says "
                                   "so); its directory must exist and be writable")
-    counter_file: str = _key("", PATH, "where this robot's own command counter is kept across "
-                             "restarts (a leader that broadcasts its velocity); empty: the "
-                             "key file's name plus .robotN.counter, N the robot_id")
+    counter_file: str = _key("", PATH, "where the counter of this robot's own authenticated "
+                             "messages (its telemetry; the leader's velocity broadcast) is "
+                             "kept across restarts; empty: the key file's name plus "
+                             ".robotN.counter, N the robot_id")
 
 
 @_documented

@@ -1,6 +1,6 @@
-"""The robot's side of authenticated commands: its team key from a file, its replay state
-kept across restarts, the verifier its radio checks commands with, and, for a robot that
-sends commands of its own (the leader's velocity broadcast), its counter and sealer.
+"""The robot's side of authenticated messages: its team key from a file, its replay state
+kept across restarts, the verifier its radio checks commands with, and the counter and
+sealer of what it sends authenticated: its telemetry, and the leader's velocity broadcast.
 
 The key file must be readable by its owner only (as ssh insists for its keys): a key others
 can read is no secret. The replay state is a small JSON file (sender -> last accepted
@@ -97,7 +97,8 @@ def make_verifier(keys: list[TeamKey], senders: tuple[int, ...], replay: ReplayS
 
 
 class SendCounter:
-    """This robot's command counter, never repeated under a key across restarts. Reads the
+    """A sender's counter (a robot's, for its telemetry and velocity broadcast; the ground
+    station's, for its commands), never repeated under a key across restarts. Reads the
     file at once (``SecurityError`` if it is unreadable or holds no counter) and reserves
     the first block at once, so a file that cannot be written fails at boot."""
 
@@ -139,7 +140,8 @@ class SendCounter:
 
 def make_sealer(key: TeamKey, sender16: int,
                 counter: SendCounter) -> Callable[[messages.Message], bytes]:
-    """The radio's sealer: each command authenticated under ``key`` with the next counter."""
+    """The radio's sealer: each message (a command or telemetry) authenticated under ``key``
+    with the next counter."""
 
     def seal(message: messages.Message) -> bytes:
         return auth.seal(key, sender16, counter.next(), message)

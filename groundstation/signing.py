@@ -23,18 +23,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "authenticate = false obey them)")
 
 
-def team_key(args, clock_spec: str = "wall") -> auth.TeamKey | None:
-    """The key to sign with (None with ``--no-auth``), read before any port is opened.
-    Raises SecurityError (one line) when it is missing or bad, or a simulation-only key
-    off the lockstep clock."""
+def team_keys(args, clock_spec: str = "wall") -> list[auth.TeamKey]:
+    """Every key of ``--key`` (none with ``--no-auth``): the first signs the commands, any
+    checks the robots' telemetry. Read before any port is opened. Raises SecurityError (one
+    line) when it is missing or bad, or a simulation-only key off the lockstep clock."""
     if args.no_auth:
-        return None
+        return []
     if not args.key:
         raise SecurityError("no team key: give --key FILE (agc-gs keygen makes one), or "
                             "--no-auth for robots that accept unauthenticated commands")
     keys = load_keys(args.key)
     refuse_simulation_keys(keys, args.key, clock_spec)
-    return keys[0]
+    return keys
+
+
+def team_key(args, clock_spec: str = "wall") -> auth.TeamKey | None:
+    """The key to sign with (None with ``--no-auth``): ``team_keys``' first."""
+    keys = team_keys(args, clock_spec)
+    return keys[0] if keys else None
 
 
 def counters(key: auth.TeamKey | None, args) -> SendCounter | None:

@@ -35,7 +35,7 @@ from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
 from agc.firmware.security import load_keys, refuse_simulation_keys
-from agc.groundstation import mavlink_signing, signing
+from agc.groundstation import mavlink_signing, signing, telemetry_auth
 from agc.groundstation.detect import LeaderDetector
 from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.errors import GroundStationError
@@ -119,6 +119,14 @@ class GroundStation:
         self.waypoints_refused = 0
         """Waypoints the site map refused, from every source."""
         self._seq = 0
+        self._rejection_log = telemetry_auth.RejectionLog()
+
+    @property
+    def telemetry_rejected(self) -> dict[str, int] | None:
+        """Telemetry refused by the radio's verifier, by reason; None without a key (telemetry
+        then goes unauthenticated: ``telemetry_auth.py``)."""
+        verifier = self.radio.receiver.verifier
+        return None if verifier is None else dict(verifier.rejected)
 
     @property
     def ready(self) -> bool:
@@ -178,14 +186,7 @@ class GroundStation:
             if self.console is not None:
                 self.console.on_frame(now_s, frame, self.video.last_jpeg)
         self.take_waypoints()
-        for rec in self.radio.poll():
-            m = rec.message
-            if not isinstance(m, Telemetry):
-                continue
-            if m.robot_id == 0 and m.state & RobotState.WAYPOINT_REACHED:
-                self.queue.mark_reached(m.waypoint_id)
-            if self.console is not None:
-                self.console.on_telemetry(now_s, m, rec.rssi_dbm)
+        self.take_telemetry(now_s)
         if self.console is not None:
             self.console.tick(now_s)
         self._command_leader(now_s)
@@ -197,6 +198,23 @@ class GroundStation:
         out = self.client.take_output()
         if out:
             self.mavlink.write(out)
+
+    def take_telemetry(self, now_s: float) -> None:
+        """The robots' telemetry the radio took (with a key: only authenticated, from a
+        known robot, never replayed): the leader's may advance the queue."""
+        for rec in self.radio.poll():
+            m = rec.message
+            if not isinstance(m, Telemetry):
+                continue
+            if m.robot_id == 0 and m.state & RobotState.WAYPOINT_REACHED and \
+                    self.queue.mark_reached(m.waypoint_id):
+                print(f"agc-gs: waypoint {m.waypoint_id} reached", file=sys.stderr, flush=True)
+            if self.console is not None:
+                self.console.on_telemetry(now_s, m, rec.rssi_dbm)
+        rejected = self.telemetry_rejected
+        line = None if rejected is None else self._rejection_log.due(now_s, rejected)
+        if line is not None:
+            print(f"agc-gs: {line}", file=sys.stderr, flush=True)
 
     def _leader_offset(self) -> tuple[float, float] | None:
         """The leader's ground position from the point under the camera (metres east, north),
@@ -351,7 +369,8 @@ class Opened:
 def _open(args) -> Opened:
     """Everything the station needs, or an error the user can act on (one line)."""
     _check_tlog(args.tlog)
-    key = signing.team_key(args, args.clock)
+    keys = signing.team_keys(args, args.clock)
+    key = keys[0] if keys else None
     counters = signing.counters(key, args)
     followers = dict(args.follower)
     listen = None if args.no_ui else parse_listen(args.ui)
@@ -383,6 +402,8 @@ def _open(args) -> Opened:
     radio.receiver.ignore = (messages.TYPE_LEADER_VELOCITY,)
     radio.configure({"RN": 3})
     radio.sealer = signing.sealer(key, counters, radio)
+    radio.receiver.verifier = telemetry_auth.make_verifier(
+        keys, telemetry_auth.robot_addresses(args.leader, followers))
     ui = None
     if listen is not None:
         desk = Desk()
@@ -432,6 +453,10 @@ def main(argv: list[str] | None = None) -> int:
         tlog.close()
         o.video.close()
     report = scheduler.report()
+    rejected = station.telemetry_rejected
+    print("agc-gs: telemetry not authenticated (no key)" if rejected is None else
+          f"agc-gs: telemetry rejected in all: {telemetry_auth.describe(rejected)}",
+          file=sys.stderr)
     print(f"agc-gs: stopped; frames {o.video.frames} (received {o.video.received}), drone "
           f"{client.phase.value}, waypoints reached {len(station.queue.reached)}, refused "
           f"{station.waypoints_refused}; ticks {report['ticks']}, overruns "

@@ -8,7 +8,11 @@ follower a few times (the follower's telemetry echoes it: the acknowledgement).
 
 The record (``telemetry``, ``telemetry_log``) is every telemetry frame put on the air, as a
 perfect monitor hears it, so a blackout or loss shows in it as what the robots said; the
-mission itself moves only on what the operator's own radio hears.
+mission itself moves only on what the operator's own radio hears. With a team key both take
+only telemetry authenticated by one of the scenario's robots, as the ground station does
+(``groundstation/telemetry_auth.py``): forged or replayed telemetry (an attacker's) is
+neither in the record nor moves the mission; ``rejected`` counts what the operator's own
+radio refused, by reason.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from collections import Counter
 
 import numpy as np
 
+from agc.groundstation import telemetry_auth
 from agc.groundstation.pinhole import bearing_in_robot_frame, ground_to_pixels
 from agc.hil.scenario import Scenario
 from agc.hil.world import World
@@ -47,7 +52,12 @@ class ScriptedOperator:
         self.radio.params.values["RN"] = 3
         self.addr16, self.key, self._counter = addr, key, 0
         self.decoder = xbee.XBeeDecoder(2)
-        self.receiver = messages.MessageReceiver()
+        robots = {r.addr16: r.robot_id for r in scenario.robots}
+        keys = [key] if key is not None else []
+        self.receiver = messages.MessageReceiver(telemetry_auth.make_verifier(keys, robots))
+        """What the operator's radio hears (standing in for the ground station's)."""
+        self.monitor = messages.MessageReceiver(telemetry_auth.make_verifier(keys, robots))
+        """What the record takes off the air."""
         self.leader = world.rigs[scenario.leader.name].robot
         self.leader_addr = scenario.leader.addr16
         self.addr_of = {r.name: r.addr16 for r in scenario.robots}
@@ -66,6 +76,12 @@ class ScriptedOperator:
         self._last_seq: dict[tuple[int, int], int] = {}
         world.air.sniffers.append(self._sniff)  # the record: every telemetry frame sent
         world.every(1.0 / RATE_HZ, self.tick, reads_bodies=True)
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Telemetry the operator's radio refused, by reason (without a key: none)."""
+        verifier = self.receiver.verifier
+        return {} if verifier is None else dict(verifier.rejected)
 
     @property
     def waypoint_id(self) -> int:
@@ -107,7 +123,7 @@ class ScriptedOperator:
         if self._last_seq.get(src) == frame.seq:
             return
         self._last_seq[src] = frame.seq
-        msg = self.receiver.accept(frame.payload)
+        msg = self.monitor.accept(frame.payload)
         if isinstance(msg, messages.Telemetry):
             now_s = self.world.events.now_s
             self.telemetry[msg.robot_id] = msg

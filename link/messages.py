@@ -243,14 +243,19 @@ COMMAND_TYPES = (TYPE_WAYPOINT, TYPE_FORMATION, TYPE_STOP, TYPE_LEADER_VELOCITY)
 """Messages that move robots (the leader's velocity moves the followers, through their
 feed-forward): with a key configured, only their authenticated form (version 2,
 ``link/auth.py``) is accepted."""
+SEALED_TYPES = (*COMMAND_TYPES, TYPE_TELEMETRY)
+"""What a sender with a key seals: its commands, and a robot's telemetry (which moves the
+ground station's waypoint queue and what the operator sees)."""
 
 
 class MessageReceiver:
     """Decodes payloads for a receiving process, never raising: a bad payload gives ``None``
     and one count under its reason in ``rejected``; ``accepted`` counts by message type.
 
-    With a ``verifier`` (``agc.link.auth.Verifier``), commands must come authenticated; without
-    one, authenticated commands cannot be checked and are rejected as ``unknown_key``."""
+    With a ``verifier`` (``agc.link.auth.Verifier``), the types it opens (a robot's: commands;
+    the ground station's: telemetry) must come authenticated, and every authenticated
+    payload goes to it; without one, authenticated payloads cannot be checked and are
+    rejected as ``unknown_key``."""
 
     def __init__(self, verifier: Verifier | None = None,
                  ignore: tuple[int, ...] = ()) -> None:
@@ -276,11 +281,11 @@ class MessageReceiver:
 
     def _decode(self, payload: bytes) -> Message:
         authenticated = len(payload) >= 2 and payload[1] == AUTHENTICATED_VERSION
-        if not authenticated:
-            if self.verifier is not None and payload and payload[0] in COMMAND_TYPES:
-                raise MessageError("unauthenticated", f"version {VERSION} command")
-            return decode(payload)
-        if self.verifier is None:
-            raise MessageError("unknown_key", "an authenticated command, and no key here")
-        # a refusal is an agc.link.auth.Rejected, a MessageError: counted there and in accept
-        return self.verifier.open(payload).message
+        verifier = self.verifier
+        if verifier is not None and (authenticated or payload[:1] and
+                                     payload[0] in verifier.TYPES):
+            # a refusal is an agc.link.auth.Rejected, a MessageError: counted there and here
+            return verifier.open(payload).message
+        if authenticated:
+            raise MessageError("unknown_key", "an authenticated message, and no key here")
+        return decode(payload)

@@ -21,7 +21,7 @@ from pymavlink import mavutil
 
 from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import open_port
-from agc.firmware.security import load_keys
+from agc.firmware.security import SendCounter, load_keys, make_sealer
 from agc.groundstation.line_sources import read_waypoint_file
 from agc.groundstation.operator_input import InputError, PixelWaypoint, StartFrameWaypoint
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
@@ -47,15 +47,17 @@ def _video_file(path, cal, seconds: int, fps: float = 10.0) -> None:
     writer.release()
 
 
-def _commands_for(radio: XBeeRadio, waypoint_id: int, n: int) -> list[WaypointCommand]:
-    """The next ``n`` waypoint commands for ``waypoint_id`` (waits on the radio, bounded)."""
+def _commands_for(radio: XBeeRadio, waypoint_id: int | None,
+                  n: int) -> list[WaypointCommand]:
+    """The next ``n`` waypoint commands for ``waypoint_id`` (None: for any; waits on the
+    radio, bounded)."""
     got: list[WaypointCommand] = []
     deadline = time.monotonic() + EVENT_TIMEOUT_S
     while len(got) < n:
         assert time.monotonic() < deadline, f"no commands for waypoint {waypoint_id}"
         select.select([radio.port.serial.fileno()], [], [], 0.5)  # wait for bytes
         got += [r.message for r in radio.poll() if isinstance(r.message, WaypointCommand)
-                and r.message.waypoint_id == waypoint_id]
+                and waypoint_id in (None, r.message.waypoint_id)]
     return got
 
 
@@ -75,24 +77,34 @@ def test_ground_station_over_udp_video_file_and_waypoint_file(agc_air, copter, t
          "--waypoints", str(tmp_path / "waypoints.txt"), "--tlog", str(tmp_path / "gs.tlog"),
          "--no-ui", "--key", str(team_key)],
         stderr=subprocess.PIPE, text=True)
+    err = StderrLines(gs)
     try:
         first = _commands_for(leader, 1, 10)
         # the pixel waypoint: 1 m to the left of a leader facing east (the drone drifts a little)
         assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in first)
         assert all(m.alpha_rad == pytest.approx(math.pi / 2, abs=0.1) for m in first)
-        leader.send(0x0001, Telemetry(0, 1, 0, RobotState.WAYPOINT_REACHED, 1, *[0.0] * 10,
-                                      0, 0))
+        reached = Telemetry(0, 1, 0, RobotState.WAYPOINT_REACHED, 1, *[0.0] * 10, 0, 0)
+        leader.send(0x0001, reached)  # version 1: anyone could have sent it
+        err.wait_for(r"telemetry rejected: unauthenticated 1$")
+        leader.poll()  # what was sent before the station refused it
+        again = _commands_for(leader, None, 10)
+        assert {m.waypoint_id for m in again} == {1}  # the queue did not advance
+        leader.sealer = make_sealer(load_keys(team_key)[0], 0x0010,
+                                    SendCounter(tmp_path / "leader.counter"))
+        leader.send(0x0001, reached)  # sealed, as the leader's firmware sends it
         assert leader.receiver.rejected == {}  # every command came authenticated
         second = _commands_for(leader, 2, 10)  # 1 m ahead of the leader's start
         assert all(m.d_m == pytest.approx(1.0, abs=0.1) for m in second)
         assert all(m.alpha_rad == pytest.approx(0.0, abs=0.1) for m in second)
         assert [m.seq for m in second] == sorted(m.seq for m in second)
+        text = _stop(gs, err)
     finally:
-        gs.send_signal(signal.SIGINT)
-        _, err = gs.communicate(timeout=30)
+        if gs.poll() is None:
+            gs.kill()
         leader.port.serial.close()
-    assert gs.returncode == 0, err
-    assert "drone holding the leader, waypoints reached 1" in err
+    assert "drone holding the leader, waypoints reached 1" in text
+    assert "agc-gs: waypoint 1 reached" in text
+    assert "agc-gs: telemetry rejected in all: unauthenticated 1" in text
     log = mavutil.mavlink_connection(str(tmp_path / "gs.tlog"))
     kinds = set()
     while (m := log.recv_match()) is not None:

@@ -26,7 +26,13 @@ from agc.groundstation.pinhole import load_calibration, pixels_to_ground
 from agc.groundstation.site_map import SiteMap
 from agc.groundstation.station import GroundStation
 from agc.hil.drone.rig import default_calibration
-from agc.link.messages import FormationCommand, RobotState, StopCommand, Telemetry
+from agc.link.messages import (
+    FormationCommand,
+    MessageReceiver,
+    RobotState,
+    StopCommand,
+    Telemetry,
+)
 
 ALTITUDE_M = 8.0
 
@@ -34,6 +40,7 @@ ALTITUDE_M = 8.0
 class FakeRadio:
     def __init__(self) -> None:
         self.sent: list[tuple[int, object]] = []
+        self.receiver = MessageReceiver()  # no key: telemetry is not authenticated
 
     def send(self, dest16: int, message) -> None:
         self.sent.append((dest16, message))

@@ -43,7 +43,8 @@ class XBeeRadio:
         self._next_frame_id = 1
         self._inbox: list[Received] = []
         self.sealer: Callable[[messages.Message], bytes] | None = None
-        """For a sender of commands: message -> authenticated payload (``agc.link.auth.seal``)."""
+        """For a sender with a key: message -> authenticated payload (``agc.link.auth.seal``),
+        applied to its commands and telemetry (``messages.SEALED_TYPES``)."""
 
     def _frame_id(self) -> int:
         fid = self._next_frame_id
@@ -77,8 +78,9 @@ class XBeeRadio:
 
     # -- loop ------------------------------------------------------------------------------
     def send(self, dest16: int, message: messages.Message) -> None:
-        """``message`` to ``dest16``; commands sealed by ``sealer`` when one is set."""
-        if self.sealer is not None and message.TYPE in messages.COMMAND_TYPES:
+        """``message`` to ``dest16``; commands and telemetry sealed by ``sealer`` when one is
+        set."""
+        if self.sealer is not None and message.TYPE in messages.SEALED_TYPES:
             payload = self.sealer(message)
         else:
             payload = messages.encode(message)

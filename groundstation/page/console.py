@@ -109,6 +109,11 @@ class ConsoleStation(Protocol):
     def waypoints_refused(self) -> int:
         """Waypoints refused, from every source."""
 
+    @property
+    def telemetry_rejected(self) -> dict[str, int] | None:
+        """Telemetry refused, by reason (forged, replayed, unauthenticated: never shown);
+        None when telemetry is not authenticated (no key)."""
+
     def drone_pose(self) -> DronePose | None: ...
 
     def place(self, entry: Entry) -> Waypoint: ...
@@ -316,7 +321,8 @@ class Console:
             "link": st.radio.link_quality(),
             "ground_station": {"fps": None if fps is None else round(fps, 1),
                                "input_errors": st.input_errors,
-                               "waypoints_refused": st.waypoints_refused},
+                               "waypoints_refused": st.waypoints_refused,
+                               "telemetry_rejected": st.telemetry_rejected},
         }
 
     @staticmethod

@@ -253,6 +253,8 @@ function renderStatus(s) {
     ["TX status", JSON.stringify(link.tx_status)],
     ["RSSI", link.rssi_dbm == null ? "–" : `${link.rssi_dbm} dBm`],
     ["rejected", JSON.stringify(link.rejected)],
+    ["telemetry rejected", s.ground_station.telemetry_rejected == null ? "not authenticated (no key)"
+      : JSON.stringify(s.ground_station.telemetry_rejected)],
   ];
   document.getElementById("status").replaceChildren(...rows.flatMap(([k, v]) => {
     const dt = document.createElement("dt"); dt.textContent = k;
