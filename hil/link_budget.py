@@ -1,6 +1,6 @@
 """The radio link budget of a team: bytes per second on each radio's UART and the share of
-the 2.4 GHz channel, for the paper's rates (waypoints at 50 Hz, telemetry at 10 Hz per
-robot) with the leader's velocity broadcast (50 Hz) on or off.
+the 2.4 GHz channel, for the paper's rates (sealed waypoints at 50 Hz, sealed telemetry at
+10 Hz per robot) with the leader's (sealed) velocity broadcast (50 Hz) on or off.
 
 Every size is measured by encoding a representative message with the codecs the robots use
 (``agc.link``: the authenticated envelope, the XBee API frame, the 802.15.4 MAC frame), so a
@@ -77,7 +77,7 @@ def streams(followers: int, broadcast: bool = True) -> list[Stream]:
     out = [Stream("waypoint", "groundstation", ("leader",), WAYPOINT_HZ,
                   auth.seal(KEY, 0x0001, 1, WAYPOINT), True)]
     out += [Stream(f"telemetry {r}", r, ("groundstation",), TELEMETRY_HZ,
-                   messages.encode(TELEMETRY), True) for r in robots]
+                   auth.seal(KEY, 0x0010 + i, 1, TELEMETRY), True) for i, r in enumerate(robots)]
     if broadcast:  # every radio in range hears a broadcast: the followers and the station
         out.append(Stream("leader velocity", "leader", (*robots[1:], "groundstation"),
                           VELOCITY_HZ, auth.seal(KEY, 0x0010, 1, VELOCITY), False))
