@@ -280,7 +280,8 @@ def _report(summary: dict, out: Path) -> None:
     rejected = {r: n for r, c in summary.get("rejected", {}).items()
                 if (n := sum(c.values()))}
     if rejected:
-        print("  commands rejected: " + ", ".join(f"{r} {n}" for r, n in rejected.items()))
+        print("  rejected (robots: commands; groundstation, operator: telemetry): " +
+              ", ".join(f"{r} {n}" for r, n in rejected.items()))
     print(f"summary: {out / 'summary.json'}")
 
 

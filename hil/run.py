@@ -30,6 +30,7 @@ from agc.hil.launch import (
     firmware_command,
     ground_station_command,
     robot_config,
+    telemetry_rejected,
 )
 from agc.hil.mcap.record import McapOptions
 from agc.hil.operator import ScriptedOperator
@@ -193,9 +194,17 @@ def _summary(stage: Stage, team: Team, outcome: dict, wall: float,
         "drone": stage.drone_summary(outcome["feed_at_stop"]),
         "attacker": None if stage.attacker is None else stage.attacker.summary(),
         "restarts": outcome["restarts"], "device_faults": stage.faults,
-        "rejected": stage.rejected(), "cpu_s": outcome["cpu"],
+        "rejected": _rejected(stage, team), "cpu_s": outcome["cpu"],
         "world_profile": None if profile is None else profile.report(
             round(world.now_s * 100))}, reports)
+
+
+def _rejected(stage: Stage, team: Team) -> dict:
+    """What each robot rejected, and the ground station (its telemetry refused), by reason."""
+    out = stage.rejected()
+    if GS in team.procs and (said := telemetry_rejected(team.log_path(GS))) is not None:
+        out[GS] = said
+    return out
 
 
 class _PageWatch:

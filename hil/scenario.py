@@ -234,9 +234,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "the operator's clicks, in order", "m"),
                  "settle_s": Key(float, 5.0, Number(0.0, 600.0), "wait after the last waypoint")},
     "attacker": {"start_s": Key(float, 5.0, TIME, "first attack; <= duration_s"),
-                 "rate_hz": Key(float, 10.0, Number(0.1, 100.0), "attack frames per second"),
+                 "rate_hz": Key(float, 10.0, Number(0.1, 100.0), "forged and replayed "
+                                "commands to the target per second"),
                  "replay_delay_s": Key(float, 2.0, Number(0.0, 3600.0), "replay frames this old"),
-                 "target": Key(str, "leader", ROBOT_NAME, "a robot's name")},
+                 "target": Key(str, "leader", ROBOT_NAME, "a robot's name"),
+                 "telemetry_rate_hz": Key(float, 0.0, Number(0.0, 100.0), "forged and "
+                                          "replayed telemetry to the ground station per "
+                                          "second; 0: none")},
     "robot": {"name": Key(str, REQUIRED, ROBOT_NAME, "unique; names its files in the run"),
               "role": Key(str, REQUIRED, OneOf(("leader", "follower")), "exactly one leader"),
               "robot_id": Key(int, 0, Number(0, 255), "unique; the leader 0, followers 1-255"),
@@ -566,7 +570,8 @@ def _attacker(r: _Reader, data: dict, robots, duration_s: float) -> AttackerSpec
     v = r.values(r.table(data, "attacker"), "attacker", "attacker")
     _named(r, "attacker.target", v["target"], robots)
     _in_run(r, "attacker.start_s", v["start_s"], duration_s)
-    return AttackerSpec(v["start_s"], v["rate_hz"], v["replay_delay_s"], v["target"])
+    return AttackerSpec(v["start_s"], v["rate_hz"], v["replay_delay_s"], v["target"],
+                        v["telemetry_rate_hz"])
 
 
 # -- the rest, and the whole ------------------------------------------------------------------

@@ -58,11 +58,7 @@ class Stage:
             self.faults = device_faults.install(world, scenario.device_faults, world.seed)
             self.operator = ScriptedOperator(world, scenario, self.clicks, self.drone,
                                              scripted=ui is None, key=self.key)
-            self.attacker = None
-            if scenario.attacker is not None:
-                target = next(r for r in scenario.robots if r.name == scenario.attacker.target)
-                self.attacker = Attacker(world, scenario.attacker, target.addr16, world.seed,
-                                         lambda: self.operator.complete_s is not None)
+            self.attacker = self._attacker(scenario)
             self.recorder = Recorder(world, self.operator, run_dir)
             if mcap is not None and mcap.active:
                 self.mcap = McapRecording(world, self.operator, self.recorder, self.drone,
@@ -71,6 +67,19 @@ class Stage:
         except BaseException:
             self.close()
             raise
+
+    def _attacker(self, scenario: Scenario) -> Attacker | None:
+        """The attacker, counting what reaches its target robot and the ground station (or
+        the scripted operator in its place)."""
+        if scenario.attacker is None:
+            return None
+        target = next(r for r in scenario.robots if r.name == scenario.attacker.target)
+        attacker = Attacker(self.world, scenario.attacker, target.addr16, self.world.seed,
+                            lambda: self.operator.complete_s is not None, GS_ADDR16)
+        attacker.watch(target.name, self.world.rigs[target.name].radio)
+        attacker.watch(GS if scenario.ground_station else "operator",
+                       self._gs_xbee if scenario.ground_station else self.operator.radio)
+        return attacker
 
     def _key(self, file: str, purpose: str, given: list[TeamKey] | None) -> TeamKey:
         """The run's key for ``purpose`` in ``file`` (owner-only): the keys given; in
@@ -96,6 +105,7 @@ class Stage:
         radio_port = DevicePort(GS, "radio", PtyPort(), None)
         radio = self.world.add_radio(GS, GS_ADDR16, radio_port.write)
         radio_port.consumer = radio.from_host
+        self._gs_xbee = radio
         self._gs_radio = radio_port
         clicks = DevicePort(GS, "clicks", PtyPort(), None)
         self.world.add_ports([radio_port, clicks])
@@ -125,8 +135,12 @@ class Stage:
         self.world.alias(f"dev/{name}", port)
 
     def rejected(self) -> dict:
-        """What each robot's radio rejected, by reason, as its last telemetry reported it."""
-        out = {}
+        """What each robot's radio rejected, by reason, as its last telemetry reported it;
+        without the ground station, what the scripted operator's radio refused of telemetry
+        (``operator``)."""
+        out: dict[str, dict] = {}
+        if not self.world.scenario.ground_station and self.operator.receiver.verifier:
+            out["operator"] = self.operator.rejected
         for spec in self.world.scenario.robots:
             t = self.operator.telemetry.get(spec.robot_id)
             if t is not None:

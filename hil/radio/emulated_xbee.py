@@ -57,6 +57,9 @@ class EmulatedXBee:
         self.name = name
         self.air, self.events = medium, events
         self._to_host = to_host
+        self.delivery_watchers: list[Callable[[mac.MacFrame], None]] = []
+        """Called with each data frame handed to the host (after the duplicate check): the
+        harness's accounting (``hil/attacker.py``), never the host's view."""
         overrides: dict[str, int | str] = {
             "MY": addr16, "AP": api_mode, "BD": bd, "NI": node_id if node_id is not None else name,
             "SL": default_serial_low(name) if serial_low is None else serial_low,
@@ -242,6 +245,8 @@ class EmulatedXBee:
             return
         self._last_seq[key] = frame.seq
         self.stats.rx_delivered += 1
+        for watcher in self.delivery_watchers:
+            watcher(frame)
         rssi = max(0, min(0xFF, round(-rssi_dbm)))
         self.params.values["DB"] = rssi
         options = xbee.RX_OPT_ADDRESS_BROADCAST if frame.is_broadcast else 0
