@@ -54,8 +54,10 @@ class ScriptedOperator:
         self.decoder = xbee.XBeeDecoder(2)
         robots = {r.addr16: r.robot_id for r in scenario.robots}
         keys = [key] if key is not None else []
-        self.receiver = messages.MessageReceiver(telemetry_auth.make_verifier(keys, robots))
-        """What the operator's radio hears (standing in for the ground station's)."""
+        self.receiver = messages.MessageReceiver(telemetry_auth.make_verifier(keys, robots),
+                                                 ignore=(messages.TYPE_LEADER_VELOCITY,))
+        """What the operator's radio hears (standing in for the ground station's, which
+        drops the leader's broadcast unread too)."""
         self.monitor = messages.MessageReceiver(telemetry_auth.make_verifier(keys, robots))
         """What the record takes off the air."""
         self.leader = world.rigs[scenario.leader.name].robot

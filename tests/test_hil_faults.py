@@ -65,6 +65,8 @@ def test_each_firmware_killed_once_stops_restarts_and_the_mission_completes(agc_
         assert f"agc-{'leader' if name == 'leader' else 'follower'}" in before  # kept
         assert "started again by the harness" in after and "image" in after  # booted again
     assert s["exit_status"] == {"leader": 0, "follower1": 0, "follower2": 0}
+    # each restarted robot's sealed telemetry counted on from its file: none refused
+    assert s["rejected"]["operator"] == {}
     rows = (result.run_dir / "telemetry.csv").read_text().splitlines()
     assert any(float(r.split(",")[0]) < 30.0 for r in rows[1:])  # the record before the kill
 

@@ -18,10 +18,12 @@ def test_the_followers_take_the_leaders_broadcast_across_a_leader_restart(agc_te
                       ground_station=False)
     s = result.summary
     assert s["collisions"] == 0 and s["restarts"]
+    rejected = dict(s["rejected"])
+    assert rejected.pop("operator") == {}  # the restarted leader's telemetry taken at once
     assert all(r == {"bad_tag": 0, "replay": 0, "unknown_sender": 0, "malformed": 0}
-               for r in s["rejected"].values())
+               for r in rejected.values())
     leader_log = (result.run_dir / "leader.log").read_text()
-    assert leader_log.count("own commands sealed (velocity broadcast)") == 2  # both boots
+    assert leader_log.count("telemetry sealed (and the velocity broadcast)") == 2  # both boots
     assert (result.run_dir / "team.key.robot0.counter").exists()
     for name in ("follower1", "follower2"):
         log = (result.run_dir / f"{name}.log").read_text()
