@@ -35,9 +35,10 @@ CLOSE_TIMEOUT_S = 120.0
 F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 
 
-def command(run_dir: Path, profile: str, file: bool, live: str | None) -> list[str]:
-    """The writer's command line."""
-    cmd = [sys.executable, "-m", "agc.hil.mcap.writer", str(run_dir), "--profile", profile]
+def command(profile: str, file: bool, live: str | None) -> list[str]:
+    """The writer's command line, for a writer started in the run directory (its own is
+    ``.``: the run directory may be relative to ours, as a sweep's runner gives it)."""
+    cmd = [sys.executable, "-m", "agc.hil.mcap.writer", ".", "--profile", profile]
     cmd += [] if file else ["--no-file"]
     return cmd + ([] if live is None else ["--foxglove", live])
 
@@ -46,7 +47,7 @@ class WriterProcess:
     def __init__(self, run_dir: Path, profile: str, file: bool, live: str | None) -> None:
         """Start ``python -m agc.hil.mcap.writer`` for ``run_dir``. Raises ``McapError``
         when it cannot be started."""
-        cmd = command(run_dir, profile, file, live)
+        cmd = command(profile, file, live)
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (the writer's life long; closed by close)
         try:
             self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
