@@ -1,8 +1,9 @@
 """Finding the robots' top markers in a drone frame. Pure (frames in, pixels out).
 
 The leader carries a red disc on its axle centre and a blue disc R_h at L ahead; each follower
-a disc of its own colour. Each colour is thresholded in HSV and its connected components
-measured (area, sub-pixel centroid). The leader is the largest red blob with a blue blob
+a disc of its own colour (in teams of up to three; larger teams carry tags: ``tags.py``).
+Each colour is thresholded in HSV and its connected components measured (area, sub-pixel
+centroid). The leader is the largest red blob with a blue blob
 within the expected distance; its heading in the image points from red to blue. To keep the
 per-frame cost small, a detector that saw the leader searches a window around the last
 position first, and the whole frame only when the window comes up empty.
@@ -27,6 +28,8 @@ HSV_RANGES = {
     "magenta": (((140, 100, 60), (165, 255, 255)),),
 }
 FOLLOWER_COLOURS = ("green", "yellow", "magenta")
+COLOUR_TEAM_MAX = len(FOLLOWER_COLOURS)
+"""Teams of more followers carry ArUco tags instead of colours (``tags.py``)."""
 MIN_AREA_PX = 6
 
 

@@ -122,6 +122,9 @@ class Scenario:
     drone_calibration: str = ""
     """An absolute path (a relative one in the file is taken from the file's folder)."""
     drone_fps: float = 30.0
+    drone_tag_size_m: float = 0.2
+    """The ArUco tag on each follower's top in teams of more than three, black border
+    included (``hil/drone/camera.py``)."""
     ground_station: bool = False
     """Run ``agc-gs run`` in the loop (needs the drone); the scripted operator then clicks."""
     gs_altitude_m: float = 8.0
@@ -224,6 +227,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "existing file (relative: from the scenario's folder)"),
                                  "camera calibration (empty: the built-in one)"),
               "fps": Key(float, 30.0, Number(1.0, 120.0), "drone camera frame rate", "frames/s"),
+              "tag_size_m": Key(float, 0.2, Number(0.08, 0.22), "side of the ArUco tag on each "
+                                "follower's top (teams of more than three), black border "
+                                "included; a white margin a sixth as wide goes round it"),
               "mavlink_loss": Key(float, 0.0, Number(0.0, 1.0), "probability that a 10 ms burst "
                                   "of MAVLink is lost", "probability")},
     "ground_station": {"enabled": Key(bool, False, FLAG, "agc-gs in the loop (needs the drone)"),
@@ -595,7 +601,8 @@ def _settings(r: _Reader, data: dict, site: _Site, base_dir: Path | None) -> dic
                 pixel_noise_dn=noise["pixel_noise_dn"], lighting=noise["lighting"],
                 drone=drone["enabled"], drone_x_m=drone["x_m"], drone_y_m=drone["y_m"],
                 drone_calibration=_calibration(r, drone["calibration"], base_dir),
-                drone_fps=drone["fps"], mavlink_loss=drone["mavlink_loss"],
+                drone_fps=drone["fps"], drone_tag_size_m=drone["tag_size_m"],
+                mavlink_loss=drone["mavlink_loss"],
                 ground_station=gs["enabled"], gs_altitude_m=gs["altitude_m"])
 
 

@@ -6,11 +6,18 @@ pitch to the pinhole model). Intrinsics and lens distortion come from an OpenCV 
 file. Each frame: the site's ground (a seeded concrete texture with painted 1 m lines, the
 obstacles' footprints) warped by the ground-to-image homography, each robot drawn at its
 top's height (a dark body and its coloured discs: the leader's red body disc on the axle
-centre and blue disc R_h at L ahead; each follower its own colour), then the lens distortion
-applied with a remap, then optional sensor noise and motion blur.
+centre and blue disc R_h at L ahead; each follower its own colour, or in a team of more than
+three its ArUco tag: ``RobotTop.tag_id``), then the lens distortion applied with a remap, then
+optional sensor noise and motion blur.
+
+A tag is the dictionary's bit pattern (``groundstation/tags.py``) printed ``tag_size_m`` wide
+(black border included) on a white square one cell wider each side, centred on the axle with
+its top row towards the robot's nose, drawn in perspective through the ground-to-image
+homography at the top's height and box-filtered from a 4x finer drawing (anti-aliased as the
+discs are).
 
 Not modelled: obstacle heights (they are drawn as footprints), shadows, exposure, vignetting,
-rolling shutter.
+rolling shutter; a tag's gloss, its print's grey levels beyond one black and one white.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ import cv2
 import numpy as np
 
 from agc.groundstation.pinhole import Calibration, ground_to_pixels
+from agc.groundstation.tags import QUIET_CELLS, TAG_CELLS, TAG_DICTIONARY
 from agc.hil.plant import Obstacle
 
 MAP_PX_PER_M = 40.0
@@ -32,6 +40,10 @@ HEAD_RADIUS_M = 0.06
 LEADER_BODY_BGR = (30, 30, 210)
 LEADER_HEAD_BGR = (210, 60, 20)
 FOLLOWER_BGR = ((40, 190, 40), (20, 200, 220), (200, 40, 200))
+TAG_SIZE_M = 0.2
+TAG_BLACK, TAG_WHITE = 25, 225
+TAG_SUPERSAMPLE = 4
+TAG_PX_PER_CELL = 8
 
 
 @dataclass(frozen=True)
@@ -41,13 +53,19 @@ class RobotTop:
     heading_rad: float
     leader: bool
     index: int = 0
+    """A follower's colour (0-2), when it carries no tag."""
+    tag_id: int | None = None
+    """A follower's ArUco tag id (its robot id), drawn instead of its colour disc."""
 
 
 class DroneCameraRenderer:
     def __init__(self, cal: Calibration, obstacles: tuple[Obstacle, ...], seed: int,
                  extent_m: tuple[float, float, float, float] = (-6.0, -6.0, 16.0, 10.0),
-                 noise_dn: float = 3.0, offset_l_m: float = 0.18) -> None:
+                 noise_dn: float = 3.0, offset_l_m: float = 0.18,
+                 tag_size_m: float = TAG_SIZE_M) -> None:
         self.cal, self.noise_dn, self.offset_l_m = cal, noise_dn, offset_l_m
+        self.tag_size_m = tag_size_m
+        self._tags: dict[int, np.ndarray] = {}
         self.rng = np.random.default_rng(seed)
         self.x0, self.y0, self.x1, self.y1 = extent_m
         self.ground = self._ground_map(obstacles)
@@ -124,9 +142,51 @@ class DroneCameraRenderer:
         if robot.leader:
             _circle(img, body, DISC_RADIUS_M * scale, LEADER_BODY_BGR)
             _circle(img, head, HEAD_RADIUS_M * scale, LEADER_HEAD_BGR)
+        elif robot.tag_id is not None:
+            self._draw_tag(img, robot, robot.tag_id, ce, cn, h, yaw)
         else:
             _circle(img, body, DISC_RADIUS_M * scale,
                     FOLLOWER_BGR[robot.index % len(FOLLOWER_BGR)])
+
+    def _draw_tag(self, img, robot: RobotTop, tag_id: int, ce, cn, h, yaw) -> None:
+        """The tag and its white margin, warped onto ``img`` (the ideal, undistorted image)
+        within its bounding box only."""
+        bitmap = self._tag_bitmap(tag_id)
+        half_m = self.tag_size_m * (TAG_CELLS + 2 * QUIET_CELLS) / TAG_CELLS / 2
+        c, s = np.cos(robot.heading_rad), np.sin(robot.heading_rad)
+        # the bitmap's corners (top left first, clockwise) in the robot's frame: forward, left
+        corners = [(half_m, half_m), (half_m, -half_m), (-half_m, -half_m), (-half_m, half_m)]
+        ground = np.array([[robot.x_m + f * c - lf * s - ce, robot.y_m + f * s + lf * c - cn]
+                           for f, lf in corners])
+        quad = ground_to_pixels(self._ideal, ground, h, yaw).astype(np.float32)
+        x0, y0 = np.floor(quad.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(quad.max(axis=0)).astype(int) + 1
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, img.shape[1]), min(y1, img.shape[0])
+        if x1 <= x0 or y1 <= y0:
+            return
+        k, side = TAG_SUPERSAMPLE, bitmap.shape[0]
+        src = np.array([[0, 0], [side, 0], [side, side], [0, side]], np.float32)
+        hom = cv2.getPerspectiveTransform(src, ((quad - (x0, y0)) * k).astype(np.float32))
+        size = ((x1 - x0) * k, (y1 - y0) * k)
+        fine = cv2.warpPerspective(bitmap, hom, size, flags=cv2.INTER_NEAREST)
+        cover = cv2.warpPerspective(np.full_like(bitmap, 255), hom, size,
+                                    flags=cv2.INTER_NEAREST)
+        grey = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        alpha = cv2.resize(cover, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        alpha = (alpha.astype(np.float32) / 255.0)[..., None]
+        roi = img[y0:y1, x0:x1]
+        roi[:] = np.rint(roi * (1.0 - alpha) + grey[..., None] * alpha).astype(np.uint8)
+
+    def _tag_bitmap(self, tag_id: int) -> np.ndarray:
+        """The tag with its white margin, ``TAG_PX_PER_CELL`` pixels a cell, cached."""
+        if tag_id not in self._tags:
+            n, m = TAG_PX_PER_CELL, QUIET_CELLS * TAG_PX_PER_CELL
+            code = cv2.aruco.generateImageMarker(
+                cv2.aruco.getPredefinedDictionary(TAG_DICTIONARY), tag_id, TAG_CELLS * n)
+            framed = cv2.copyMakeBorder(code, m, m, m, m, cv2.BORDER_CONSTANT, value=255)
+            tag = np.where(framed > 127, TAG_WHITE, TAG_BLACK).astype(np.uint8)
+            self._tags[tag_id] = tag
+        return self._tags[tag_id]
 
 
 def _circle(img, centre, radius_px: float, bgr) -> None:

@@ -28,11 +28,14 @@ import cv2
 import numpy as np
 
 from agc.groundstation import mavlink_signing
+from agc.groundstation.detect import COLOUR_TEAM_MAX
 from agc.groundstation.frame_feed import FrameRing, jpeg_record
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
+from agc.groundstation.tags import TAG_IDS
 from agc.hil.drone.autopilot import Autopilot
 from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
 from agc.hil.drone.copter import Quadcopter
+from agc.hil.errors import HarnessError
 from agc.hil.pty import PtyPort
 from agc.hil.scenario import Scenario
 from agc.hil.world import DevicePort, World
@@ -60,7 +63,8 @@ class DroneRig:
                                                      east_m=scenario.drone_x_m))
         self.renderer = DroneCameraRenderer(cal, scenario.obstacles,
                                             zlib.crc32(f"drone:{world.seed}".encode()),
-                                            scenario.site_extent_m)
+                                            scenario.site_extent_m,
+                                            tag_size_m=scenario.drone_tag_size_m)
         self.mavlink_loss = scenario.mavlink_loss
         self.mavlink_lost = 0
         """Bursts of MAVLink lost (either way), with ``mavlink_loss``."""
@@ -85,7 +89,12 @@ class DroneRig:
         within 10 % of the width and of the height of the centre."""
         self._period_s = 1.0 / scenario.drone_fps
         self._leader = scenario.leader.name
-        self._followers = [f.name for f in scenario.followers]
+        tagged = len(scenario.followers) > COLOUR_TEAM_MAX
+        self._followers = [(f.name, f.robot_id if tagged else None) for f in scenario.followers]
+        """Each follower's name and tag id (None: it carries its colour)."""
+        if tagged and any(f.robot_id not in TAG_IDS for f in scenario.followers):
+            raise HarnessError(f"a team of {len(scenario.followers)} followers carries ArUco "
+                               f"tags: robot ids must be 1-{TAG_IDS[-1]}")
         world.every(AUTOPILOT_PERIOD_S, self._tick)
         world.every(1.0 / scenario.drone_fps, self._frame, reads_bodies=True)
 
@@ -133,8 +142,8 @@ class DroneRig:
         robots = [RobotTop(r.x_m, r.y_m, r.heading_rad, True) for r in
                   [self.world.rigs[self._leader].robot]]
         robots += [RobotTop(self.world.rigs[n].robot.x_m, self.world.rigs[n].robot.y_m,
-                            self.world.rigs[n].robot.heading_rad, False, i)
-                   for i, n in enumerate(self._followers)]
+                            self.world.rigs[n].robot.heading_rad, False, i, tag)
+                   for i, (n, tag) in enumerate(self._followers)]
         if c.altitude_m > 2.0:
             self._count_centred(robots[0], c)
         if not realtime and self.owner == OWNER:
