@@ -9,9 +9,10 @@
 ``send`` streams waypoint commands to the leader over an XBee radio (the paper's experiment:
 a fixed (d, alpha) at 50 Hz) and prints what it sent and the TX status tally. ``detect``
 finds the robots in one drone image and prints the leader's ground position and heading
-relative to the camera. Bad arguments (every number is checked against its range as it
-is parsed, ``docs/inputs.md``), an unreachable port or a bad calibration file give one clear
-line and exit 2, before anything is sent.
+relative to the camera, and any followers' ArUco tags (ids and pixels). Bad arguments
+(every number is checked against its range as it is parsed, ``docs/inputs.md``), an
+unreachable port or a bad calibration file give one clear line and exit 2, before anything
+is sent.
 """
 
 from __future__ import annotations
@@ -156,6 +157,7 @@ def _detect(args) -> int:
     from agc.groundstation.detect import LeaderDetector, follower_blobs
     from agc.groundstation.locate import leader_pose
     from agc.groundstation.pinhole import load_calibration
+    from agc.groundstation.tags import TAG_IDS, TagTracker
 
     cal = load_calibration(args.calib)
     frame = cv2.imread(args.image) if Path(args.image).is_file() else None
@@ -165,7 +167,10 @@ def _detect(args) -> int:
     sighting = LeaderDetector().detect(frame)
     out: dict = {"image": args.image, "leader": None,
                  "followers": [None if b is None else {"u": b.u, "v": b.v}
-                               for b in follower_blobs(frame, 3)]}
+                               for b in follower_blobs(frame, 3)],
+                 "tags": [{"id": t.robot_id, "u": t.u, "v": t.v, "width_px": t.width_px}
+                          for t in sorted(TagTracker(TAG_IDS).detect(frame).values(),
+                                          key=lambda t: t.robot_id)]}
     if sighting is not None:
         x, y, h = leader_pose(cal, sighting, 0.0, 0.0, args.altitude, args.yaw)
         out["leader"] = {"body_px": sighting.body_px, "head_px": sighting.head_px,
@@ -181,6 +186,9 @@ def _detect(args) -> int:
               f"camera, heading {math.degrees(lead['heading_rad']):+.1f} deg from east "
               f"(pixels {sighting.body_px[0]:.1f}, {sighting.body_px[1]:.1f}; confidence "
               f"{sighting.confidence:.2f})")
+    if not args.json and out["tags"]:
+        print("tags: " + ", ".join(f"{t['id']} at ({t['u']:.1f}, {t['v']:.1f})"
+                                   for t in out["tags"]))
     return 0
 
 

@@ -2,11 +2,14 @@
 (``hil/drone/camera.py``), found by the ground station (``groundstation/tags.py``) in rendered
 frames. The 10^4-frame count and the timings are in ``bench/bench_tags.py``."""
 
+import json
 import math
 
+import cv2
 import numpy as np
 import pytest
 
+from agc.groundstation import cli
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
 from agc.groundstation.tags import TagError, TagTracker
 from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
@@ -95,3 +98,14 @@ def test_only_the_teams_ids_once_each():
     assert set(TagTracker([1, 2, 3]).detect(frame)) == {1}  # 9: not ours; 2: twice
     with pytest.raises(TagError, match=r"robot ids \[50\] have no tag"):
         TagTracker([1, 50])
+
+
+def test_agc_gs_detect_lists_the_tags(tmp_path, capsys):
+    cal_path = default_calibration()
+    renderer = DroneCameraRenderer(load_calibration(cal_path), (), seed=6)
+    frame = renderer.render(0.8, 0.0, 4.0, 0.0, [RobotTop(1.6, 0.0, 0.0, True), *_team()])
+    cv2.imwrite(str(tmp_path / "frame.png"), frame)
+    assert cli.main(["detect", str(tmp_path / "frame.png"), "--calib", cal_path,
+                     "--altitude", "4", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [t["id"] for t in out["tags"]] == [1, 2, 3, 4] and out["leader"] is not None

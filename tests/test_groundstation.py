@@ -60,6 +60,7 @@ def test_detect_prints_the_leader_relative_to_the_camera():
     assert math.dist((out["leader"]["east_m"], out["leader"]["north_m"]), rel) < 0.02
     assert out["leader"]["heading_rad"] == pytest.approx(0.4, abs=math.radians(2))
     assert sum(f is not None for f in out["followers"]) == 2
+    assert out["tags"] == []  # a team of two: colours
     text = _gs("detect", str(DATA / "drone_frame.png"), "--calib", str(CAL), "--altitude", "4")
     assert text.stdout.startswith("leader: ")
 

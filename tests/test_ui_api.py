@@ -22,9 +22,10 @@ from agc.groundstation.line_sources import LineSources
 from agc.groundstation.page.console import Console
 from agc.groundstation.page.desk import Desk
 from agc.groundstation.page.web import WebUi, parse_listen
-from agc.groundstation.pinhole import load_calibration, pixels_to_ground
+from agc.groundstation.pinhole import ground_to_pixels, load_calibration, pixels_to_ground
 from agc.groundstation.site_map import SiteMap
 from agc.groundstation.station import GroundStation
+from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
 from agc.hil.drone.rig import default_calibration
 from agc.link.messages import (
     FormationCommand,
@@ -285,3 +286,27 @@ def test_listen_addresses():
         with pytest.raises(ValueError):
             parse_listen(bad)
     assert math.isfinite(ALTITUDE_M)
+
+
+@pytest.mark.parametrize("team", [2, 8])
+def test_state_has_every_follower_by_id_and_its_slot(team):
+    """Up to three followers told apart by colour, more by their tags: the state lists each
+    by robot id where the frame shows it, and each one's slot (from its telemetry)."""
+    station = FakeStation()
+    console = Console(station, Desk(), {rid: 0x0010 + rid for rid in range(1, team + 1)})
+    robots = [RobotTop(1.0, 2.0, 0.0, True)] + [
+        RobotTop(1.0 - 0.6 * (1 + k // 2), 2.0 + (0.5 if k % 2 else -0.5) * (1 + k // 2),
+                 0.0, False, k, k + 1 if team > 3 else None) for k in range(team)]
+    renderer = DroneCameraRenderer(station.cal, (), seed=4)
+    console.on_frame(0.0, renderer.render(0.0, 2.0, 5.0, 0.0, robots), None)
+    for rid in range(1, team + 1):
+        console.on_telemetry(0.0, Telemetry(rid, 1, 0, RobotState.MOVING, 0, *[0.0] * 5,
+                                            0.8, 0.5, 1.2, 0.8 + 0.1 * rid, 0.5, 0, 0), -45)
+    state = console.snapshot(0.0)
+    truth = ground_to_pixels(station.cal, np.array([[r.x_m, r.y_m - 2.0] for r in robots[1:]]),
+                             5.0 - ROBOT_TOP_M, 0.0)
+    assert [f["robot_id"] for f in state["followers"]] == list(range(1, team + 1))
+    for f, (u, v) in zip(state["followers"], truth, strict=True):
+        assert f["by"] == ("tag" if team > 3 else "colour")
+        assert math.dist((f["u"], f["v"]), (u, v)) < 2.0
+    assert [s["robot_id"] for s in state["slots"]] == list(range(1, team + 1))

@@ -26,9 +26,9 @@ import cv2
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from agc.groundstation.detect import follower_blobs
 from agc.groundstation.drone_control import DroneClient, Phase
 from agc.groundstation.estop import StopSender
+from agc.groundstation.followers import FollowerFinder, FollowerSighting
 from agc.groundstation.operator_input import PixelWaypoint
 from agc.groundstation.page import desk as d
 from agc.groundstation.pinhole import Calibration, ground_to_pixels
@@ -49,7 +49,7 @@ COPTER_MODES = {n: e.name.removeprefix("COPTER_MODE_") for n, e in mav2.enums["C
 ``pymavlink.mavutil``'s table would set ``MAVLINK_DIALECT`` in the environment on import)."""
 FORMATION_RESEND_S = 0.2
 FORMATION_MAX_SENDS = 50
-FOLLOWER_BLOB_PERIOD_S = 0.2
+FOLLOWER_FIND_PERIOD_S = 0.2
 PUBLISH_PERIOD_S = 0.1
 JPEG_QUALITY = 80
 ROBOT_TOP_M = 0.25
@@ -72,8 +72,8 @@ class ConsoleState:
     telemetry: dict[int, tuple[float, Telemetry, int]] = field(default_factory=dict)
     formation: dict[int, FormationRequest] = field(default_factory=dict)
     frame_times_s: list[float] = field(default_factory=list)
-    followers_px: list[list[float] | None] = field(default_factory=list)
-    next_blobs_s: float = 0.0
+    followers_seen: dict[int, FollowerSighting] = field(default_factory=dict)
+    next_find_s: float = 0.0
     next_publish_s: float = 0.0
     stop_seq: int = 0
 
@@ -124,8 +124,10 @@ class ConsoleStation(Protocol):
 class Console:
     def __init__(self, station: ConsoleStation, desk: d.Desk, followers: dict[int, int],
                  running: bool = True, leader_addr16: int = 0x0010) -> None:
-        """``followers``: robot id -> the follower's 16-bit radio address."""
+        """``followers``: robot id -> the follower's 16-bit radio address. Raises ``TagError``
+        for a team of more than three with ids that have no ArUco tag."""
         self.station, self.desk, self.followers = station, desk, followers
+        self.finder = FollowerFinder(followers)
         self.s = ConsoleState(running=running)
         self.stops = StopSender({0: leader_addr16, **followers})
         self._jpeg_frame: d.Frame | None = None
@@ -143,10 +145,9 @@ class Console:
         times = self.s.frame_times_s
         times.append(now_s)
         del times[:-31]
-        if now_s >= self.s.next_blobs_s and self.followers:
-            self.s.next_blobs_s = now_s + FOLLOWER_BLOB_PERIOD_S
-            self.s.followers_px = [None if b is None else [b.u, b.v] for b in
-                                   follower_blobs(frame, len(self.followers))]
+        if now_s >= self.s.next_find_s and self.followers:
+            self.s.next_find_s = now_s + FOLLOWER_FIND_PERIOD_S
+            self.s.followers_seen = self.finder.find(frame)
         if jpeg is None:
             ok, buf = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
             jpeg = buf.tobytes() if ok else None
@@ -312,7 +313,7 @@ class Console:
             "leader": leader,
             "robots": [self._robot(now_s - t_rx, rid, t, rssi)
                        for rid, (t_rx, t, rssi) in sorted(s.telemetry.items())],
-            "followers_px": s.followers_px,
+            "followers": self._followers_seen(),
             "slots": self._slots(px),
             "waypoints": waypoints,
             "formation": {str(rid): {"z0_m": r.z0_m, "theta0_rad": r.theta0_rad,
@@ -336,6 +337,15 @@ class Console:
                 ("z_m", t.z_m), ("theta_rad", t.theta_rad), ("gain_k_per_s", t.gain_k_per_s),
                 ("z0_m", t.z0_m), ("theta0_rad", t.theta0_rad))})
         return out
+
+    def _followers_seen(self) -> list[dict]:
+        """Every follower the station knows, where the newest frame looked at shows it (u, v
+        null when not seen), and by what it was told apart ("colour" or "tag")."""
+        seen = self.s.followers_seen
+        return [{"robot_id": rid, "by": self.finder.by,
+                 "u": None if rid not in seen else round(seen[rid].u, 1),
+                 "v": None if rid not in seen else round(seen[rid].v, 1)}
+                for rid in sorted(self.followers)]
 
     def _slots(self, px) -> list[dict]:
         """Where each follower's camera should be: z0 behind the leader's marker, turned by

@@ -4,7 +4,9 @@
 // /ws; everything it does goes through /api/ (docs/ui.md).
 "use strict";
 
-const FOLLOWER_COLOURS = ["#30c040", "#d0d020", "#d040d0", "#40d0d0"];
+// followers 1-3 in their discs' colours, then others (a team of more carries tags)
+const FOLLOWER_COLOURS = ["#30c040", "#d0d020", "#d040d0", "#40d0d0", "#ff9040", "#a0a0ff",
+  "#ffffff", "#80ff80"];
 const PLOT_WINDOW_S = 60;
 const DRAG_RADIUS_PX = 14;
 
@@ -100,16 +102,19 @@ function draw() {
   for (const slot of state.slots) {
     if (slot.u == null) continue;
     ctx.setLineDash([4, 4]);
-    ctx.strokeStyle = FOLLOWER_COLOURS[(slot.robot_id - 1) % FOLLOWER_COLOURS.length];
+    ctx.strokeStyle = followerColour(slot.robot_id);
+    ctx.lineWidth = 1;
     circle(slot.u, slot.v, 10);
     ctx.setLineDash([]);
+    label(String(slot.robot_id), slot.u, slot.v, ctx.strokeStyle);
   }
-  state.followers_px.forEach((p, i) => {
-    if (!p) return;
-    ctx.strokeStyle = FOLLOWER_COLOURS[i % FOLLOWER_COLOURS.length];
+  for (const f of state.followers) {  // every follower the station knows, where it is seen
+    if (f.u == null) continue;
+    ctx.strokeStyle = followerColour(f.robot_id);
     ctx.lineWidth = 2;
-    circle(p[0], p[1], 14);
-  });
+    circle(f.u, f.v, 14);
+    label(`f${f.robot_id}`, f.u + 18, f.v - 14, ctx.strokeStyle);
+  }
   const leader = state.leader;
   if (leader && leader.px) {
     ctx.strokeStyle = "#ff5050";
@@ -140,6 +145,19 @@ function drawPath() {
   for (let i = 1; i < points.length; i++) {
     line(points[i - 1].u, points[i - 1].v, points[i].u, points[i].v);
   }
+}
+
+function followerColour(robotId) {
+  return FOLLOWER_COLOURS[(robotId - 1) % FOLLOWER_COLOURS.length];
+}
+
+function label(text, u, v, colour) {
+  ctx.font = "bold 11px sans-serif";
+  ctx.textAlign = "center"; ctx.textBaseline = "middle";
+  ctx.fillStyle = "rgba(0,0,0,0.6)";
+  ctx.fillRect(u - 3 - 3.5 * text.length, v - 7, 6 + 7 * text.length, 14);
+  ctx.fillStyle = colour;
+  ctx.fillText(text, u, v);
 }
 
 function line(u0, v0, u1, v1) { ctx.beginPath(); ctx.moveTo(u0, v0); ctx.lineTo(u1, v1); ctx.stroke(); }
@@ -223,11 +241,16 @@ function renderWaypoints(s) {
 function renderRobots(s) {
   const body = document.querySelector("#robots tbody");
   const fmt = (v, k = 1, digits = 2) => (v == null ? "–" : (v * k).toFixed(digits));
+  const inImage = (r) => {
+    const f = s.followers.find((f) => f.robot_id === r.robot_id);
+    if (r.robot_id === 0) return s.leader && s.leader.px ? "markers" : "not seen";
+    return !f ? "–" : f.u == null ? "not seen" : f.by;
+  };
   body.replaceChildren(...s.robots.map((r) => {
     const row = document.createElement("tr");
     row.dataset.robot = r.name;
     for (const text of [r.name, r.state.join(", "), fmt(r.z_m), fmt(r.theta_rad, 180 / Math.PI, 1),
-      fmt(r.gain_k_per_s), r.age_s.toFixed(1)]) {
+      fmt(r.gain_k_per_s), r.age_s.toFixed(1), inImage(r)]) {
       const cell = document.createElement("td");
       cell.textContent = text;
       row.append(cell);
@@ -311,7 +334,7 @@ function drawPlot(nowS) {
   }
   let i = 0;
   for (const [name, series] of history) {
-    g.strokeStyle = FOLLOWER_COLOURS[i % FOLLOWER_COLOURS.length];
+    g.strokeStyle = followerColour(Number(name.replace("follower", "")) || i + 1);
     g.lineWidth = 2;
     g.beginPath();
     series.forEach(([t, z], k) => {
