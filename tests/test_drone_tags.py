@@ -2,6 +2,7 @@
 (``hil/drone/camera.py``), found by the ground station (``groundstation/tags.py``) in rendered
 frames. The 10^4-frame count and the timings are in ``bench/bench_tags.py``."""
 
+import dataclasses
 import json
 import math
 
@@ -14,7 +15,9 @@ from agc.groundstation.pinhole import ground_to_pixels, load_calibration
 from agc.groundstation.tags import TagError, TagTracker
 from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
 from agc.hil.drone.flyover import calibration_720p, flyover
-from agc.hil.drone.rig import default_calibration
+from agc.hil.drone.rig import default_calibration, follower_marks
+from agc.hil.errors import HarnessError
+from agc.hil.scenario import load
 
 TEAM = range(1, 9)
 
@@ -109,3 +112,14 @@ def test_agc_gs_detect_lists_the_tags(tmp_path, capsys):
                      "--altitude", "4", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert [t["id"] for t in out["tags"]] == [1, 2, 3, 4] and out["leader"] is not None
+
+
+def test_tags_on_teams_of_more_than_three_colours_on_smaller():
+    assert follower_marks(load("paper")) == [("follower1", None), ("follower2", None)]
+    team8 = load("team8")
+    assert follower_marks(team8) == [(f"follower{i}", i) for i in TEAM]
+    far = dataclasses.replace(team8, robots=tuple(
+        dataclasses.replace(r, robot_id=50) if r.name == "follower8" else r
+        for r in team8.robots))
+    with pytest.raises(HarnessError, match="robot ids must be 1-49"):
+        follower_marks(far)

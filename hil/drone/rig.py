@@ -50,6 +50,19 @@ def default_calibration() -> str:
     return str(resources.files("agc.hil").joinpath("data/drone_camera.yaml"))
 
 
+def follower_marks(scenario: Scenario) -> list[tuple[str, int | None]]:
+    """Each follower's name and the ArUco tag id on its top: its robot id in a team of more
+    than three, else None (it carries its colour, in order of robot id). Raises
+    ``HarnessError`` for a tagged follower whose id has no tag."""
+    followers = scenario.followers
+    if len(followers) <= COLOUR_TEAM_MAX:
+        return [(f.name, None) for f in followers]
+    if any(f.robot_id not in TAG_IDS for f in followers):
+        raise HarnessError(f"a team of {len(followers)} followers carries ArUco tags: robot "
+                           f"ids must be 1-{TAG_IDS[-1]}")
+    return [(f.name, f.robot_id) for f in followers]
+
+
 class DroneRig:
     def __init__(self, world: World, scenario: Scenario, owner: str = OWNER,
                  signing_key: bytes | None = None,
@@ -89,12 +102,7 @@ class DroneRig:
         within 10 % of the width and of the height of the centre."""
         self._period_s = 1.0 / scenario.drone_fps
         self._leader = scenario.leader.name
-        tagged = len(scenario.followers) > COLOUR_TEAM_MAX
-        self._followers = [(f.name, f.robot_id if tagged else None) for f in scenario.followers]
-        """Each follower's name and tag id (None: it carries its colour)."""
-        if tagged and any(f.robot_id not in TAG_IDS for f in scenario.followers):
-            raise HarnessError(f"a team of {len(scenario.followers)} followers carries ArUco "
-                               f"tags: robot ids must be 1-{TAG_IDS[-1]}")
+        self._followers = follower_marks(scenario)
         world.every(AUTOPILOT_PERIOD_S, self._tick)
         world.every(1.0 / scenario.drone_fps, self._frame, reads_bodies=True)
 
