@@ -14,18 +14,22 @@ CPU over the whole ``run()`` and the writer process's CPU (``mcap.writer_cpu_s``
 core). The goal: the recording adds at most 5 % to the world's CPU and the mission's wall.
 Wall time on a shared machine is noisy: read the CPU figures beside it.
 
-Measured (the whole paper mission without the drone, 212 s simulated; medians of 3,
-alternating; this 2-core machine shared with another engineer's benchmarks, load 2-4;
-same trajectories with and without in every run):
+Measured (the whole paper mission, 212 s simulated, to its end; medians of 2, alternating
+none, foxglove, foxglove, none; this 2-core machine with another engineer's soak running at
+nice 10 beside it, load 3-4; the same trajectories with and without in every run):
 
-| recording | run() wall s | mission wall s | world CPU s | writer CPU s |
+| mission | recording | run() wall s | world CPU s | writer CPU s (another core) |
 | --- | --- | --- | --- | --- |
-| before (in the world's process, 672a5a4) | | | | |
-| none | 55.7 | | 21.7 | |
-| foxglove | 70.5 (+27 %) | | 28.0 (+29 %) | |
-| after (a writer process) | | | | |
-| none | RESULTS | | | |
-| foxglove | | | | |
+| without the drone, before (the recording in the world's process, 672a5a4) | none | 55.7 | 21.7 | |
+| | foxglove | 70.5 (+27 %) | 28.0 (+29 %) | |
+| without the drone, now (a writer process) | none | 52.9 | 20.9 | |
+| | foxglove | 55.3 (+4.7 %) | 21.4 (+2.5 %) | 5.5 (10 % of the mission's wall) |
+| drone + ground station, now | none | 110.2 | 54.2 | |
+| | foxglove | 117.2 (+6.3 %) | 58.2 (+7.3 %) | 8.6 (7 % of the mission's wall) |
+
+Run to run the wall figures move by 5-15 % here (one of the two ground-station pairs: +1.5 %,
+the other +11 %). The writer needs a core's tenth beside the run: on a machine whose cores are
+all busy, its CPU comes out of the run's.
 """
 
 from __future__ import annotations
