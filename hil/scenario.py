@@ -149,6 +149,9 @@ class Scenario:
     drone_fps: float = 30.0
     drone_battery_s: float = 1200.0
     """The drone's flight time on its battery; its failsafe lands it at 20 % left."""
+    drone_tag_size_m: float = 0.2
+    """The ArUco tag on each follower's top in teams of more than three, black border
+    included (``hil/drone/camera.py``)."""
     ground_station: bool = False
     """Run ``agc-gs run`` in the loop (needs the drone); the scripted operator then clicks."""
     gs_altitude_m: float = 8.0
@@ -256,6 +259,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
               "battery_s": Key(float, 1200.0, Number(60.0, 30 * DAY_S), "flight time on a "
                                "full battery (the failsafe lands it at 20 % left: 16 min "
                                "into the default's); a tethered drone: longer than the run"),
+              "tag_size_m": Key(float, 0.2, Number(0.08, 0.22), "side of the ArUco tag on each "
+                                "follower's top (teams of more than three), black border "
+                                "included; a white margin a sixth as wide goes round it"),
               "mavlink_loss": Key(float, 0.0, Number(0.0, 1.0), "probability that a 10 ms burst "
                                   "of MAVLink is lost", "probability")},
     "ground_station": {"enabled": Key(bool, False, FLAG, "agc-gs in the loop (needs the drone)"),
@@ -281,9 +287,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
              "rss_period_s": Key(float, 10.0, Number(0.1, 3600.0), "every process's resident "
                                  "memory into rss.csv this often (world time)")},
     "attacker": {"start_s": Key(float, 5.0, TIME, "first attack; <= duration_s"),
-                 "rate_hz": Key(float, 10.0, Number(0.1, 100.0), "attack frames per second"),
+                 "rate_hz": Key(float, 10.0, Number(0.1, 100.0), "forged and replayed "
+                                "commands to the target per second"),
                  "replay_delay_s": Key(float, 2.0, Number(0.0, 3600.0), "replay frames this old"),
-                 "target": Key(str, "leader", ROBOT_NAME, "a robot's name")},
+                 "target": Key(str, "leader", ROBOT_NAME, "a robot's name"),
+                 "telemetry_rate_hz": Key(float, 0.0, Number(0.0, 100.0), "forged and "
+                                          "replayed telemetry to the ground station per "
+                                          "second; 0: none")},
     "robot": {"name": Key(str, REQUIRED, ROBOT_NAME, "unique; names its files in the run"),
               "role": Key(str, REQUIRED, OneOf(("leader", "follower")), "exactly one leader"),
               "robot_id": Key(int, 0, Number(0, 255), "unique; the leader 0, followers 1-255"),
@@ -621,7 +631,8 @@ def _attacker(r: _Reader, data: dict, robots, duration_s: float) -> AttackerSpec
     v = r.values(r.table(data, "attacker"), "attacker", "attacker")
     _named(r, "attacker.target", v["target"], robots)
     _in_run(r, "attacker.start_s", v["start_s"], duration_s)
-    return AttackerSpec(v["start_s"], v["rate_hz"], v["replay_delay_s"], v["target"])
+    return AttackerSpec(v["start_s"], v["rate_hz"], v["replay_delay_s"], v["target"],
+                        v["telemetry_rate_hz"])
 
 
 # -- the rest, and the whole ------------------------------------------------------------------
@@ -645,8 +656,8 @@ def _settings(r: _Reader, data: dict, site: _Site, base_dir: Path | None) -> dic
                 pixel_noise_dn=noise["pixel_noise_dn"], lighting=noise["lighting"],
                 drone=drone["enabled"], drone_x_m=drone["x_m"], drone_y_m=drone["y_m"],
                 drone_calibration=_calibration(r, drone["calibration"], base_dir),
-                drone_fps=drone["fps"], mavlink_loss=drone["mavlink_loss"],
-                drone_battery_s=drone["battery_s"],
+                drone_fps=drone["fps"], drone_tag_size_m=drone["tag_size_m"],
+                drone_battery_s=drone["battery_s"], mavlink_loss=drone["mavlink_loss"],
                 ground_station=gs["enabled"], gs_altitude_m=gs["altitude_m"])
 
 
