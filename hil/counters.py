@@ -1,6 +1,7 @@
 """The counters on the air, watched across their wraps: every robot's telemetry ``seq``
 (16 bits) and ``t_ms`` (32 bits), and every command sender's ``seq``, ``t_ms`` and
-authentication counter (32 bits, never wrapping), as a perfect monitor hears the frames
+authentication counter (32 bits, never wrapping; a robot's too, for its sealed telemetry and
+broadcasts: one counter), as a perfect monitor hears the frames
 put on the air (``Air.sniffers``; a MAC retransmission, which repeats its MAC sequence
 number, is counted once).
 
@@ -95,6 +96,12 @@ class CounterWatch:
                 len(p) >= 2 + TELEMETRY_HEAD.size:
             robot_id, seq, t_ms = TELEMETRY_HEAD.unpack_from(p, 2)
             self._heard(f"telemetry robot {robot_id}", seq, t_ms, clock_ms)
+        elif p[:2] == bytes((messages.TYPE_TELEMETRY, auth.AUTH_VERSION)) and \
+                len(p) >= auth.HEADER.size + TELEMETRY_HEAD.size:  # sealed: its fields follow
+            _, _, _, sender, counter = auth.HEADER.unpack_from(p)
+            robot_id, seq, t_ms = TELEMETRY_HEAD.unpack_from(p, auth.HEADER.size)
+            self._heard(f"telemetry robot {robot_id}", seq, t_ms, clock_ms)
+            self.counters.setdefault(f"0x{sender:04X}", Stream(32)).update(counter)
         elif len(p) >= auth.HEADER.size + COMMAND_HEAD.size and \
                 p[0] in messages.COMMAND_TYPES and p[1] == auth.AUTH_VERSION:
             kind, _, _, sender, counter = auth.HEADER.unpack_from(p)

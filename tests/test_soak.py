@@ -132,7 +132,9 @@ def test_the_station_resumes_its_queue_and_its_counters(soak):
     assert ids == [65534, 65535, 1, 2, 3, 4, 5, 6]  # each placed once, across the restart
     assert re.search(r"agc-gs: waypoint \d+ at", after)  # it went on placing them
     assert "waypoints reached" in after
-    assert all(r["replay"] == 0 and r["bad_tag"] == 0 for r in s["rejected"].values())
+    # the robots took every command, the station every telemetry (it names only what it saw)
+    assert all(r.get("replay", 0) == 0 and r.get("bad_tag", 0) == 0
+               for r in s["rejected"].values())
     counter = s["counters"]["counter"]["0x0001"]
     assert counter["backwards"] == 0  # never a counter used twice
     assert s["counters"]["seq"]["commands 0x0001 type 0x01"]["backwards"] == 0
