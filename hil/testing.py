@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from agc.hil.run import run
+from agc.hil.run import DEFAULT_MCAP, run
 from agc.hil.scenario import Scenario, load, parse, with_ground_station
 
 
@@ -39,10 +39,13 @@ def agc_team(tmp_path):
               duration_s: float | None = None, on_progress=None,
               text: str | None = None, realtime: bool = False,
               images: bool = False, ground_station: bool | None = None,
-              key_file: Path | None = None) -> TeamRun:
+              key_file: Path | None = None, mcap: bool = False) -> TeamRun:
         """``scenario``: a built-in name, a path, a Scenario, or (with ``text``) a label for
         TOML given inline. ``ground_station``: True or False to override the scenario (False
-        also leaves the drone out: the operator sends (d, alpha) to the leader itself)."""
+        also leaves the drone out: the operator sends (d, alpha) to the leader itself).
+        ``mcap``: record ``run.mcap`` as ``agc-hil run`` does (off: a mission test is about
+        the team; the recording has tests of its own, and its writer's CPU would slow the
+        other tests running beside it)."""
         if text is not None:
             sc = parse(text, str(scenario))
         elif isinstance(scenario, Scenario):
@@ -53,7 +56,8 @@ def agc_team(tmp_path):
             sc = with_ground_station(sc, ground_station)
         run_dir = tmp_path / f"run{next(counter)}"
         summary = run(sc, run_dir, seed=seed, duration_s=duration_s, realtime=realtime,
-                      images=images, on_progress=on_progress, key_file=key_file)
+                      images=images, on_progress=on_progress, key_file=key_file,
+                      mcap=DEFAULT_MCAP if mcap else None)
         return TeamRun(summary, run_dir)
 
     return start

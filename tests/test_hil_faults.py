@@ -61,8 +61,11 @@ def _speeds(run_dir, name):
 
 
 def test_each_firmware_killed_once_stops_restarts_and_the_mission_completes(agc_team):
-    result = agc_team("restarts.toml", text=_short_paper(RESTARTS), ground_station=False)
+    # recorded as agc-hil run records: three processes killed under the recording's writer
+    result = agc_team("restarts.toml", text=_short_paper(RESTARTS), ground_station=False,
+                      mcap=True)
     s = result.summary
+    assert s["mcap"]["error"] is None and (result.run_dir / "run.mcap").stat().st_size > 0
     assert s["stop_reason"] == "mission complete" and s["collisions"] == 0
     assert s["waypoints"]["reached"] == 3
     assert [r["robot"] for r in s["restarts"]] == ["leader", "follower1", "follower2"]
