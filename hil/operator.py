@@ -6,8 +6,10 @@ as the ground station will send them; it advances to the next waypoint when the 
 telemetry reports the current one reached. It sends each scheduled formation change to its
 follower a few times (the follower's telemetry echoes it: the acknowledgement).
 
-The record (``telemetry``, ``telemetry_log``) is every telemetry frame put on the air, as a
-perfect monitor hears it, so a blackout or loss shows in it as what the robots said; the
+The record is every telemetry frame put on the air, as a perfect monitor hears it, handed
+to each of ``telemetry_listeners`` (the recorder, the MCAP recording) as it comes, and the
+last of each robot kept in ``telemetry`` (nothing else is kept: a long run's memory stays
+flat), so a blackout or loss shows in it as what the robots said; the
 mission itself moves only on what the operator's own radio hears. With a team key both take
 only telemetry authenticated by one of the scenario's robots, as the ground station does
 (``groundstation/telemetry_auth.py``): forged or replayed telemetry (an attacker's) is
@@ -28,6 +30,7 @@ placed, so clicks the station never read are clicked again.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 
 import numpy as np
 
@@ -91,7 +94,8 @@ class ScriptedOperator:
         self.reached_s: list[float] = []
         self.complete_s: float | None = None
         self.telemetry: dict[int, messages.Telemetry] = {}
-        self.telemetry_log: list[tuple[float, messages.Telemetry]] = []
+        self.telemetry_listeners: list[Callable[[float, messages.Telemetry], None]] = []
+        """Called with (now_s, message) for each telemetry frame in the record."""
         self.tx_status: Counter[int] = Counter()
         self._seq = (scenario.soak.seq_start - 1) & 0xFFFF
         self._frame_id = 0
@@ -172,7 +176,8 @@ class ScriptedOperator:
         if isinstance(msg, messages.Telemetry):
             now_s = self.world.events.now_s
             self.telemetry[msg.robot_id] = msg
-            self.telemetry_log.append((now_s, msg))
+            for listener in self.telemetry_listeners:
+                listener(now_s, msg)
             if self.clicks is not None:  # beside a ground station, this is how it hears
                 self._progress(now_s, msg)
 

@@ -6,7 +6,11 @@ line per sample (``repr`` floats, so the trajectories' sha256 is a bit-exact fin
 the run) and are flushed to the OS once per ``FLUSH_PERIOD_S`` of simulated time;
 ``events.json`` is rewritten then (atomically) when it changed. So a run killed at any point
 (SIGKILL, power cut) leaves every record readable up to its last simulated second, and
-``agc-hil summarize`` rebuilds the summary from them. The figures are ``hil/summary.py``'s.
+``agc-hil summarize`` rebuilds the summary from them. The figures are ``hil/summary.py``'s,
+and the recorder computes them the same way: from the files, read back at the end. It keeps
+nothing of the run in memory but the last state of each robot, so an hours-long run's memory
+stays flat (the soak's finding: the rows and the telemetry kept for the summary grew the
+world's process by 77 MB per simulated hour).
 
 With a load (``hil/load.py``), ``trajectories.csv`` ends each row with the load's pose
 (``load_x_m``, ``load_y_m``, ``load_heading_rad``) and ``mounts.csv`` (streamed and flushed
@@ -20,8 +24,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from array import array
-from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TextIO
 
@@ -37,52 +39,27 @@ STATE_EVENTS = ((RobotState.TARGET_LOST, "target_lost"),
                 (RobotState.EMERGENCY_STOP, "emergency_stop"))
 
 
-class Rows(Sequence):
-    """The trajectory rows kept for the summary, 8 bytes a value in one array (a tuple of
-    float objects costs 5 times that: 135 MB for a two-hour run of three robots, the
-    soak's finding); read back as tuples."""
-
-    def __init__(self, width: int) -> None:
-        self.width = width
-        self._values = array("d")
-
-    def append(self, row: Iterable[float]) -> None:
-        self._values.extend(row)
-
-    def __len__(self) -> int:
-        return len(self._values) // self.width
-
-    def __getitem__(self, i):  # an int: one row (slices are not needed)
-        n = len(self)
-        if not -n <= i < n:
-            raise IndexError(i)
-        i %= n
-        return tuple(self._values[i * self.width:(i + 1) * self.width])
-
-
 class Recorder:
     def __init__(self, world: World, operator: ScriptedOperator, run_dir: Path) -> None:
         self.world, self.operator, self.run_dir = world, operator, run_dir
         self.names = sorted(world.rigs)
-        self.rows = Rows(1 + 3 * (len(self.names) + (world.load is not None)))
         self.events: list[dict] = []
         self._last_state: dict[int, RobotState] = {}
         self._hash = hashlib.sha256()
         self._trajectories = (run_dir / "trajectories.csv").open("w")
         self._telemetry = (run_dir / "telemetry.csv").open("w")
-        self._telemetry_written = 0
         self._events_written = -1
         self._next_flush_s = 0.0
         bodies = self.names + (["load"] if world.load is not None else [])
         head = ["t_s"] + [f"{n}_{k}" for n in bodies for k in ("x_m", "y_m", "heading_rad")]
         self._write_trajectory(",".join(head) + "\n")
-        self.mount_rows: list[tuple] = []
         self._mounts: TextIO | None = None
         if world.load is not None:
             self._mounts = (run_dir / "mounts.csv").open("w")
             self._mounts.write(",".join(["t_s"] + figures.mount_columns(world.load.names))
                                + "\n")
         self._telemetry.write(",".join(("t_s",) + figures.TELEMETRY_KEYS) + "\n")
+        operator.telemetry_listeners.append(self._write_telemetry)
         world.every(1.0 / RATE_HZ, self.sample, reads_bodies=True)
 
     def sample(self, now_s: float) -> None:
@@ -96,10 +73,8 @@ class Recorder:
             mounts = [round(now_s, 6)]
             for m in load.readings():
                 mounts += [m.stretch_m, m.force_n]
-            self.mount_rows.append(tuple(mounts))
             assert self._mounts is not None
             self._mounts.write(",".join(repr(v) for v in mounts) + "\n")
-        self.rows.append(row)
         self._write_trajectory(",".join(repr(v) for v in row) + "\n")
         self.world.check_collisions(now_s)
         for robot_id, t in self.operator.telemetry.items():
@@ -116,14 +91,15 @@ class Recorder:
         self._trajectories.write(line)
         self._hash.update(line.encode())
 
+    def _write_telemetry(self, now_s: float, msg) -> None:
+        if self._telemetry.closed:
+            return
+        self._telemetry.write(",".join([repr(round(now_s, 6))] + [
+            repr(int(getattr(msg, k))) if k == "state" else repr(getattr(msg, k))
+            for k in figures.TELEMETRY_KEYS]) + "\n")
+
     def flush(self) -> None:
         """Everything recorded so far to the OS (a killed run keeps it)."""
-        log = self.operator.telemetry_log
-        for t, msg in log[self._telemetry_written:]:
-            self._telemetry.write(",".join([repr(round(t, 6))] + [
-                repr(int(getattr(msg, k))) if k == "state" else repr(getattr(msg, k))
-                for k in figures.TELEMETRY_KEYS]) + "\n")
-        self._telemetry_written = len(log)
         self._trajectories.flush()
         self._telemetry.flush()
         if self._mounts is not None:
@@ -156,19 +132,19 @@ class Recorder:
         if self._mounts is not None:
             self._mounts.close()
 
-    def _mount_record(self) -> figures.MountRecord | None:
-        load = self.world.load
-        return None if load is None else figures.MountRecord(load.names, self.mount_rows)
-
     def write(self, extra: dict, final_reports: dict[str, dict]) -> dict:
         """Close the records; the summary (also written to ``summary.json``)."""
         self.close()
         world, op = self.world, self.operator
         radios = [r.radio for r in world.rigs.values()] + [op.radio]
         timeouts = {n: r.motors.timeouts for n, r in world.rigs.items()}
-        summary = figures.build(world.scenario, world.seed, world.now_s, self.names, self.rows,
-                                op.telemetry_log, self.all_events(), final_reports,
-                                self._hash.hexdigest(), timeouts, self._mount_record(),
+        _, rows, _ = figures.rows_from_csv(self.run_dir / "trajectories.csv")
+        telemetry = figures.telemetry_from_csv(self.run_dir / "telemetry.csv")
+        mounts = None if world.load is None else figures.mounts_from_csv(
+            self.run_dir / "mounts.csv", world.load.names)
+        summary = figures.build(world.scenario, world.seed, world.now_s, self.names, rows,
+                                telemetry, self.all_events(), final_reports,
+                                self._hash.hexdigest(), timeouts, mounts,
                                 figures.read_logs(self.run_dir, world.scenario))
         summary["link"] = {"sent": sum(r.stats.tx_requests for r in radios),
                            "delivered": sum(r.stats.rx_delivered for r in radios),

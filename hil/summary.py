@@ -9,7 +9,8 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Sequence
+from array import array
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,7 @@ class MountRecord:
     stretch and force (``mount_columns``)."""
 
     names: list[str]
-    rows: list[tuple]
+    rows: Sequence[tuple]
 
 
 def mount_columns(names: Sequence[str]) -> list[str]:
@@ -171,9 +172,31 @@ def build(scenario: Scenario, seed: int, sim_time_s: float, names: list[str],
 
 
 # -- reading a run directory back ------------------------------------------------------------
-def _telemetry_from_csv(path: Path) -> list[tuple[float, Telemetry]]:
+class Rows(Sequence):
+    """Trajectory rows read back, 8 bytes a value in one array (a tuple of float objects
+    costs 5 times that: 135 MB for a two-hour run of three robots); read as tuples."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self._values = array("d")
+
+    def append(self, row: Iterable[float]) -> None:
+        self._values.extend(row)
+
+    def __len__(self) -> int:
+        return len(self._values) // self.width if self.width else 0
+
+    def __getitem__(self, i):  # an int: one row (slices are not needed)
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(i)
+        i %= n
+        return tuple(self._values[i * self.width:(i + 1) * self.width])
+
+
+def telemetry_from_csv(path: Path) -> list[tuple[float, Telemetry]]:
     """The telemetry records as the run received them (``seq`` and ``t_ms`` are not
-    recorded: 0)."""
+    recorded: 0); a row cut short by a kill ends the record."""
     out = []
     with path.open(newline="") as f:
         for rec in csv.DictReader(f):
@@ -181,7 +204,7 @@ def _telemetry_from_csv(path: Path) -> list[tuple[float, Telemetry]]:
                 values: dict[str, Any] = {k: float(rec[k]) for k in TELEMETRY_KEYS}
                 t = float(rec["t_s"])
             except (KeyError, TypeError, ValueError):
-                break  # a row cut short by the kill: the record ends here
+                break
             for k in ("robot_id", "waypoint_id", "overruns", "missed_periods",
                       "rejected_bad_tag", "rejected_replay", "rejected_unknown_sender",
                       "rejected_malformed"):
@@ -191,42 +214,47 @@ def _telemetry_from_csv(path: Path) -> list[tuple[float, Telemetry]]:
     return out
 
 
-def _rows_from_csv(path: Path) -> tuple[list[str], list[tuple], str]:
-    """(body names, rows, the text of the whole rows) from trajectories.csv."""
-    import hashlib
-
-    lines = path.read_text().splitlines(keepends=True)
-    if not lines:
-        return [], [], hashlib.sha256(b"").hexdigest()
-    head = lines[0].strip().split(",")
-    names = [c.removesuffix("_x_m") for c in head[1::3]]
-    rows, text = [], lines[0]
-    for line in lines[1:]:
-        try:
-            row = tuple(float(v) for v in line.strip().split(","))
-        except ValueError:
-            break
-        if len(row) != len(head) or not line.endswith("\n"):
-            break
-        rows.append(row)
-        text += line
-    return names, rows, hashlib.sha256(text.encode()).hexdigest()
-
-
-def _mounts_from_csv(path: Path, names: list[str]) -> MountRecord:
-    """The mounts' record (an empty one when the file is missing); a row cut by a kill ends
-    it."""
-    rows: list[tuple] = []
-    if path.exists():
-        with path.open(newline="") as f:
-            lines = f.read().splitlines(keepends=True)
-        for line in lines[1:]:
+def _float_rows(path: Path, width_of) -> Iterator[tuple[str, tuple[float, ...]]]:
+    """(line, values) for each whole row of a CSV file after its header, ``width_of`` the
+    header's column count; a row cut short by a kill (or not a row of numbers) ends it."""
+    with path.open(newline="") as f:
+        head = f.readline()
+        width = width_of(head)
+        for line in f:
             try:
                 row = tuple(float(v) for v in line.strip().split(","))
             except ValueError:
-                break
-            if len(row) != 1 + 2 * len(names) or not line.endswith("\n"):
-                break
+                return
+            if len(row) != width or not line.endswith("\n"):
+                return
+            yield line, row
+
+
+def rows_from_csv(path: Path) -> tuple[list[str], Rows, str]:
+    """(body names, rows, the sha256 of the whole rows' text) from trajectories.csv."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with path.open(newline="") as f:
+        head_line = f.readline()
+    if not head_line:
+        return [], Rows(0), digest.hexdigest()
+    head = head_line.strip().split(",")
+    names = [c.removesuffix("_x_m") for c in head[1::3]]
+    rows = Rows(len(head))
+    digest.update(head_line.encode())
+    for line, row in _float_rows(path, lambda _: len(head)):
+        rows.append(row)
+        digest.update(line.encode())
+    return names, rows, digest.hexdigest()
+
+
+def mounts_from_csv(path: Path, names: list[str]) -> MountRecord:
+    """The mounts' record (an empty one when the file is missing); a row cut by a kill ends
+    it."""
+    rows = Rows(1 + 2 * len(names))
+    if path.exists():
+        for _, row in _float_rows(path, lambda _: 1 + 2 * len(names)):
             rows.append(row)
     return MountRecord(names, rows)
 
@@ -248,15 +276,15 @@ def from_run_dir(run_dir: Path) -> dict:
     scenario = parse((run_dir / "scenario.toml").read_text(), str(run_dir / "scenario.toml"))
     started = json.loads((run_dir / "run.json").read_text()) \
         if (run_dir / "run.json").exists() else {}
-    names, rows, digest = _rows_from_csv(run_dir / "trajectories.csv")
-    telemetry = _telemetry_from_csv(run_dir / "telemetry.csv") \
+    names, rows, digest = rows_from_csv(run_dir / "trajectories.csv")
+    telemetry = telemetry_from_csv(run_dir / "telemetry.csv") \
         if (run_dir / "telemetry.csv").exists() else []
     events = json.loads((run_dir / "events.json").read_text()) \
         if (run_dir / "events.json").exists() else []
     final = {n: r for n in [s.name for s in scenario.robots] + ["groundstation"]
              if (r := final_report(run_dir / f"{n}.log")) is not None}
     sim_time_s = rows[-1][0] if rows else 0.0
-    mounts = None if scenario.load is None else _mounts_from_csv(
+    mounts = None if scenario.load is None else mounts_from_csv(
         run_dir / "mounts.csv", [m.robot for m in scenario.load.mounts])
     summary = build(scenario, started.get("seed", scenario.seed), sim_time_s, names, rows,
                     telemetry, events, final, digest, mounts=mounts, logs=read_logs(

@@ -75,7 +75,7 @@ class WaypointCommand:
     LAYOUT = "<HIHBff"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Telemetry:
     """Robot -> ground station. Followers fill z, theta, K and the formation; the leader
     sends NaN there. ``robot_id`` is the robot's number in its config (leader 0)."""

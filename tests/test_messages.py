@@ -1,5 +1,6 @@
 """Application messages: layouts, round trips, rejection by counted reason."""
 
+import dataclasses
 import math
 import struct
 
@@ -52,7 +53,7 @@ def test_every_message_fits_a_series1_payload():
 
 
 def test_leader_telemetry_carries_nan_for_follower_fields():
-    leader = TELEMETRY.__class__(**{**TELEMETRY.__dict__, "z_m": math.nan})
+    leader = dataclasses.replace(TELEMETRY, z_m=math.nan)
     assert math.isnan(m.decode(m.encode(leader)).z_m)
 
 

@@ -29,7 +29,7 @@ def test_telemetry_csv_reads_back_as_telemetry_records(tmp_path):
     rows = [_csv_row(t, m) for t, m in sent]
     path.write_text("\n".join([",".join(("t_s",) + summary.TELEMETRY_KEYS), *rows,
                                rows[0][:12]]) + "\n")  # the last row cut by a kill
-    back = summary._telemetry_from_csv(path)
+    back = summary.telemetry_from_csv(path)
     assert [t for t, _ in back] == [0.1, 0.2, 0.3]
     for (_, got), (_, want) in zip(back, sent, strict=True):
         assert isinstance(got, Telemetry) and got.state is want.state

@@ -110,7 +110,9 @@ class McapRecording:
         sc = world.scenario
         self._bodies = [(world.rigs[s.name].robot, world.rigs[s.name].camera)
                         for s in sc.robots]
-        self._telemetry_done = 0
+        self._telemetry: list[tuple] = []
+        """Telemetry heard since the last batch, as the writer takes it."""
+        operator.telemetry_listeners.append(self._on_telemetry)
         self._events_done = 0
         self._next_batch_s = self._next_file_s = 0.0
         self._batch_period_s = BATCH_PERIOD_S if options.foxglove is None else \
@@ -254,16 +256,19 @@ class McapRecording:
             self.pipe.flush()
             self._check()
 
+    def _on_telemetry(self, now_s: float, msg) -> None:
+        if not self.collecting:
+            return
+        values = [getattr(msg, name) for name in TELEMETRY_FIELDS]
+        values[_STATE] = int(values[_STATE])
+        self._telemetry.append((wire.TELEMETRY, now_s, tuple(values)))
+
     def _hand_over(self, now_s: float, final: bool = False) -> None:
         """The records so far, with the telemetry and events since the last batch, to the
         writer."""
         out = self.records
-        log = self.operator.telemetry_log
-        for t, msg in log[self._telemetry_done:]:
-            values = [getattr(msg, name) for name in TELEMETRY_FIELDS]
-            values[_STATE] = int(values[_STATE])
-            out.append((wire.TELEMETRY, t, tuple(values)))
-        self._telemetry_done = len(log)
+        out += self._telemetry
+        self._telemetry.clear()
         if self._events_count() > self._events_done:
             events = self.recorder.all_events()
             if not final:  # those before now are final; one at now may still come
