@@ -179,6 +179,19 @@ def test_interval_is_students_t():
         assert report.t_975(dof) == pytest.approx(exact, abs=2e-4)
 
 
+def test_report_lines_run_along_a_numeric_axis_in_order():
+    """An integer axis comes back from the table as numpy.int64: its values are drawn by
+    value (2, 3, 10), not as text (10, 2, 3)."""
+    import pandas as pd
+
+    df = pd.DataFrame({"k": [10, 2, 3, 10, 2, 3], "fps": [30] * 3 + [60] * 3,
+                       "m": [3.0, 1.0, 2.0, 6.0, 4.0, 5.0]})
+    assert sorted(df["k"].unique(), key=report._order) == [2, 3, 10]
+    fig = report.figure(df, "m", "k", ("k", "fps"))
+    lines = [line for line in fig.axes[0].get_lines() if line.get_linestyle() != "None"]
+    assert [list(line.get_xdata()) for line in lines] == [[2.0, 3.0, 10.0]] * 2
+
+
 def test_the_table_keeps_its_columns_types_and_resumes_from_row_files(tmp_path):
     rows = [{"point": p, "radio.loss": loss, "replicate": r, "seed": 10 * p + r,
              "waypoints.reached": 5, "stop_reason": "mission complete", "sim_time_s": 3.0,

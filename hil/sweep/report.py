@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import re
 from pathlib import Path
 
@@ -92,7 +93,9 @@ def _tuple(label) -> tuple:
 
 
 def _order(v):
-    return (0, float(v), "") if isinstance(v, int | float) else (1, 0.0, str(v))
+    """Numbers by value (numpy's too: a column's ``unique()`` gives ``numpy.int64``, which is
+    no ``int``), then text."""
+    return (0, float(v), "") if isinstance(v, numbers.Real) else (1, 0.0, str(v))
 
 
 def _positions(df: pd.DataFrame, axis: str | None, ax):
