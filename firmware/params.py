@@ -287,6 +287,15 @@ class LeaderSection(_Section):
                                     "docs/control.md); not the paper's")
     velocity_broadcast_hz: float = _key(50.0, Number(1.0, 100.0), "rate of that broadcast; "
                                         "must divide scheduler.rate_hz")
+    arc_curvature_max_per_m: float = _key(0.0, Number(0.0, 100.0), "beyond the paper: "
+                                          "drive on arcs of at most this curvature, never "
+                                          "turning on the spot (docs/control.md); 0: eq. (23) "
+                                          "as written")
+    arc_turn_speed_mps: float = _key(0.1, Number(0.01, 5.0), "arcs: the forward speed while "
+                                     "eq. (23) asks for a tighter turn than the arc allows")
+    arc_curvature_rate_per_m2: float = _key(0.0, Number(0.0, 1000.0), "arcs: the curvature "
+                                            "changes by at most this per metre driven (a "
+                                            "clothoid); 0: unbounded")
 
 
 @_documented
@@ -319,6 +328,13 @@ class FollowerSection(_Section):
                              "the leader's velocity added to (17): none (the paper's), "
                              "estimate (from the marker's track in the odometry frame), "
                              "radio (the leader's broadcast, falling back to the estimate)")
+    slot_frame: str = _key("own", OneOf(("own", "leader")),
+                           "own: the slot (z0, theta0) is held in the follower's frame (eq. 2, "
+                           "the paper's); leader: in the leader's frame, from its heading "
+                           "(broadcast, or its track's course), for robots under one load "
+                           "(docs/control.md); needs feed_forward")
+    course_lead_s: float = _key(0.2, Number(0.0, 2.0), "slot_frame leader: the leader's course "
+                                "estimated from its track is led by this (the track's lag)")
     leader_addr16: int = _key(0x0010, ADDR16, "the leader's radio address: the only sender "
                               "whose velocity broadcast is taken")
     leader_velocity_timeout_s: float = _key(0.1, Number(0.02, 2.0), "radio feed-forward: a "
@@ -375,6 +391,9 @@ class FollowerSection(_Section):
         if abs(self.theta0_rad) > self.pan_limit_rad:
             raise _Invalid("theta0_rad", f"abs(theta0_rad) <= pan_limit_rad "
                            f"({self.pan_limit_rad:g})", self.theta0_rad)
+        if self.slot_frame == "leader" and self.feed_forward == "none":
+            raise _Invalid("slot_frame", 'slot_frame "own" without feed_forward '
+                           '(the leader\'s frame comes from its velocity)', self.slot_frame)
         if self.gain_law == "delay_limited" and \
                 self.gain_delay_ratio / self.loop_delay_s < self.gain_k_min_per_s:
             raise _Invalid("gain_delay_ratio", f"gain_delay_ratio / loop_delay_s >= "

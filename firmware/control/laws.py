@@ -31,6 +31,40 @@ def leader_law(d_m: float, alpha_rad: float, gain_k_per_s: float, offset_l_m: fl
     return limits.clip(u, r)
 
 
+@dataclass(frozen=True)
+class ArcLimits:
+    """Beyond the paper: the leader drives forward on arcs (``leader_arc``)."""
+
+    curvature_max_per_m: float
+    turn_speed_mps: float
+    curvature_rate_per_m2: float
+    """0: the curvature may jump."""
+    u_max_mps: float
+
+
+def leader_arc(u_mps: float, r_radps: float, curvature_per_m: float, limits: ArcLimits,
+               dt_s: float) -> tuple[float, float, float]:
+    """Eq. (23)'s (u, r) made an arc: returns (u, r, curvature). Not the paper's law.
+
+    Where (23) asks for a turn tighter than ``curvature_max_per_m`` (at a waypoint it turns
+    on the spot), the leader drives forward at least at ``turn_speed_mps`` on the tightest
+    arc instead; it never reverses. The curvature moves from ``curvature_per_m`` (the last
+    tick's) by at most ``curvature_rate_per_m2`` per metre driven, so the formation's
+    headings turn with the distance the leader drives (``docs/control.md``)."""
+    c_max = limits.curvature_max_per_m
+    if u_mps <= 0.0 and r_radps == 0.0:
+        return 0.0, 0.0, curvature_per_m
+    if abs(r_radps) > c_max * max(u_mps, 0.0):
+        u = min(limits.u_max_mps, max(u_mps, limits.turn_speed_mps))
+        want = math.copysign(c_max, r_radps)
+    else:
+        u, want = u_mps, r_radps / u_mps
+    if limits.curvature_rate_per_m2 > 0.0:
+        step = limits.curvature_rate_per_m2 * u * dt_s
+        want = max(curvature_per_m - step, min(curvature_per_m + step, want))
+    return u, want * u, want
+
+
 def leader_error_m(d_m: float, alpha_rad: float, offset_l_m: float) -> float:
     """Distance from R_h to the waypoint: |(e_X, e_Y)| of eq. (20)."""
     return math.hypot(d_m * math.cos(alpha_rad) - offset_l_m, d_m * math.sin(alpha_rad))

@@ -143,6 +143,12 @@ class RadioVelocity:
         a = self.heading_rad - self.offset_rad + self.r_radps * age_s
         return self.u_mps * math.cos(a), self.u_mps * math.sin(a)
 
+    def heading_at(self, now_s: float) -> float:
+        """The leader's heading in the follower's odometry frame, turned on by r since the
+        broadcast."""
+        age_s = 0.0 if self.received_s is None else now_s - self.received_s
+        return wrap_angle(self.heading_rad - self.offset_rad + self.r_radps * age_s)
+
     def learn_offset(self, now_s: float, track_mps: tuple[float, float], dt_s: float,
                      min_speed_mps: float = 0.2, max_turn_radps: float = 0.1) -> bool:
         """One step of the offset's first-order filter towards the heading minus the track's

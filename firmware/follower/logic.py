@@ -22,10 +22,18 @@ towards the side where the leader was last seen (it left the field of view there
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from agc.firmware.control.des import DoubleExponentialSmoother
 from agc.firmware.control.laws import GainTuning, Limits, follower_law
+from agc.firmware.control.slot import (
+    CourseEstimate,
+    LeaderFrameSlot,
+    LeaderMotion,
+    blend,
+    leader_frame_law,
+    slot_in_leader_frame,
+)
 from agc.firmware.control.tracking import (
     MarkerTrack,
     Pose,
@@ -66,6 +74,10 @@ class FollowerState:
     emergency_stopped: bool = False
     target_velocity_mps: tuple[float, float] = (0.0, 0.0)
     """The leader's velocity fed forward, in the follower's frame (TV_X, TV_Y)."""
+    slot: LeaderFrameSlot = field(default_factory=LeaderFrameSlot)
+    """Beyond the paper (``slot_frame = "leader"``): the slot's course in the leader's frame."""
+    course: CourseEstimate | None = None
+    """Beyond the paper (``slot_frame = "leader"``): the leader's motion from its track."""
     pan_ready_s: float | None = None
     """Beyond the paper: frames before this time were taken while the pan servo was still
     moving to its command (the bearing is not pan + offset) and are not used. None: not
@@ -116,7 +128,10 @@ class FollowerController:
                              RadioVelocity(p.leader_velocity_timeout_s, p.feed_forward_blend_s,
                                            p.heading_offset_s),
                              pan_rad=self.tracker.clamp(p.theta0_rad),
-                             sweep_direction=-1 if p.theta0_rad < 0 else 1)
+                             sweep_direction=-1 if p.theta0_rad < 0 else 1,
+                             course=CourseEstimate(p.track_gamma, p.track_lambda,
+                                                   p.course_lead_s)
+                             if p.slot_frame == "leader" else None)
 
     def step(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
         for cmd in inputs.formation:
@@ -174,6 +189,8 @@ class FollowerController:
         if inputs.pose is not None and self.every_tick:
             s.track.update(inputs.now_s, *marker_in_odometry(inputs.pose,
                                                              self.p.camera_offset_l_m, z, theta))
+            if s.course is not None:
+                s.course.update(inputs.now_s, s.track.velocity_mps())
         s.gain_k_per_s = self._gain(s.gain_k_per_s, s.des_z.forecast(self.p.forecast_steps),
                                     te_s)
         if not self.every_tick:
@@ -210,10 +227,40 @@ class FollowerController:
             z, theta = marker_from_odometry(inputs.pose, p.camera_offset_l_m,
                                             *s.track.position_at(inputs.now_s))
         s.z_m, s.theta_rad = z, theta
+        if p.slot_frame == "leader":
+            self._leader_frame_law(s, inputs)
+            return
         s.target_velocity_mps = self._target_velocity(s, inputs)
         s.u_mps, s.r_radps = follower_law(z, theta, s.z0_m, s.theta0_rad, s.gain_k_per_s,
                                           p.camera_offset_l_m, self.limits,
                                           p.exact_linearising, s.target_velocity_mps)
+
+    def _leader_frame_law(self, s: FollowerState, inputs: FollowerInputs) -> None:
+        """``slot_frame = "leader"`` (``agc.firmware.control.slot``): the slot in the leader's
+        frame, its heading and velocity from the broadcast blended into the track's."""
+        p = self.p
+        if inputs.pose is None or s.track.samples < 2 or s.course is None:
+            return
+        motion = s.course.motion(inputs.now_s)
+        velocity = s.track.velocity_mps()
+        if p.feed_forward == "radio":
+            s.radio.learn_offset(inputs.now_s, velocity, inputs.dt_s)
+            w = s.radio.weight
+            if w > 0.0:
+                r = s.radio
+                motion = blend(motion, LeaderMotion(r.u_mps, r.r_radps,
+                                                    r.heading_at(inputs.now_s)), w)
+                bx, by = r.velocity_mps(inputs.now_s)
+                velocity = (velocity[0] + w * (bx - velocity[0]),
+                            velocity[1] + w * (by - velocity[1]))
+        slot_m = slot_in_leader_frame(s.z0_m, s.theta0_rad, p.camera_offset_l_m)
+        s.slot.update(inputs.now_s, slot_m, motion)
+        error, target = s.slot.error_and_velocity(inputs.pose, p.camera_offset_l_m,
+                                                  s.track.position_at(inputs.now_s), slot_m,
+                                                  motion, velocity)
+        s.target_velocity_mps = target
+        s.u_mps, s.r_radps = self.limits.clip(*leader_frame_law(error, target, s.gain_k_per_s,
+                                                                p.camera_offset_l_m))
 
     def _target_velocity(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
         """(TV_X, TV_Y): the track's trend (``estimate``), or the broadcast blended into it

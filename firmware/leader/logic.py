@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agc.firmware.control.laws import Limits, leader_error_m, leader_law
+from agc.firmware.control.laws import ArcLimits, Limits, leader_arc, leader_error_m, leader_law
 from agc.firmware.control.odometry import Odometry
 from agc.firmware.params import Params
 from agc.link.messages import RobotState, StopCommand, WaypointCommand, WaypointFlags
@@ -35,6 +35,9 @@ class LeaderState:
     encoder_failures: int = 0
     stopped_by_watchdog: bool = False
     emergency_stopped: bool = False
+    curvature_per_m: float = 0.0
+    """Beyond the paper (``[leader] arc_curvature_max_per_m``): the arc's curvature."""
+    last_tick_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,15 @@ def leader_step(state: LeaderState, inputs: LeaderInputs, params: Params) -> tup
     for stop in inputs.stops:
         state.emergency_stopped = bool(stop.engaged)
     u, r, state.state = _decide(state, inputs, params)
+    p = params.leader
+    if p.arc_curvature_max_per_m > 0.0:
+        dt_s = 0.0 if state.last_tick_s is None else inputs.now_s - state.last_tick_s
+        u, r, state.curvature_per_m = leader_arc(
+            u, r, state.curvature_per_m, ArcLimits(p.arc_curvature_max_per_m,
+                                                   p.arc_turn_speed_mps,
+                                                   p.arc_curvature_rate_per_m2, p.u_max_mps),
+            dt_s)
+    state.last_tick_s = inputs.now_s
     state.u_mps, state.r_radps = u, r
     return u, r
 

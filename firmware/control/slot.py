@@ -1,0 +1,140 @@
+"""Beyond the paper: the follower's slot held in the leader's frame (``[follower] slot_frame =
+"leader"``, ``docs/control.md`` section 5). Pure; no clock (times are arguments).
+
+The paper's slot (eq. 2) is a fixed point in the follower's own frame: the follower holds the
+leader at (z0, theta0) whatever the leader's heading. For robots under one rigid load that is
+wrong in a turn: the load needs each carrying point at a fixed place in the *load's* frame,
+and in a turn every robot must head across its radius from the turn's centre, so the robots'
+headings differ and a slot fixed in each one's own frame is a different place for each.
+
+Here the slot is the follower's axle at ``slot_m`` = s in the leader's frame (its axle from the
+leader's axle): A* = M + R(h_L) s, M the leader's marker (the track, odometry frame). A
+reference robot at A* moves with V_A* = u_L (cos h_L, sin h_L) + r_L J R(h_L) s (J: a quarter
+turn left), so it heads psi* = h_L + beta with beta the direction of (u_L - r_L s_y, r_L s_x):
+the follower's camera is to be L ahead of A* along psi*,
+    P* = A* + L (cos psi*, sin psi*),   V_P* = V_A* + L (r_L + beta') J (cos psi*, sin psi*),
+and eq. (6) for the camera point P, P' = R(h)(u, L r), solved exactly:
+    (u, L r) = R(-h) (V_P* + K (P* - P))                                         (17 leader)
+With the follower's heading at psi*, P* - P is exactly the axle's error A* - A.
+
+The leader's (u_L, r_L, h_L): its broadcast (``RadioVelocity``) or, without the radio, the
+marker's track: its speed, its course (the direction of its velocity: a Pioneer's axle moves
+along its heading) smoothed by a DES whose trend is r_L, led by ``course_lead_s`` to make up
+for the track's lag (``CourseEstimate``). beta is held while the leader stands (it has no
+direction then); the leader's arcs (``[leader] arc_curvature_max_per_m``) keep it defined
+while the leader moves (a turn on the spot would ask the followers to move sideways).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from agc.firmware.control.des import TimedSmoother
+from agc.firmware.control.odometry import wrap_angle
+from agc.firmware.control.tracking import Pose, camera_point, to_robot_frame
+
+
+def slot_in_leader_frame(z0_m: float, theta0_rad: float,
+                         offset_l_m: float) -> tuple[float, float]:
+    """s, the follower's axle from the leader's axle in the leader's frame, for the slot
+    (z0, theta0) with both robots heading the same way: -(q0 + (L, 0))."""
+    return -(z0_m * math.cos(theta0_rad) + offset_l_m), -z0_m * math.sin(theta0_rad)
+
+
+@dataclass(frozen=True)
+class LeaderMotion:
+    """The leader's forward speed, yaw rate and heading (the follower's odometry frame)."""
+
+    u_mps: float
+    r_radps: float
+    heading_rad: float
+
+
+def blend(a: LeaderMotion, b: LeaderMotion, weight: float) -> LeaderMotion:
+    """(1 - w) a + w b, the heading along the shorter way."""
+    return LeaderMotion(a.u_mps + weight * (b.u_mps - a.u_mps),
+                        a.r_radps + weight * (b.r_radps - a.r_radps),
+                        a.heading_rad + weight * wrap_angle(b.heading_rad - a.heading_rad))
+
+
+@dataclass
+class CourseEstimate:
+    """The leader's motion from the marker's track velocity, without communication: speed,
+    course (smoothed, its trend the yaw rate), the course led by ``lead_s``. The course is
+    held below ``min_speed_mps`` (noise turns it there) and starts at ``heading_rad`` (the
+    team boots in formation, aligned)."""
+
+    gamma: float
+    lam: float
+    lead_s: float
+    min_speed_mps: float = 0.05
+    heading_rad: float = 0.0
+    speed_mps: float = 0.0
+    course: TimedSmoother = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.course = TimedSmoother(self.gamma, self.lam)
+
+    def update(self, t_s: float, velocity_mps: tuple[float, float]) -> None:
+        self.speed_mps = math.hypot(*velocity_mps)
+        if self.course.level is None:
+            self.course.update(t_s, self.heading_rad)
+        if self.speed_mps < self.min_speed_mps:
+            return
+        seen = math.atan2(velocity_mps[1], velocity_mps[0])
+        level = self.course.at(t_s)
+        self.course.update(t_s, level + wrap_angle(seen - level))  # unwrapped
+
+    def motion(self, t_s: float) -> LeaderMotion:
+        if self.course.level is None:
+            return LeaderMotion(0.0, 0.0, self.heading_rad)
+        rate = self.course.trend_per_s if self.speed_mps >= self.min_speed_mps else 0.0
+        return LeaderMotion(self.speed_mps, rate,
+                            wrap_angle(self.course.at(t_s) + rate * self.lead_s))
+
+
+@dataclass
+class LeaderFrameSlot:
+    """beta, the slot's course minus the leader's heading, and its rate; and the law."""
+
+    min_speed_mps: float = 0.02
+    beta_rad: float = 0.0
+    beta_rate_radps: float = 0.0
+    t_s: float | None = None
+
+    def update(self, t_s: float, slot_m: tuple[float, float], leader: LeaderMotion) -> None:
+        """beta from the leader's (u, r); held (rate 0) while the leader is too slow."""
+        if leader.u_mps < self.min_speed_mps:
+            self.beta_rate_radps, self.t_s = 0.0, t_s
+            return
+        sx, sy = slot_m
+        beta = math.atan2(leader.r_radps * sx, leader.u_mps - leader.r_radps * sy)
+        if self.t_s is not None and t_s > self.t_s:
+            self.beta_rate_radps = wrap_angle(beta - self.beta_rad) / (t_s - self.t_s)
+        self.beta_rad, self.t_s = beta, t_s
+
+    def error_and_velocity(self, pose: Pose, offset_l_m: float, marker_m: tuple[float, float],
+                           slot_m: tuple[float, float], leader: LeaderMotion,
+                           marker_velocity_mps: tuple[float, float]
+                           ) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(P* - P, V_P*), both in the follower's frame (module docstring)."""
+        c, s = math.cos(leader.heading_rad), math.sin(leader.heading_rad)
+        ax, ay = c * slot_m[0] - s * slot_m[1], s * slot_m[0] + c * slot_m[1]  # R(h_L) s
+        psi = leader.heading_rad + self.beta_rad
+        cp, sp = math.cos(psi), math.sin(psi)
+        px, py = camera_point(pose, offset_l_m)
+        ex = marker_m[0] + ax + offset_l_m * cp - px
+        ey = marker_m[1] + ay + offset_l_m * sp - py
+        turn = offset_l_m * (leader.r_radps + self.beta_rate_radps)
+        vx = marker_velocity_mps[0] - leader.r_radps * ay - turn * sp
+        vy = marker_velocity_mps[1] + leader.r_radps * ax + turn * cp
+        return to_robot_frame(pose[2], ex, ey), to_robot_frame(pose[2], vx, vy)
+
+
+def leader_frame_law(error_m: tuple[float, float], velocity_mps: tuple[float, float],
+                     gain_k_per_s: float, offset_l_m: float) -> tuple[float, float]:
+    """(u, r) = (W_X, W_Y / L), W = V_P* + K (P* - P) in the follower's frame (unsaturated)."""
+    wx = velocity_mps[0] + gain_k_per_s * error_m[0]
+    wy = velocity_mps[1] + gain_k_per_s * error_m[1]
+    return wx, wy / offset_l_m
