@@ -333,8 +333,11 @@ class FollowerSection(_Section):
                            "the paper's); leader: in the leader's frame, from its heading "
                            "(broadcast, or its track's course), for robots under one load "
                            "(docs/control.md); needs feed_forward")
-    course_lead_s: float = _key(0.2, Number(0.0, 2.0), "slot_frame leader: the leader's course "
-                                "estimated from its track is led by this (the track's lag)")
+    leader_track_accel_mps2: float = _key(0.3, Number(0.001, 10.0), "slot_frame leader "
+                                          "without the broadcast: the leader's acceleration "
+                                          "the Kalman filter of its track allows (per root s)")
+    leader_track_yaw_accel_radps2: float = _key(0.05, Number(0.001, 10.0), "the same, for "
+                                                "its yaw rate")
     leader_addr16: int = _key(0x0010, ADDR16, "the leader's radio address: the only sender "
                               "whose velocity broadcast is taken")
     leader_velocity_timeout_s: float = _key(0.1, Number(0.02, 2.0), "radio feed-forward: a "

@@ -1,25 +1,23 @@
 """A load carried by the real firmware processes in lockstep (``hil/load.py``): its records
 (the load's pose, each mount's stretch and force), the summary and the figure, repeated byte
 for byte; a follower told to drive away drops it and the mission fails; runs without a load
-keep their records as they were; and the built-in ``transport`` route with the paper's law
-as written."""
+keep their records as they were; the built-in ``transport`` mission (the leader on arcs, the
+slots in the leader's frame: docs/control.md section 4) carries the load through the paper's
+first two 90 degree turns; and ``transport_paper``, the paper's law as written, drops it at
+the first."""
 
 import csv
 import json
 import math
-import tomllib
 
 import pytest
-import tomli_w
 
 from agc.hil import summary
 from agc.hil.plots import plot_run
-from agc.hil.scenario import load, parse
+from agc.hil.scenario import load
 
 pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
-
-SLOT_KEYS = ("z0_m", "z0_star_m", "z1_m", "theta0_rad")
 
 
 def _rows(path) -> list[dict]:
@@ -98,24 +96,13 @@ def test_a_run_without_a_load_records_as_before(agc_team):
     assert "load_mounts.png" not in [p.name for p in plot_run(result.run_dir)]
 
 
-def _papers_law(text: str) -> str:
-    """The transport scenario with its followers on the paper's law as written: their
-    [robot.follower] tables keep only the slot (z0, z0*, z1, theta0), the rest defaults."""
-    data = tomllib.loads(text)
-    for robot in data["robot"]:
-        if "follower" in robot:
-            robot["follower"] = {k: v for k, v in robot["follower"].items() if k in SLOT_KEYS}
-    return tomli_w.dumps(data)
-
-
 def test_the_transport_route_with_the_papers_law_drops_the_load_at_a_turn(agc_team):
     """The comparison the issue asks for: the paper's law (eq. 17 with the gain law 19) as
     written, through the transport route. Its gain falls to K min once a follower sits on
     its mount (z <= z0*: the law sees nothing to close), so the leader tows the team; at the
     first 90 degree turn the leader pulls the load's front sideways while the followers,
     each holding its slot in its own frame, turn late, and a mount passes 6 cm."""
-    scenario = parse(_papers_law(load("transport").text), "transport (the paper's law)")
-    result = agc_team(scenario)
+    result = agc_team("transport_paper")
     s = result.summary
     drop = s["load"]
     assert drop["dropped"], s["stop_reason"]
@@ -128,3 +115,24 @@ def test_the_transport_route_with_the_papers_law_drops_the_load_at_a_turn(agc_te
     assert max(before_turn) < 0.05  # the straight carried the load
     print(json.dumps({"stop_reason": s["stop_reason"], "reached_s": reached, "load": drop},
                      indent=1))
+
+
+def test_the_transport_mission_carries_the_load_through_the_first_two_turns(agc_team):
+    """The built-in ``transport``: the leader on arcs (radius 0.8 m) and each follower's slot
+    in the leader's frame from its broadcast (docs/control.md section 4), through the paper's
+    first two 90 degree turns (waypoints 1 and 2) with no drop. docs/results.md has the whole
+    route: every mount within 2.3 cm (at the start), 1.5 cm at the turns."""
+    result = agc_team("transport", duration_s=45.0)
+    s = result.summary
+    assert s["stop_reason"] == "duration reached"
+    load_s = s["load"]
+    assert load_s["dropped"] is False
+    reached = s["waypoints"]["times_s"]
+    assert len(reached) >= 2, reached
+    mounts = _rows(result.run_dir / "mounts.csv")
+    names = list(load_s["mount"])
+    at_turns = [max(float(r[f"{m}_stretch_m"]) for m in names) for r in mounts
+                if any(w - 5.0 <= float(r["t_s"]) < w + 20.0 for w in reached[:2])]
+    assert max(at_turns) < 0.02  # the issue's mark for (b)
+    assert max(m["max_stretch_m"] for m in load_s["mount"].values()) < 0.03  # the start too
+    print(json.dumps({"reached_s": reached, "load": load_s}, indent=1))

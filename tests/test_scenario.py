@@ -16,6 +16,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from agc.firmware import params as P
+from agc.firmware.control.slot import slot_in_leader_frame
 from agc.hil import scenario as S
 from agc.hil.scenario import ScenarioError, load, parse
 from tests.test_params import bad_value
@@ -309,10 +310,25 @@ def test_mounts_are_tables_and_no_robot_may_be_named_load():
     assert found.startswith("robot[2].name: expected a name the harness does not use"), found
 
 
-def test_the_transport_slots_are_the_mounts_geometry():
+def test_the_transport_slots_in_the_leaders_frame_are_the_mounts_geometry():
+    """slot_frame = "leader": the slot is the follower's axle at s = -(q0 + (L, 0)) in the
+    leader's frame, where the scenario places it under its mount."""
+    s = load("transport")
+    assert s.load is not None and not s.drone and not s.ground_station
+    assert s.waypoints == load("paper").waypoints and s.obstacles == load("paper").obstacles
+    leader = s.leader
+    assert leader.params().leader.arc_curvature_max_per_m > 0
+    for f in s.followers:
+        p = f.params().follower
+        assert p.slot_frame == "leader" and p.feed_forward == "radio", f.name
+        sx, sy = slot_in_leader_frame(p.z0_m, p.theta0_rad, p.camera_offset_l_m)
+        assert (leader.x_m + sx, leader.y_m + sy) == pytest.approx((f.x_m, f.y_m), abs=1e-9)
+
+
+def test_the_transport_paper_slots_are_the_mounts_geometry():
     """Moving straight, eq. (17) holds z sin(theta) at z0 sin(theta0) and eq. (19) holds z at
     z0*: at the load's geometry, so a follower sits on its mount; z0 is z0* - 2 cm."""
-    s = load("transport")
+    s = load("transport_paper")
     assert s.load is not None and not s.drone and not s.ground_station
     assert (s.load.length_m, s.load.width_m) == (1.2, 0.8) and len(s.load.mounts) == 4
     assert {m.robot for m in s.load.mounts} == {r.name for r in s.robots}

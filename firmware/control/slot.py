@@ -17,12 +17,11 @@ and eq. (6) for the camera point P, P' = R(h)(u, L r), solved exactly:
     (u, L r) = R(-h) (V_P* + K (P* - P))                                         (17 leader)
 With the follower's heading at psi*, P* - P is exactly the axle's error A* - A.
 
-The leader's (u_L, r_L, h_L): its broadcast (``RadioVelocity``) or, without the radio, the
-marker's track: its speed, its course (the direction of its velocity: a Pioneer's axle moves
-along its heading) smoothed by a DES whose trend is r_L, led by ``course_lead_s`` to make up
-for the track's lag (``CourseEstimate``). beta is held while the leader stands (it has no
-direction then); the leader's arcs (``[leader] arc_curvature_max_per_m``) keep it defined
-while the leader moves (a turn on the spot would ask the followers to move sideways).
+The leader's (u_L, r_L, h_L): its broadcast (``RadioVelocity``) or, without the radio, a
+Kalman filter on a unicycle fed with the marker's positions (``UnicycleTrack``). beta is
+held while the leader stands (it has no direction then); the leader's arcs (``[leader]
+arc_curvature_max_per_m``) keep it defined while the leader moves (a turn on the spot would
+ask the followers to move sideways).
 """
 
 from __future__ import annotations
@@ -30,7 +29,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from agc.firmware.control.des import TimedSmoother
 from agc.firmware.control.odometry import wrap_angle
 from agc.firmware.control.tracking import Pose, camera_point, to_robot_frame
 
@@ -56,42 +54,6 @@ def blend(a: LeaderMotion, b: LeaderMotion, weight: float) -> LeaderMotion:
     return LeaderMotion(a.u_mps + weight * (b.u_mps - a.u_mps),
                         a.r_radps + weight * (b.r_radps - a.r_radps),
                         a.heading_rad + weight * wrap_angle(b.heading_rad - a.heading_rad))
-
-
-@dataclass
-class CourseEstimate:
-    """The leader's motion from the marker's track velocity, without communication: speed,
-    course (smoothed, its trend the yaw rate), the course led by ``lead_s``. The course is
-    held below ``min_speed_mps`` (noise turns it there) and starts at ``heading_rad`` (the
-    team boots in formation, aligned)."""
-
-    gamma: float
-    lam: float
-    lead_s: float
-    min_speed_mps: float = 0.05
-    heading_rad: float = 0.0
-    speed_mps: float = 0.0
-    course: TimedSmoother = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.course = TimedSmoother(self.gamma, self.lam)
-
-    def update(self, t_s: float, velocity_mps: tuple[float, float]) -> None:
-        self.speed_mps = math.hypot(*velocity_mps)
-        if self.course.level is None:
-            self.course.update(t_s, self.heading_rad)
-        if self.speed_mps < self.min_speed_mps:
-            return
-        seen = math.atan2(velocity_mps[1], velocity_mps[0])
-        level = self.course.at(t_s)
-        self.course.update(t_s, level + wrap_angle(seen - level))  # unwrapped
-
-    def motion(self, t_s: float) -> LeaderMotion:
-        if self.course.level is None:
-            return LeaderMotion(0.0, 0.0, self.heading_rad)
-        rate = self.course.trend_per_s if self.speed_mps >= self.min_speed_mps else 0.0
-        return LeaderMotion(self.speed_mps, rate,
-                            wrap_angle(self.course.at(t_s) + rate * self.lead_s))
 
 
 @dataclass
@@ -138,3 +100,76 @@ def leader_frame_law(error_m: tuple[float, float], velocity_mps: tuple[float, fl
     wx = velocity_mps[0] + gain_k_per_s * error_m[0]
     wy = velocity_mps[1] + gain_k_per_s * error_m[1]
     return wx, wy / offset_l_m
+
+
+@dataclass
+class UnicycleTrack:
+    """The leader's pose and (u, r) from the marker's positions alone, without communication:
+    an extended Kalman filter on a unicycle (x, y, h, u, r; u and r random walks of
+    ``accel_mps2`` and ``yaw_accel_radps2`` per root second), measured in x and y with
+    ``noise_m``. A Pioneer's axle moves along its heading, so the track's bends give its
+    heading, which a velocity's direction (the DES trend's) gives only with the noise of a
+    derivative. Starts at rest heading ``heading_rad`` (the team boots
+    aligned). Odometry frame; times are arguments; raises nothing."""
+
+    accel_mps2: float = 0.5
+    yaw_accel_radps2: float = 0.5
+    noise_m: float = 0.01
+    heading_rad: float = 0.0
+    state: list[float] | None = None
+    cov: list[list[float]] = field(default_factory=list)
+    t_s: float = 0.0
+
+    def update(self, t_s: float, x_m: float, y_m: float) -> None:
+        if self.state is None:
+            self.state = [x_m, y_m, self.heading_rad, 0.0, 0.0]
+            n2 = self.noise_m ** 2
+            self.cov = [[n2 if i == j and i < 2 else 0.0 for j in range(5)] for i in range(5)]
+            self.cov[2][2], self.cov[3][3], self.cov[4][4] = 1e-4, 1e-4, 1e-4
+            self.t_s = t_s
+            return
+        self._predict(t_s - self.t_s)
+        self.t_s = t_s
+        x, p = self.state, self.cov
+        r2 = self.noise_m ** 2
+        s00, s01, s11 = p[0][0] + r2, p[0][1], p[1][1] + r2
+        det = s00 * s11 - s01 * s01
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        gain = [(p[i][0] * i00 + p[i][1] * i01, p[i][0] * i01 + p[i][1] * i11)
+                for i in range(5)]
+        dx, dy = x_m - x[0], y_m - x[1]
+        self.state = [x[i] + gain[i][0] * dx + gain[i][1] * dy for i in range(5)]
+        self.state[2] = wrap_angle(self.state[2])
+        self.cov = [[p[i][j] - gain[i][0] * p[0][j] - gain[i][1] * p[1][j] for j in range(5)]
+                    for i in range(5)]
+
+    def _predict(self, dt_s: float) -> None:
+        if dt_s <= 0 or self.state is None:
+            return
+        x, y, h, u, r = self.state
+        c, s = math.cos(h), math.sin(h)
+        self.state = [x + u * c * dt_s, y + u * s * dt_s, wrap_angle(h + r * dt_s), u, r]
+        f = [[1.0, 0.0, -u * s * dt_s, c * dt_s, 0.0],
+             [0.0, 1.0, u * c * dt_s, s * dt_s, 0.0],
+             [0.0, 0.0, 1.0, 0.0, dt_s],
+             [0.0, 0.0, 0.0, 1.0, 0.0],
+             [0.0, 0.0, 0.0, 0.0, 1.0]]
+        p = self.cov
+        fp = [[sum(f[i][k] * p[k][j] for k in range(5)) for j in range(5)] for i in range(5)]
+        self.cov = [[sum(fp[i][k] * f[j][k] for k in range(5)) for j in range(5)]
+                    for i in range(5)]
+        self.cov[3][3] += self.accel_mps2 ** 2 * dt_s
+        self.cov[4][4] += self.yaw_accel_radps2 ** 2 * dt_s
+
+    def motion(self, t_s: float) -> LeaderMotion:
+        """The leader's motion predicted to ``t_s`` (at rest before the first sample)."""
+        if self.state is None:
+            return LeaderMotion(0.0, 0.0, self.heading_rad)
+        _, _, h, u, r = self.state
+        return LeaderMotion(u, r, wrap_angle(h + r * max(0.0, t_s - self.t_s)))
+
+    def velocity_mps(self) -> tuple[float, float]:
+        if self.state is None:
+            return 0.0, 0.0
+        h, u = self.state[2], self.state[3]
+        return u * math.cos(h), u * math.sin(h)

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from agc.firmware.control.des import DoubleExponentialSmoother
 from agc.firmware.control.laws import GainTuning, Limits, follower_law
 from agc.firmware.control.slot import (
-    CourseEstimate,
     LeaderFrameSlot,
     LeaderMotion,
+    UnicycleTrack,
     blend,
     leader_frame_law,
     slot_in_leader_frame,
@@ -46,6 +46,9 @@ from agc.firmware.control.vision import CameraModel, PanTracker
 from agc.firmware.drivers.pixy2_codec import Block
 from agc.firmware.params import FollowerSection
 from agc.link.messages import FormationCommand, LeaderVelocity, RobotState, StopCommand
+
+ESTIMATE_MIN_SPEED_MPS = 0.1
+"""slot_frame leader: below this estimated leader speed, beta is held (no broadcast)."""
 
 
 @dataclass
@@ -76,7 +79,7 @@ class FollowerState:
     """The leader's velocity fed forward, in the follower's frame (TV_X, TV_Y)."""
     slot: LeaderFrameSlot = field(default_factory=LeaderFrameSlot)
     """Beyond the paper (``slot_frame = "leader"``): the slot's course in the leader's frame."""
-    course: CourseEstimate | None = None
+    course: UnicycleTrack | None = None
     """Beyond the paper (``slot_frame = "leader"``): the leader's motion from its track."""
     pan_ready_s: float | None = None
     """Beyond the paper: frames before this time were taken while the pan servo was still
@@ -129,8 +132,8 @@ class FollowerController:
                                            p.heading_offset_s),
                              pan_rad=self.tracker.clamp(p.theta0_rad),
                              sweep_direction=-1 if p.theta0_rad < 0 else 1,
-                             course=CourseEstimate(p.track_gamma, p.track_lambda,
-                                                   p.course_lead_s)
+                             course=UnicycleTrack(p.leader_track_accel_mps2,
+                                                  p.leader_track_yaw_accel_radps2)
                              if p.slot_frame == "leader" else None)
 
     def step(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
@@ -187,10 +190,10 @@ class FollowerController:
         s.last_seen_s, s.last_bearing_rad = inputs.now_s, theta
         s.z_m, s.theta_rad = s.des_z.update(z), s.des_theta.update(theta)
         if inputs.pose is not None and self.every_tick:
-            s.track.update(inputs.now_s, *marker_in_odometry(inputs.pose,
-                                                             self.p.camera_offset_l_m, z, theta))
+            seen = marker_in_odometry(inputs.pose, self.p.camera_offset_l_m, z, theta)
+            s.track.update(inputs.now_s, *seen)
             if s.course is not None:
-                s.course.update(inputs.now_s, s.track.velocity_mps())
+                s.course.update(inputs.now_s, *seen)
         s.gain_k_per_s = self._gain(s.gain_k_per_s, s.des_z.forecast(self.p.forecast_steps),
                                     te_s)
         if not self.every_tick:
@@ -242,7 +245,8 @@ class FollowerController:
         if inputs.pose is None or s.track.samples < 2 or s.course is None:
             return
         motion = s.course.motion(inputs.now_s)
-        velocity = s.track.velocity_mps()
+        velocity = s.course.velocity_mps()
+        w = 0.0
         if p.feed_forward == "radio":
             s.radio.learn_offset(inputs.now_s, velocity, inputs.dt_s)
             w = s.radio.weight
@@ -254,6 +258,10 @@ class FollowerController:
                 velocity = (velocity[0] + w * (bx - velocity[0]),
                             velocity[1] + w * (by - velocity[1]))
         slot_m = slot_in_leader_frame(s.z0_m, s.theta0_rad, p.camera_offset_l_m)
+        # the estimate's (u, r) are noisy where the leader is slow: its curvature, which sets
+        # beta, only above ESTIMATE_MIN_SPEED_MPS (the broadcast's is the command, exact)
+        s.slot.min_speed_mps = LeaderFrameSlot.min_speed_mps + (1.0 - w) * (
+            ESTIMATE_MIN_SPEED_MPS - LeaderFrameSlot.min_speed_mps)
         s.slot.update(inputs.now_s, slot_m, motion)
         error, target = s.slot.error_and_velocity(inputs.pose, p.camera_offset_l_m,
                                                   s.track.position_at(inputs.now_s), slot_m,

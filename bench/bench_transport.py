@@ -1,0 +1,116 @@
+"""The carried load through the paper's route, measured per variant: the paper's laws as
+written (``transport_paper``), the built-in ``transport`` (the leader on arcs, the slots in
+the leader's frame from its broadcast: feed-forward (b), ``docs/control.md`` section 4), the
+same without communication (feed-forward (a): the leader's motion from a Kalman filter of its
+track), and, to show what the leader's arcs alone do, the arcs with the slots in each
+follower's own frame (feed-forward (a)).
+
+    python bench/bench_transport.py [--out DIR] [--only NAME ...] [--duration S]
+
+Each variant is one lockstep mission (no drone, no ground station), seed 1, one to two
+minutes of wall time here. Prints the markdown table of ``docs/results.md``; writes
+``transport.json`` beside the runs, and each run's ``load_mounts.png`` (stretch and force
+over time). "At the turns": from 5 s before to 20 s after each waypoint the leader reaches
+(it turns there); the start from rest is not a turn. Lockstep runs repeat bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import time
+from pathlib import Path
+
+from agc.hil.run import run
+from agc.hil.scenario import load, parse
+
+TURN_BEFORE_S, TURN_AFTER_S = 5.0, 20.0
+
+
+def _estimate() -> str:
+    text = load("transport").text
+    return text.replace('feed_forward = "radio"', 'feed_forward = "estimate"') \
+        .replace("broadcast_velocity = true", "broadcast_velocity = false")
+
+
+def _own_frame() -> str:
+    return _estimate().replace('slot_frame = "leader"', 'slot_frame = "own"')
+
+
+VARIANTS = {
+    "paper": ("the paper's laws (17), (19), (23)", lambda: load("transport_paper").text),
+    "arcs_own_a": ("leader on arcs, slots in the own frame, (a)", _own_frame),
+    "transport_a": ("arcs + slots in the leader's frame, (a) estimate", _estimate),
+    "transport_b": ("arcs + slots in the leader's frame, (b) broadcast (`transport`)",
+                    lambda: load("transport").text),
+}
+
+
+def figures(run_dir: Path) -> dict:
+    """Per mount: peak and RMS stretch over the run, peak at the turns, peak force."""
+    s = json.loads((run_dir / "summary.json").read_text())
+    with (run_dir / "mounts.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    reached = s["waypoints"]["times_s"]
+    out = {}
+    for name, m in s["load"]["mount"].items():
+        turn = [float(r[f"{name}_stretch_m"]) for r in rows
+                if any(w - TURN_BEFORE_S <= float(r["t_s"]) < w + TURN_AFTER_S
+                       for w in reached)]
+        turn = [x for x in turn if not math.isnan(x)]
+        out[name] = dict(m, turn_max_stretch_m=max(turn) if turn else None)
+    return {"stop_reason": s["stop_reason"], "sim_time_s": s["sim_time_s"],
+            "reached_s": reached, "waypoints": s["waypoints"]["total"],
+            "collisions": s["collisions"], "dropped": s["load"]["dropped"],
+            "dropped_s": s["load"]["dropped_s"], "dropped_mount": s["load"]["dropped_mount"],
+            "mount": out}
+
+
+def measure(name: str, out: Path, duration_s: float | None) -> dict:
+    scenario = parse(VARIANTS[name][1](), f"{name} (bench)")
+    start = time.monotonic()
+    run(scenario, out / name, duration_s=duration_s, mcap=None, force=True)
+    return dict(figures(out / name), wall_s=round(time.monotonic() - start, 1))
+
+
+def table(results: dict[str, dict]) -> str:
+    head = ("| variant | outcome | mount | peak stretch, cm | at the turns, cm | RMS, cm | "
+            "max force, N |\n| --- | --- | --- | --- | --- | --- | --- |")
+    rows = []
+    for name, r in results.items():
+        if r["dropped"]:
+            outcome = (f"dropped at {r['dropped_s']:.1f} s ({r['dropped_mount']}), "
+                       f"{len(r['reached_s'])}/{r['waypoints']} waypoints")
+        else:
+            outcome = (f"{'completed' if len(r['reached_s']) == r['waypoints'] else 'held'}"
+                       f" in {r['sim_time_s']:.0f} s, {len(r['reached_s'])}/{r['waypoints']}"
+                       f" waypoints, {r['collisions']} contacts")
+        for i, (mount, m) in enumerate(r["mount"].items()):
+            turn = "-" if m["turn_max_stretch_m"] is None else \
+                f"{m['turn_max_stretch_m'] * 100:.1f}"
+            rows.append(f"| {VARIANTS[name][0] if i == 0 else ''} | {outcome if i == 0 else ''}"
+                        f" | {mount} | {m['max_stretch_m'] * 100:.1f} | {turn} | "
+                        f"{m['rms_stretch_m'] * 100:.1f} | {m['max_force_n']:.0f} |")
+    return head + "\n" + "\n".join(rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("runs/bench-transport"))
+    ap.add_argument("--only", nargs="*", choices=sorted(VARIANTS), default=list(VARIANTS))
+    ap.add_argument("--duration", type=float, default=None, help="simulated seconds each")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "transport.json"
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for name in args.only:
+        results[name] = measure(name, args.out, args.duration)
+        path.write_text(json.dumps(results, indent=1))
+        print(f"{name}: {json.dumps(results[name])}", flush=True)
+    print(table({n: results[n] for n in VARIANTS if n in results}))
+
+
+if __name__ == "__main__":
+    main()
