@@ -296,6 +296,9 @@ class LeaderSection(_Section):
     arc_curvature_rate_per_m2: float = _key(0.0, Number(0.0, 1000.0), "arcs: the curvature "
                                             "changes by at most this per metre driven (a "
                                             "clothoid); 0: unbounded")
+    arc_accel_max_mps2: float = _key(0.0, Number(0.0, 100.0), "arcs: the forward speed rises "
+                                     "by at most this per second (stops stay immediate); "
+                                     "0: unbounded")
 
 
 @_documented
@@ -336,8 +339,8 @@ class FollowerSection(_Section):
     leader_track_accel_mps2: float = _key(0.3, Number(0.001, 10.0), "slot_frame leader "
                                           "without the broadcast: the leader's acceleration "
                                           "the Kalman filter of its track allows (per root s)")
-    leader_track_yaw_accel_radps2: float = _key(0.05, Number(0.001, 10.0), "the same, for "
-                                                "its yaw rate")
+    leader_track_curvature_walk: float = _key(1.0, Number(0.001, 100.0), "the same, for its "
+                                              "path's curvature: 1/m per root metre driven")
     leader_addr16: int = _key(0x0010, ADDR16, "the leader's radio address: the only sender "
                               "whose velocity broadcast is taken")
     leader_velocity_timeout_s: float = _key(0.1, Number(0.02, 2.0), "radio feed-forward: a "

@@ -40,17 +40,21 @@ class ArcLimits:
     curvature_rate_per_m2: float
     """0: the curvature may jump."""
     u_max_mps: float
+    accel_max_mps2: float = 0.0
+    """The forward speed rises by at most this per second (0: unbounded); it falls at once
+    (stops stay immediate)."""
 
 
 def leader_arc(u_mps: float, r_radps: float, curvature_per_m: float, limits: ArcLimits,
-               dt_s: float) -> tuple[float, float, float]:
+               dt_s: float, last_u_mps: float = 0.0) -> tuple[float, float, float]:
     """Eq. (23)'s (u, r) made an arc: returns (u, r, curvature). Not the paper's law.
 
     Where (23) asks for a turn tighter than ``curvature_max_per_m`` (at a waypoint it turns
     on the spot), the leader drives forward at least at ``turn_speed_mps`` on the tightest
     arc instead; it never reverses. The curvature moves from ``curvature_per_m`` (the last
     tick's) by at most ``curvature_rate_per_m2`` per metre driven, so the formation's
-    headings turn with the distance the leader drives (``docs/control.md``)."""
+    headings turn with the distance the leader drives (``docs/control.md``). The speed rises
+    from ``last_u_mps`` (the last tick's) by at most ``accel_max_mps2`` per second."""
     c_max = limits.curvature_max_per_m
     if u_mps <= 0.0 and r_radps == 0.0:
         return 0.0, 0.0, curvature_per_m
@@ -59,6 +63,8 @@ def leader_arc(u_mps: float, r_radps: float, curvature_per_m: float, limits: Arc
         want = math.copysign(c_max, r_radps)
     else:
         u, want = u_mps, r_radps / u_mps
+    if limits.accel_max_mps2 > 0.0:
+        u = min(u, max(last_u_mps, 0.0) + limits.accel_max_mps2 * dt_s)
     if limits.curvature_rate_per_m2 > 0.0:
         step = limits.curvature_rate_per_m2 * u * dt_s
         want = max(curvature_per_m - step, min(curvature_per_m + step, want))

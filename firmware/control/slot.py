@@ -104,16 +104,18 @@ def leader_frame_law(error_m: tuple[float, float], velocity_mps: tuple[float, fl
 
 @dataclass
 class UnicycleTrack:
-    """The leader's pose and (u, r) from the marker's positions alone, without communication:
-    an extended Kalman filter on a unicycle (x, y, h, u, r; u and r random walks of
-    ``accel_mps2`` and ``yaw_accel_radps2`` per root second), measured in x and y with
-    ``noise_m``. A Pioneer's axle moves along its heading, so the track's bends give its
-    heading, which a velocity's direction (the DES trend's) gives only with the noise of a
-    derivative. Starts at rest heading ``heading_rad`` (the team boots
-    aligned). Odometry frame; times are arguments; raises nothing."""
+    """The leader's pose, speed and curvature from the marker's positions alone, without
+    communication: an extended Kalman filter on a unicycle (x, y, h, u, c; h' = c u), measured
+    in x and y with ``noise_m``. u is a random walk of ``accel_mps2`` per root second, the
+    curvature c one of ``curvature_walk`` (1/m) per root metre *driven*: a Pioneer's axle moves
+    along its heading, so the track's bends give its heading, and a still leader keeps it (a
+    yaw-rate random walk in time lets the heading wander while the leader stands). A
+    velocity's direction (the DES trend's) gives the heading only with the noise of a
+    derivative. Starts at rest heading ``heading_rad`` (the team boots aligned). Odometry
+    frame; times are arguments; raises nothing."""
 
-    accel_mps2: float = 0.5
-    yaw_accel_radps2: float = 0.5
+    accel_mps2: float = 0.3
+    curvature_walk: float = 1.0
     noise_m: float = 0.01
     heading_rad: float = 0.0
     state: list[float] | None = None
@@ -125,7 +127,7 @@ class UnicycleTrack:
             self.state = [x_m, y_m, self.heading_rad, 0.0, 0.0]
             n2 = self.noise_m ** 2
             self.cov = [[n2 if i == j and i < 2 else 0.0 for j in range(5)] for i in range(5)]
-            self.cov[2][2], self.cov[3][3], self.cov[4][4] = 1e-4, 1e-4, 1e-4
+            self.cov[2][2], self.cov[3][3], self.cov[4][4] = 1e-4, 1e-4, 1e-2
             self.t_s = t_s
             return
         self._predict(t_s - self.t_s)
@@ -146,12 +148,12 @@ class UnicycleTrack:
     def _predict(self, dt_s: float) -> None:
         if dt_s <= 0 or self.state is None:
             return
-        x, y, h, u, r = self.state
-        c, s = math.cos(h), math.sin(h)
-        self.state = [x + u * c * dt_s, y + u * s * dt_s, wrap_angle(h + r * dt_s), u, r]
-        f = [[1.0, 0.0, -u * s * dt_s, c * dt_s, 0.0],
-             [0.0, 1.0, u * c * dt_s, s * dt_s, 0.0],
-             [0.0, 0.0, 1.0, 0.0, dt_s],
+        x, y, h, u, c = self.state
+        ch, sh = math.cos(h), math.sin(h)
+        self.state = [x + u * ch * dt_s, y + u * sh * dt_s, wrap_angle(h + c * u * dt_s), u, c]
+        f = [[1.0, 0.0, -u * sh * dt_s, ch * dt_s, 0.0],
+             [0.0, 1.0, u * ch * dt_s, sh * dt_s, 0.0],
+             [0.0, 0.0, 1.0, c * dt_s, u * dt_s],
              [0.0, 0.0, 0.0, 1.0, 0.0],
              [0.0, 0.0, 0.0, 0.0, 1.0]]
         p = self.cov
@@ -159,14 +161,14 @@ class UnicycleTrack:
         self.cov = [[sum(fp[i][k] * f[j][k] for k in range(5)) for j in range(5)]
                     for i in range(5)]
         self.cov[3][3] += self.accel_mps2 ** 2 * dt_s
-        self.cov[4][4] += self.yaw_accel_radps2 ** 2 * dt_s
+        self.cov[4][4] += self.curvature_walk ** 2 * abs(u) * dt_s
 
     def motion(self, t_s: float) -> LeaderMotion:
         """The leader's motion predicted to ``t_s`` (at rest before the first sample)."""
         if self.state is None:
             return LeaderMotion(0.0, 0.0, self.heading_rad)
-        _, _, h, u, r = self.state
-        return LeaderMotion(u, r, wrap_angle(h + r * max(0.0, t_s - self.t_s)))
+        _, _, h, u, c = self.state
+        return LeaderMotion(u, c * u, wrap_angle(h + c * u * max(0.0, t_s - self.t_s)))
 
     def velocity_mps(self) -> tuple[float, float]:
         if self.state is None:

@@ -73,8 +73,9 @@ def leader_step(state: LeaderState, inputs: LeaderInputs, params: Params) -> tup
         u, r, state.curvature_per_m = leader_arc(
             u, r, state.curvature_per_m, ArcLimits(p.arc_curvature_max_per_m,
                                                    p.arc_turn_speed_mps,
-                                                   p.arc_curvature_rate_per_m2, p.u_max_mps),
-            dt_s)
+                                                   p.arc_curvature_rate_per_m2, p.u_max_mps,
+                                                   p.arc_accel_max_mps2),
+            dt_s, state.u_mps)
     state.last_tick_s = inputs.now_s
     state.u_mps, state.r_radps = u, r
     return u, r
