@@ -24,6 +24,7 @@ import math
 import time
 from pathlib import Path
 
+from agc.hil.plots import plot_run
 from agc.hil.run import run
 from agc.hil.scenario import load, parse
 
@@ -73,7 +74,9 @@ def measure(name: str, out: Path, duration_s: float | None) -> dict:
     scenario = parse(VARIANTS[name][1](), f"{name} (bench)")
     start = time.monotonic()
     run(scenario, out / name, duration_s=duration_s, mcap=None, force=True)
-    return dict(figures(out / name), wall_s=round(time.monotonic() - start, 1))
+    wall_s = round(time.monotonic() - start, 1)
+    plot_run(out / name)
+    return dict(figures(out / name), wall_s=wall_s)
 
 
 def table(results: dict[str, dict]) -> str:

@@ -121,7 +121,7 @@ def test_the_transport_mission_carries_the_load_through_the_first_two_turns(agc_
     """The built-in ``transport``: the leader on arcs (radius 0.8 m) and each follower's slot
     in the leader's frame from its broadcast (docs/control.md section 4), through the paper's
     first two 90 degree turns (waypoints 1 and 2) with no drop. docs/results.md has the whole
-    route: every mount within 2.3 cm (at the start), 1.5 cm at the turns."""
+    route: every mount within 1.3 cm."""
     result = agc_team("transport", duration_s=50.0)
     s = result.summary
     assert s["stop_reason"] == "duration reached"
@@ -134,5 +134,5 @@ def test_the_transport_mission_carries_the_load_through_the_first_two_turns(agc_
     at_turns = [max(float(r[f"{m}_stretch_m"]) for m in names) for r in mounts
                 if any(w <= float(r["t_s"]) < w + 15.0 for w in reached[:2])]
     assert max(at_turns) < 0.02  # the issue's mark for (b)
-    assert max(m["max_stretch_m"] for m in load_s["mount"].values()) < 0.03  # the start too
+    assert max(m["max_stretch_m"] for m in load_s["mount"].values()) < 0.02  # the start too
     print(json.dumps({"reached_s": reached, "load": load_s}, indent=1))
