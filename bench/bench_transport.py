@@ -10,9 +10,9 @@ follower's own frame (feed-forward (a)).
 Each variant is one lockstep mission (no drone, no ground station), seed 1, one to two
 minutes of wall time here. Prints the markdown table of ``docs/results.md``; writes
 ``transport.json`` beside the runs, and each run's ``load_mounts.png`` (stretch and force
-over time). "At the turns": the 15 s from each waypoint the leader reaches but the last (it
-turns there, 90 degrees); the start from rest is not a turn. Lockstep runs repeat bit for
-bit.
+over time). "At the turns": from 5 s before to 15 s after each waypoint the leader reaches
+but the last (it slows towards it and turns there, 90 degrees); the start from rest is not a
+turn. Lockstep runs repeat bit for bit.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from agc.hil.plots import plot_run
 from agc.hil.run import run
 from agc.hil.scenario import load, parse
 
-TURN_S = 15.0
+TURN_BEFORE_S, TURN_AFTER_S = 5.0, 15.0
 
 
 def _estimate() -> str:
@@ -60,7 +60,7 @@ def figures(run_dir: Path) -> dict:
     out = {}
     for name, m in s["load"]["mount"].items():
         turn = [float(r[f"{name}_stretch_m"]) for r in rows
-                if any(w <= float(r["t_s"]) < w + TURN_S for w in turns)]
+                if any(w - TURN_BEFORE_S <= float(r["t_s"]) < w + TURN_AFTER_S for w in turns)]
         turn = [x for x in turn if not math.isnan(x)]
         out[name] = dict(m, turn_max_stretch_m=max(turn) if turn else None)
     return {"stop_reason": s["stop_reason"], "sim_time_s": s["sim_time_s"],

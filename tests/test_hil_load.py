@@ -132,7 +132,7 @@ def test_the_transport_mission_carries_the_load_through_the_first_two_turns(agc_
     mounts = _rows(result.run_dir / "mounts.csv")
     names = list(load_s["mount"])
     at_turns = [max(float(r[f"{m}_stretch_m"]) for m in names) for r in mounts
-                if any(w <= float(r["t_s"]) < w + 15.0 for w in reached[:2])]
+                if any(w - 5.0 <= float(r["t_s"]) < w + 15.0 for w in reached[:2])]
     assert max(at_turns) < 0.02  # the mark for (b)
     assert max(m["max_stretch_m"] for m in load_s["mount"].values()) < 0.02  # the start too
     print(json.dumps({"reached_s": reached, "load": load_s}, indent=1))
