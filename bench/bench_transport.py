@@ -5,7 +5,7 @@ same without communication (feed-forward (a): the leader's motion from a Kalman 
 track), and, to show what the leader's arcs alone do, the arcs with the slots in each
 follower's own frame (feed-forward (a)).
 
-    python bench/bench_transport.py [--out DIR] [--only NAME ...] [--duration S]
+    python bench/bench_transport.py [--out DIR] [--only NAME ...] [--duration S] [--seed N]
 
 Each variant is one lockstep mission (no drone, no ground station), seed 1, one to two
 minutes of wall time here. Prints the markdown table of ``docs/results.md``; writes
@@ -70,13 +70,15 @@ def figures(run_dir: Path) -> dict:
             "mount": out}
 
 
-def measure(name: str, out: Path, duration_s: float | None) -> dict:
-    scenario = parse(VARIANTS[name][1](), f"{name} (bench)")
+def measure(name: str, out: Path, duration_s: float | None, seed: int = 1) -> dict:
+    text = VARIANTS[name][1]()
+    assert "\nseed = 1\n" in text
+    scenario = parse(text.replace("\nseed = 1\n", f"\nseed = {seed}\n", 1), f"{name} (bench)")
     start = time.monotonic()
     run(scenario, out / name, duration_s=duration_s, mcap=None, force=True)
     wall_s = round(time.monotonic() - start, 1)
     plot_run(out / name)
-    return dict(figures(out / name), wall_s=wall_s)
+    return dict(figures(out / name), wall_s=wall_s, seed=seed)
 
 
 def table(results: dict[str, dict]) -> str:
@@ -105,12 +107,14 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("runs/bench-transport"))
     ap.add_argument("--only", nargs="*", choices=sorted(VARIANTS), default=list(VARIANTS))
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds each")
+    ap.add_argument("--seed", type=int, default=1, help="the sensor noise's seed (the table's "
+                    "is 1; docs/results.md has 1-4 for the two that complete)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "transport.json"
     results = json.loads(path.read_text()) if path.exists() else {}
     for name in args.only:
-        results[name] = measure(name, args.out, args.duration)
+        results[name] = measure(name, args.out, args.duration, args.seed)
         path.write_text(json.dumps(results, indent=1))
         print(f"{name}: {json.dumps(results[name])}", flush=True)
     print(table({n: results[n] for n in VARIANTS if n in results}))
