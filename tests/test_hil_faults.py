@@ -3,9 +3,10 @@ again mid-mission; radio loss and blackouts. The team stops safely and completes
 
 import csv
 import math
-from importlib import resources
 
 import pytest
+
+from tests.paper_scenario import THREE_WAYPOINTS, paper_text
 
 pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
@@ -13,22 +14,14 @@ MOTOR_TIMEOUT_S = 0.5  # the firmware's default RoboClaw serial timeout
 STOPPING_S = 1.5  # the wheels run down on the plant's first-order response (tau 0.24 s)
 
 
-PAPER_ROUTE = "waypoints = [[3.5, 0.0], [3.5, 3.5], [6.0, 3.5], [6.0, -0.2], [9.5, -0.2]]"
-SHORT_ROUTE = "waypoints = [[3.5, 0.0], [3.5, 3.5], [6.0, 3.5]]"
-"""The paper's route to its third waypoint: two of its sharp turns, 128 s instead of 218 s."""
-
-
 def _paper(extra: str) -> str:
-    return resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text() + extra
+    return paper_text(extra)
 
 
 def _short_paper(extra: str) -> str:
-    """The paper scenario on ``SHORT_ROUTE``, the followers' cameras projected (not rendered):
-    what is under test is the radio and the processes, not the image."""
-    text = _paper(extra)
-    assert PAPER_ROUTE in text
-    return text.replace(PAPER_ROUTE, SHORT_ROUTE).replace('camera_render = "opencv"',
-                                                         'camera_render = "geometric"')
+    """The paper scenario to its third waypoint, the followers' cameras projected (not
+    rendered): what is under test is the radio and the processes, not the image."""
+    return paper_text(extra, route=THREE_WAYPOINTS, geometric=True)
 
 
 RESTARTS = """

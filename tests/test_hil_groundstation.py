@@ -5,22 +5,27 @@ import re
 
 import pytest
 
+from tests.paper_scenario import THREE_WAYPOINTS, paper_text
+
 pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
 
 
 def test_paper_mission_with_the_ground_station_in_the_loop(agc_team):
-    result = agc_team("paper")  # the default: the ground station in the loop
+    # to the paper's third waypoint (two sharp turns, the last waypoint's flag): the whole
+    # route adds two more legs of the same, and tests/test_hil.py drives it to the figures;
+    # the README's first command runs it with the station
+    result = agc_team("paper3.toml", text=paper_text(route=THREE_WAYPOINTS))
     s = result.summary
     assert s["stop_reason"] == "mission complete"
-    assert s["waypoints"]["reached"] == s["waypoints"]["total"] == 5
+    assert s["waypoints"]["reached"] == s["waypoints"]["total"] == 3
     assert s["collisions"] == 0
     for key in ("leader-follower1", "leader-follower2"):
         assert 0.95 <= s["distances_m"][key]["mean"] <= 1.02
     assert s["drone"]["leader_central_fraction"] >= 0.95
     assert s["died"] == {} and s["exit_status"]["groundstation"] == 0
     log = (result.run_dir / "groundstation.log").read_text()
-    assert "waypoints reached 5" in log
+    assert "waypoints reached 3" in log
 
 
 def test_ground_station_runs_are_bit_identical(agc_team, team_key):

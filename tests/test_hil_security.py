@@ -4,25 +4,22 @@ replays and forges telemetry to the ground station (waypoints reached, positions
 the leader and the station accept none of them and the mission completes."""
 
 import re
-from importlib import resources
 
 import pytest
 
 from agc.hil.attacker import FORGED_X_M, KINDS, REASON_OF, TELEMETRY_KINDS
+from tests.paper_scenario import TWO_WAYPOINTS, paper_text
 
 pytest_plugins = ["agc.hil.testing"]
 pytestmark = pytest.mark.slow
-ROUTE = "[[3.5, 0.0], [3.5, 3.5]]"
-"""The paper's first two waypoints: a mission short enough for CI, with a turn."""
 
 
 def _attacked_mission() -> str:
-    paper = resources.files("agc.hil.scenarios").joinpath("paper.toml").read_text()
-    # the followers' cameras projected, not rendered: the radio is what is under test
-    paper = paper.replace('camera_render = "opencv"', 'camera_render = "geometric"')
-    paper = re.sub(r"(?m)^waypoints = .*$", f"waypoints = {ROUTE}", paper)
-    return paper + ('\n[attacker]\nstart_s = 3.0\nrate_hz = 10.0\nreplay_delay_s = 2.0\n'
-                    'target = "leader"\ntelemetry_rate_hz = 10.0\n')
+    # the first two waypoints (a turn), the followers' cameras projected, not rendered:
+    # the radio is what is under test
+    return paper_text('\n[attacker]\nstart_s = 3.0\nrate_hz = 10.0\nreplay_delay_s = 2.0\n'
+                      'target = "leader"\ntelemetry_rate_hz = 10.0\n',
+                      route=TWO_WAYPOINTS, geometric=True)
 
 
 def _by_reason(received: dict[str, int], kinds: tuple[str, ...]) -> dict[str, int]:
