@@ -74,6 +74,15 @@ from agc.link.messages import RobotState, Telemetry, WaypointCommand, WaypointFl
 RATE_HZ = 50.0
 BUDGET_S = 0.015
 ALTITUDE_M = (2.0, 120.0)
+MAX_IN_FLIGHT = 2
+"""Commands to the leader its radio may hold at once. Past that a period's command is held
+back (the next period's, from a fresher image, goes instead): a radio that cannot reach the
+leader (a blackout) takes all its retries on each frame, and commands sent faster than they
+fail would queue in it and reach the leader late (the soak measured 260-290 ms old ones
+after a 2 s blackout)."""
+STATUS_TIMEOUT_S = 1.0
+"""After this long held back, the radio's missing statuses are taken as lost on the serial
+line and the commands go again."""
 """Take-off and hold altitude, as a scenario's ``[ground_station] altitude_m``."""
 
 
@@ -123,6 +132,9 @@ class GroundStation:
         self.waypoints_refused = 0
         """Waypoints the site map refused, from every source."""
         self._seq = 0
+        self.commands_held = 0
+        """Periods whose command was held back: the radio still had MAX_IN_FLIGHT."""
+        self._held_since_s: float | None = None
         self._keeper: Keeper | None = None
         self._rejection_log = telemetry_auth.RejectionLog()
 
@@ -256,7 +268,7 @@ class GroundStation:
         if self.leader is None:
             return
         command = self.queue.command(self.leader[:2], self.leader[2])
-        if command is None:
+        if command is None or self._radio_full(now_s):
             return
         self._seq = (self._seq + 1) & 0xFFFF
         flags = WaypointFlags.LAST if command.last else WaypointFlags.NONE
@@ -265,6 +277,20 @@ class GroundStation:
         self.radio.send(self.leader_addr16, WaypointCommand(
             self._seq, int(now_s * 1000) & 0xFFFFFFFF, command.waypoint_id, flags,
             command.d_m, command.alpha_rad))
+
+    def _radio_full(self, now_s: float) -> bool:
+        """The radio still holds ``MAX_IN_FLIGHT`` commands to the leader: hold this one."""
+        if self.radio.in_flight(self.leader_addr16) < MAX_IN_FLIGHT:
+            self._held_since_s = None
+            return False
+        if self._held_since_s is None:
+            self._held_since_s = now_s
+        if now_s - self._held_since_s < STATUS_TIMEOUT_S:
+            self.commands_held += 1
+            return True
+        self.radio.forget_in_flight()
+        self._held_since_s = None
+        return False
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -483,8 +509,9 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr)
     print(f"agc-gs: stopped; frames {o.video.frames} (received {o.video.received}), drone "
           f"{client.phase.value}, waypoints reached {len(station.queue.reached)}, refused "
-          f"{station.waypoints_refused}; ticks {report['ticks']}, overruns "
-          f"{report['overruns']}, missed {report['missed']}", file=sys.stderr)
+          f"{station.waypoints_refused}, commands held back {station.commands_held}; ticks "
+          f"{report['ticks']}, overruns {report['overruns']}, missed {report['missed']}",
+          file=sys.stderr)
     return 0
 
 

@@ -200,6 +200,26 @@ def test_radio_configures_sends_and_polls():
     assert gs.poll() == [] and gs.link_quality()["delivery_ratio"] == 1.0
 
 
+def test_radio_counts_the_frames_it_has_not_reported_on():
+    team = Team({"gs": 0x0001, "leader": 0x0010})
+    gs = XBeeRadio(Port("radio", EmulatorSerial(team, "gs")))
+    wp = messages.WaypointCommand(1, 0, 1, messages.WaypointFlags.NONE, 1.5, -0.5)
+    for _ in range(5):
+        gs.send(0x0099, wp)  # nobody there: every frame takes all its retries
+    gs.send(0x0010, wp)
+    assert gs.in_flight(0x0099) == 5 and gs.in_flight(0x0010) == 1
+    team.run(0.02)  # about 11 ms a frame here
+    gs.poll()
+    assert 0 < gs.in_flight(0x0099) < 5  # they fail one after another: the rest wait
+    team.run(1.0)
+    gs.poll()
+    assert gs.in_flight(0x0099) == gs.in_flight(0x0010) == 0
+    assert gs.tx_status[xbee.TX_SUCCESS] == 1 and sum(gs.tx_status.values()) == 6
+    gs.send(0x0099, wp)
+    gs.forget_in_flight()
+    assert gs.in_flight(0x0099) == 0
+
+
 def test_radio_counts_rejected_payloads_and_times_out_clearly():
     team = Team({"gs": 0x0001, "leader": 0x0010})
     leader = XBeeRadio(Port("radio", EmulatorSerial(team, "leader")))

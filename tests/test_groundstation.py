@@ -11,9 +11,11 @@ import pytest
 import serial
 
 from agc.firmware.security import load_keys
+from agc.groundstation.drone_control import DroneClient
 from agc.groundstation.operator_input import PixelWaypoint
 from agc.groundstation.pinhole import ground_to_pixels, load_calibration
 from agc.groundstation.site_map import SiteMap
+from agc.groundstation.station import GroundStation
 from agc.groundstation.waypoints import DronePose, GroundPoint, WaypointQueue, anchor
 from agc.hil.radio.pcap import read_records
 from agc.link import auth, mac, xbee
@@ -42,6 +44,36 @@ def test_waypoints_stay_anchored_to_the_ground_and_advance():
     again = q.command((4.0, 0.0), math.pi / 2)  # done: the last one reached, again
     assert (again.waypoint_id, again.d_m) == pytest.approx((1, 1.0))
     assert WaypointQueue().command((0, 0), 0) is None
+
+
+class _BusyRadio:
+    """A radio whose frames to the leader are all still in flight (a blackout)."""
+
+    def __init__(self) -> None:
+        self.sent: list = []
+        self.forgotten = 0
+
+    def send(self, dest16, message) -> None:
+        self.sent.append(message)
+
+    def in_flight(self, dest16) -> int:
+        return len(self.sent) - self.forgotten
+
+    def forget_in_flight(self) -> None:
+        self.forgotten = len(self.sent)
+
+
+def test_commands_wait_while_the_radio_still_holds_two_for_the_leader():
+    radio = _BusyRadio()
+    station = GroundStation(load_calibration(CAL), radio, DroneClient())
+    station.leader = (0.0, 0.0, 0.0)
+    station.queue.add(GroundPoint(2.0, 0.0))
+    for tick in range(80):  # 1.6 s at 50 Hz, no status back from the radio
+        station._command_leader(tick * 0.02)
+    assert len(radio.sent) == 2 + 2  # two, then held back for STATUS_TIMEOUT_S, two more
+    assert station.commands_held == 80 - 4
+    assert [m.seq for m in radio.sent] == [1, 2, 3, 4]  # held back, never numbered
+    assert radio.sent[2].t_ms == 1040  # held from 0.04 s: the first after the timeout
 
 
 def _gs(*args, cwd=None):

@@ -41,6 +41,9 @@ class XBeeRadio:
         self.addr16: int | None = None
         self.addr64: int | None = None
         self._next_frame_id = 1
+        self._in_flight: dict[int, int] = {}
+        """Frame id -> destination of each transmit request whose status has not come back
+        (the radio still has it: queued, or in its CSMA and retries)."""
         self._inbox: list[Received] = []
         self.sealer: Callable[[messages.Message], bytes] | None = None
         """For a sender with a key: message -> authenticated payload (``agc.link.auth.seal``),
@@ -84,7 +87,20 @@ class XBeeRadio:
             payload = self.sealer(message)
         else:
             payload = messages.encode(message)
-        self.port.write(xbee.encode(xbee.TxRequest16(self._frame_id(), dest16, 0, payload)))
+        fid = self._frame_id()
+        self._in_flight[fid] = dest16
+        self.port.write(xbee.encode(xbee.TxRequest16(fid, dest16, 0, payload)))
+
+    def in_flight(self, dest16: int) -> int:
+        """How many frames to ``dest16`` the radio has not reported on yet. A radio that
+        cannot reach its peer (out of range, a blackout) takes its retries on each frame,
+        so frames sent faster than they fail queue up in it and go out late."""
+        return sum(1 for d in self._in_flight.values() if d == dest16)
+
+    def forget_in_flight(self) -> None:
+        """Count no frame as in flight any more (a status lost on the serial line would
+        otherwise hold its frame there for ever)."""
+        self._in_flight.clear()
 
     def poll(self) -> list[Received]:
         self._handle(self.port.read_available())
@@ -96,6 +112,7 @@ class XBeeRadio:
         for frame in frames:
             if isinstance(frame, xbee.TxStatus):
                 self.tx_status[frame.status] += 1
+                self._in_flight.pop(frame.frame_id, None)
             elif isinstance(frame, (xbee.Rx16, xbee.Rx64)):
                 self.last_rssi_dbm = -frame.rssi_minus_dbm
                 msg = self.receiver.accept(frame.data)
