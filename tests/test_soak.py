@@ -55,6 +55,10 @@ seq_start = {65536 - 150}
 waypoint_id_start = 65534
 rss_period_s = 2.0
 
+[[blackout]]
+t_s = 40.0
+duration_s = 2.0
+
 [[restart]]
 robot = "leader"
 t_s = 12.0
@@ -107,19 +111,22 @@ def test_the_mission_goes_round_twice_across_the_wraps(soak):
         assert counters["seq"][name]["wraps"] >= 1, name  # each seq wrapped...
         assert counters["t_ms"][name]["wraps"] == 1, name  # ...and every clock's t_ms
         assert 0 <= counters["t_ms"][name]["lag_min_ms"] <= counters["t_ms"][name][
-            "lag_max_ms"] < 100, name  # the stamps kept to the clock across the wrap
+            "lag_max_ms"] < 100, name  # the stamps kept to the clock across the wrap,
+        # and through the blackout (the station does not queue commands in its radio)
 
 
-def test_the_only_watchdog_stop_is_the_station_s_restart(soak):
+def test_the_only_watchdog_stops_are_the_station_s_restart_and_the_blackout(soak):
     s = soak.summary
-    (loss,) = s["link_losses"]
-    assert loss["cause"] == "groundstation restart"
-    assert 0.2 <= loss["watchdog_stop_delay_s"] <= 0.3  # [leader] watchdog_s, 10 ms ticks
-    assert loss["resumed_after_s"] is not None
+    losses = s["link_losses"]
+    assert [loss["cause"] for loss in losses] == ["groundstation restart", "blackout"]
+    for loss in losses:
+        assert 0.2 <= loss["watchdog_stop_delay_s"] <= 0.3  # [leader] watchdog_s, 10 ms ticks
+        assert loss["resumed_after_s"] is not None
     log = (soak.run_dir / "leader.log").read_text()
     stops = [t for t, state in lapping.leader_states(log, (2**32 - 20_000) / 1000.0)
              if state == "WATCHDOG_STOP"]
-    assert stops and all(loss["start_s"] <= t <= loss["end_s"] for t in stops)
+    assert stops and all(any(loss["start_s"] <= t <= loss["end_s"] for loss in losses)
+                         for t in stops)
 
 
 def test_the_station_resumes_its_queue_and_its_counters(soak):
@@ -157,7 +164,7 @@ def test_distances_are_recorded_lap_by_lap(soak):
     for lap in laps:
         assert 0.6 < lap["distance_mean_m"]["leader-follower1"] < 1.4
     assert [c["cause"] for c in laps[0]["link_losses"] + laps[1]["link_losses"]] == [
-        "groundstation restart"]
+        "groundstation restart", "blackout"]
 
 
 def test_the_station_running_out_of_counters_stops_cleanly_and_never_wraps(agc_team):
