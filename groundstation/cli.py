@@ -195,7 +195,7 @@ def _detect(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["run"]:
-        from agc.groundstation.station import main as run_main
+        from agc.groundstation.station_main import main as run_main
 
         return run_main(argv[1:])
     args = build_parser().parse_args(argv)

@@ -83,7 +83,7 @@ def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
                            ui: str | None = None, operators: Path | None = None) -> list[str]:
     """``agc-gs run`` as the harness starts it in the run directory; ``ui``: HOST:PORT of the
     operator's page (else none), ``operators``: who may log in to it (else an open page)."""
-    args = [sys.executable, "-m", "agc.groundstation.station", "--radio", f"dev/{GS}-radio",
+    args = [sys.executable, "-m", "agc.groundstation.station_main", "--radio", f"dev/{GS}-radio",
             "--mavlink", f"dev/{GS}-mavlink", "--video", f"harness:dev/{GS}-video",
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
             "--calib", calibration, "--leader", f"0x{scenario.leader.addr16:04X}",

@@ -92,13 +92,13 @@ class Ran(Exception):
 @pytest.fixture
 def no_run(monkeypatch):
     """What each command does once its arguments are checked, made to raise ``Ran``."""
-    from agc.groundstation import station
+    from agc.groundstation import station_main
 
     def ran(*_args, **_kwargs):
         raise Ran
 
     for module, name in ((gs_cli, "_send"), (gs_cli, "_keygen"), (gs_cli, "_detect"),
-                         (station, "_open"), (hil_cli, "_run"), (hil_cli, "_copter"),
+                         (station_main, "_open"), (hil_cli, "_run"), (hil_cli, "_copter"),
                          (air_cli, "RadioSite")):
         monkeypatch.setattr(module, name, ran)
 
@@ -238,7 +238,7 @@ def test_detect_refuses_a_calibration_with_fx_zero(capsys, tmp_path):
 
 # -- docs/inputs.md's table of command-line numbers, made from the parsers ---------------------
 def _parsers():
-    from agc.groundstation import station
+    from agc.groundstation import station_main
 
     def subcommands(prog, parser):
         for action in parser._actions:
@@ -248,7 +248,7 @@ def _parsers():
                         yield f"{prog} {name}", sub
 
     yield from subcommands("agc-gs", gs_cli.build_parser())
-    yield "agc-gs run", station.build_parser()
+    yield "agc-gs run", station_main.build_parser()
     yield from subcommands("agc-hil", hil_cli.build_parser())
     yield "agc-air", air_cli.build_parser()
 

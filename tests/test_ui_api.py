@@ -46,6 +46,9 @@ class FakeRadio:
     def send(self, dest16: int, message) -> None:
         self.sent.append((dest16, message))
 
+    def in_flight(self, dest16: int) -> int:
+        return 0  # every frame reported on at once
+
     def link_quality(self) -> dict:
         return {"rssi_dbm": -40, "tx_status": {"0": 3}, "delivery_ratio": 1.0, "rejected": {}}
 
