@@ -23,6 +23,7 @@ import sys
 from typing import Protocol
 
 from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.security import ReplayState
 from agc.groundstation import telemetry_auth
 from agc.groundstation.detect import LeaderDetector
 from agc.groundstation.drone_control import DroneClient, Phase
@@ -103,6 +104,8 @@ class GroundStation:
         """Periods whose command was held back: the radio still had MAX_IN_FLIGHT."""
         self._held_since_s: float | None = None
         self._keeper: Keeper | None = None
+        self.replay: ReplayState | None = None
+        """Where the telemetry verifier's last counters are kept (``--replay-state``)."""
         self._rejection_log = telemetry_auth.RejectionLog()
 
     def resume(self, saved: SavedState, path: str) -> None:
@@ -190,6 +193,14 @@ class GroundStation:
             self.mavlink.write(out)
         if self._keeper is not None:
             self._keeper.maybe_save(now_s, self.queue, self._seq)
+        self.keep_replay_state(now_s)
+
+    def keep_replay_state(self, now_s: float, force: bool = False) -> None:
+        """Save each robot's last accepted telemetry counter when due (``--replay-state``;
+        ``firmware.security.ReplayState``, as the robots keep their commands' own)."""
+        verifier = self.radio.receiver.verifier
+        if self.replay is not None and verifier is not None:
+            self.replay.maybe_save(now_s, verifier.last_counter, force)
 
     def take_telemetry(self, now_s: float) -> None:
         """The robots' telemetry the radio took (with a key: only authenticated, from a

@@ -22,7 +22,7 @@ from agc.firmware.clock import CLOCKS, Clock, make_clock
 from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
-from agc.firmware.security import load_keys, refuse_simulation_keys
+from agc.firmware.security import ReplayState, load_keys, refuse_simulation_keys
 from agc.groundstation import mavlink_signing, signing, telemetry_auth
 from agc.groundstation.drone_control import DroneClient
 from agc.groundstation.errors import GroundStationError
@@ -98,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state", metavar="FILE",
                    help="keep the waypoint queue here across restarts (read at start, "
                         "written atomically as it changes)")
+    p.add_argument("--replay-state", metavar="FILE",
+                   help="keep the last accepted telemetry counter of each robot here across "
+                        "restarts (written at most once a second: after a restart only the "
+                        "last second's telemetry could be replayed); without it, a restarted "
+                        "station takes any robot's telemetry it once heard again until that "
+                        "robot next speaks")
     signing.add_arguments(p)
     return p
 
@@ -170,6 +176,8 @@ class Opened:
     followers: dict[int, int]
     saved: SavedState | None = None
     """What ``--state`` held (a fresh state for a new file); None without ``--state``."""
+    replay: ReplayState | None = None
+    """Where the telemetry's replay state is kept (``--replay-state``)."""
 
 
 def _open(args) -> Opened:
@@ -210,8 +218,9 @@ def _open(args) -> Opened:
     radio.receiver.ignore = (messages.TYPE_LEADER_VELOCITY,)
     radio.configure({"RN": 3})
     radio.sealer = signing.sealer(key, counters, radio)
+    replay = ReplayState(args.replay_state)
     radio.receiver.verifier = telemetry_auth.make_verifier(
-        keys, telemetry_auth.robot_addresses(args.leader, followers))
+        keys, telemetry_auth.robot_addresses(args.leader, followers), replay)
     ui = None
     if listen is not None and page is not None:
         desk = Desk()
@@ -220,7 +229,7 @@ def _open(args) -> Opened:
     sources = LineSources(ports.get("clicks"), planned,
                           stdin_lines() if args.waypoints == "-" else None)
     return Opened(cal, site, sources, clock, ports, mavlink, video, radio, mavlink_secret, epoch,
-                  ui, followers, saved)
+                  ui, followers, saved, replay)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
                             mavlink=o.mavlink, video=o.video, sources=o.sources)
     if o.saved is not None:
         station.resume(o.saved, args.state)
+    station.replay = o.replay
     if o.ui is not None:
         desk, url, warnings = o.ui
         station.console = Console(station, desk, o.followers, leader_addr16=args.leader)
@@ -260,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"agc-gs: error: {exc}", file=sys.stderr)
         return 1
     finally:
+        station.keep_replay_state(o.clock.now_s(), force=True)
         tlog.close()
         o.video.close()
     report = scheduler.report()

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from agc.firmware.security import ReplayState
 from agc.link.auth import TeamKey, TelemetryVerifier
 
 LOG_PERIOD_S = 1.0
@@ -31,10 +32,17 @@ def robot_addresses(leader_addr16: int, followers: Mapping[int, int]) -> dict[in
     return {leader_addr16: 0, **{addr16: rid for rid, addr16 in followers.items()}}
 
 
-def make_verifier(keys: list[TeamKey], robots: Mapping[int, int]) -> TelemetryVerifier | None:
+def make_verifier(keys: list[TeamKey], robots: Mapping[int, int],
+                  replay: ReplayState | None = None) -> TelemetryVerifier | None:
     """The verifier of telemetry under any of ``keys`` (a rotation may leave robots on the
-    older key for a while); None without keys."""
-    return TelemetryVerifier(keys, dict(robots)) if keys else None
+    older key for a while), going on from the last counters ``replay`` kept (``agc-gs run
+    --replay-state``; ``SecurityError`` if unreadable); None without keys."""
+    if not keys:
+        return None
+    verifier = TelemetryVerifier(keys, dict(robots))
+    if replay is not None:
+        verifier.last_counter.update(replay.load())
+    return verifier
 
 
 def describe(counts: Mapping[str, int]) -> str:

@@ -88,7 +88,7 @@ def ground_station_command(scenario: Scenario, realtime: bool, calibration: str,
             "--clicks", f"dev/{GS}-clicks", "--altitude", repr(scenario.gs_altitude_m),
             "--calib", calibration, "--leader", f"0x{scenario.leader.addr16:04X}",
             "--site", "scenario.toml", "--key", KEY_FILE, "--mavlink-key", MAVLINK_KEY_FILE,
-            "--state", GS_STATE_FILE]
+            "--state", GS_STATE_FILE, "--replay-state", f"{GS}.replay.json"]
     for f in scenario.followers:
         args += ["--follower", f"{f.robot_id}=0x{f.addr16:04X}"]
     args += ["--ui", ui] if ui else ["--no-ui"]

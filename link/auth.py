@@ -203,8 +203,9 @@ class TelemetryVerifier(Verifier):
     """The ground station's check of telemetry: from a robot it knows (``robot_ids``: radio
     address -> robot id, the leader 0), carrying that robot's own id (``unknown_sender``
     otherwise: a robot cannot speak for another), with a counter above the last accepted from
-    it. The replay state is memory only: the robots' counters only grow (each keeps its own
-    on disk), so a restarted station takes each robot's next telemetry."""
+    it. Its replay state (``last_counter``) is kept across the station's restarts by the
+    station (``agc-gs run --replay-state``); the robots' counters only grow (each keeps its
+    own on disk), so a restarted station takes each robot's next telemetry either way."""
 
     TYPES = (messages.TYPE_TELEMETRY,)
     DOMAIN = TELEMETRY_DOMAIN

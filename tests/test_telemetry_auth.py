@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import Port
-from agc.firmware.security import SendCounter, make_sealer
+from agc.firmware.security import ReplayState, SecurityError, SendCounter, make_sealer
 from agc.groundstation import telemetry_auth
 from agc.groundstation.page.console import Console
 from agc.groundstation.page.desk import Desk
@@ -198,6 +198,33 @@ def test_forged_and_replayed_telemetry_moves_nothing_at_the_station(capsys):
     err = capsys.readouterr().err
     assert "agc-gs: telemetry rejected: bad_tag 2, replay 1, unauthenticated 1, " \
            "unknown_sender 1" in err and "agc-gs: waypoint 1 reached" in err
+
+
+def test_a_station_restarted_with_its_replay_state_takes_no_telemetry_it_took_before(
+        tmp_path):
+    air = _Air()
+    station = _station_on(air)
+    station.replay = ReplayState(tmp_path / "groundstation.replay.json")
+    station.queue.add(GroundPoint(3.0, 0.0))
+    reached = auth.seal(KEY, LEADER, 41, telemetry(state=m.RobotState.WAYPOINT_REACHED))
+    air.hear(LEADER, reached)
+    station.take_telemetry(0.0)
+    station.keep_replay_state(0.0)
+    assert [w.id for w in station.queue.reached] == [1]
+    # killed and started again (its queue restored from --state: waypoint 1 pending again)
+    restarted = _station_on(air)
+    restarted.radio.receiver.verifier = telemetry_auth.make_verifier(
+        [KEY], ROBOTS, ReplayState(tmp_path / "groundstation.replay.json"))
+    restarted.queue.add(GroundPoint(3.0, 0.0))
+    air.hear(LEADER, reached)  # the captured "waypoint 1 reached", replayed
+    restarted.take_telemetry(1.0)
+    assert restarted.queue.reached == [] and restarted.telemetry_rejected == {"replay": 1}
+    air.hear(LEADER, auth.seal(KEY, LEADER, 42, telemetry()))  # the leader's next: taken
+    restarted.take_telemetry(1.1)
+    assert restarted.telemetry_rejected == {"replay": 1}
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(SecurityError, match="replay state .*bad.json: unreadable"):
+        telemetry_auth.make_verifier([KEY], ROBOTS, ReplayState(tmp_path / "bad.json"))
 
 
 def test_the_rejection_log_says_changes_at_most_once_a_second():
