@@ -2,14 +2,17 @@
 another, on the same machine, in one run.
 
     python bench/bench_sweep.py [--missions 8] [--duration S] [--workers 2]
+                                 [--no-pin | --both]
 
 The missions are the paper scenario without drone or ground station, its markers projected
 (geometric), ``--duration`` simulated seconds each, a grid of radio loss x seeds. Serial:
 each mission as a sweep task runs it (``task.run_mission``: its harness a subprocess, its
 row), one after another in this process. Parallel: ``run_sweep`` on a ``LocalCluster`` of
-``--workers`` workers (one thread each), its start-up included. Prints both wall times, their
-ratio (issue 14 asks for <= 0.6 with two workers) and the machine's cores and load: a
-mission keeps 1.5-2 cores busy in bursts, so on two cores two workers mostly share them.
+``--workers`` workers (one thread each), its start-up included, each worker pinned to a core
+of its own (``engine.pin_to_a_core``; ``--no-pin``: not; ``--both``: one run each way).
+Prints the wall times, their ratio (issue 14 asks for <= 0.6 with two workers) and the
+machine's cores and load: a mission is about one core's work (a serial chain with short
+parallel bursts), so on two cores two workers each want one.
 Every mission must come back ``ok`` with the same figures both ways (checked).
 """
 
@@ -49,6 +52,10 @@ def main() -> None:
     parser.add_argument("--missions", type=int, default=8, help="an even number")
     parser.add_argument("--duration", type=float, default=6.0, help="simulated seconds each")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--no-pin", action="store_true",
+                        help="the workers left to the kernel's placement (agc-hil sweep --no-pin)")
+    parser.add_argument("--both", action="store_true",
+                        help="the parallel run pinned and not, one after the other")
     args = parser.parse_args()
     sweep = parse_sweep(SWEEP.format(seeds=max(1, args.missions // 2), duration=args.duration),
                         "bench", None)
@@ -60,22 +67,31 @@ def main() -> None:
         start = time.monotonic()
         serial = [run_mission(m, ctx) for m in sweep.missions]
         serial_s = time.monotonic() - start
-        start = time.monotonic()
-        outcome = run_sweep(sweep, parallel_dir, workers=args.workers, progress=False)
-        parallel_s = time.monotonic() - start
-    parallel = sorted(outcome.rows.values(), key=lambda r: (r["point"], r["replicate"]))
-    assert all(r["status"] == "ok" for r in serial + parallel), [r["reason"] for r in serial]
-    same = all(a[k] == b[k] for a, b in zip(serial, parallel, strict=True) for k in sweep.metrics)
-    print(json.dumps({
-        "missions": len(sweep.missions), "sim_s_each": args.duration, "workers": args.workers,
-        "cores": len(os.sched_getaffinity(0)), "load_avg_1min_before": load_before[0],
-        "load_avg_1min_after": os.getloadavg()[0], "serial_wall_s": round(serial_s, 1),
-        "parallel_wall_s": round(parallel_s, 1), "ratio": round(parallel_s / serial_s, 3),
-        "mission_wall_s_serial_mean": round(sum(r["wall_time_s"] for r in serial)
-                                            / len(serial), 2),
-        "mission_wall_s_parallel_mean": round(sum(r["wall_time_s"] for r in parallel)
-                                              / len(parallel), 2),
-        "same_figures": same}, indent=1))
+        results = {"missions": len(sweep.missions), "sim_s_each": args.duration,
+                   "workers": args.workers, "cores": len(os.sched_getaffinity(0)),
+                   "load_avg_1min_before": load_before[0], "serial_wall_s": round(serial_s, 1),
+                   "mission_wall_s_serial_mean": _mean_wall(serial)}
+        pins = (True, False) if args.both else (not args.no_pin,)
+        for pin in pins:
+            name = "pinned" if pin else "unpinned"
+            out = parallel_dir / name
+            start = time.monotonic()
+            outcome = run_sweep(sweep, out, workers=args.workers, progress=False, pin=pin)
+            parallel_s = time.monotonic() - start
+            parallel = sorted(outcome.rows.values(), key=lambda r: (r["point"], r["replicate"]))
+            assert all(r["status"] == "ok" for r in serial + parallel), \
+                [r["reason"] for r in serial + parallel]
+            results[name] = {
+                "parallel_wall_s": round(parallel_s, 1), "ratio": round(parallel_s / serial_s, 3),
+                "mission_wall_s_parallel_mean": _mean_wall(parallel),
+                "same_figures": all(a[k] == b[k] for a, b in zip(serial, parallel, strict=True)
+                                    for k in sweep.metrics)}
+        results["load_avg_1min_after"] = os.getloadavg()[0]
+    print(json.dumps(results, indent=1))
+
+
+def _mean_wall(rows: list[dict]) -> float:
+    return round(sum(r["wall_time_s"] for r in rows) / len(rows), 2)
 
 
 if __name__ == "__main__":

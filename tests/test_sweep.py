@@ -232,3 +232,23 @@ def test_cli_errors_are_one_line(tmp_path):
     listed = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", "--list"],
                             capture_output=True, text=True, timeout=60)
     assert listed.returncode == 0 and "distances" in listed.stdout
+
+
+PIN = """
+import os, sys, types
+from agc.hil.sweep.engine import pin_to_a_core
+cores = sorted(os.sched_getaffinity(0))
+got = pin_to_a_core(types.SimpleNamespace(name=int(sys.argv[1])))
+print(got, sorted(os.sched_getaffinity(0)), cores)
+"""
+
+
+@pytest.mark.parametrize("name", [0, 1, 99])
+def test_a_local_worker_is_pinned_to_the_core_of_its_number(name):
+    out = subprocess.run([sys.executable, "-c", PIN, str(name)], capture_output=True,
+                         text=True, check=True).stdout.split(maxsplit=1)
+    cores = sorted(__import__("os").sched_getaffinity(0))
+    if len(cores) < 2 or name >= len(cores):
+        assert out[0] == "None" and out[1].strip() == f"{cores} {cores}"  # left alone
+    else:
+        assert out[0] == str(cores[name]) and out[1].strip() == f"[{cores[name]}] {cores}"

@@ -48,6 +48,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     s.add_argument("--list", action="store_true", help="list the built-in studies")
     s.add_argument("--mcap", action="store_true",
                    help="each mission records its run.mcap too (off: a sweep keeps its table)")
+    s.add_argument("--no-pin", action="store_true",
+                   help="leave a local cluster's workers to the kernel's placement (default: "
+                        "each worker and its missions on a core of its own, when there are "
+                        "as many cores as workers)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     return s
 
@@ -102,7 +106,7 @@ def _sweep(args: argparse.Namespace) -> int:
     out = args.out or Path("sweeps") / sweep.name
     outcome = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,
                         rerun_failed=args.rerun_failed, progress=not args.no_progress,
-                        mcap=args.mcap)
+                        mcap=args.mcap, pin=not args.no_pin)
     statuses = [r["status"] for r in outcome.rows.values()]
     counts = ", ".join(f"{statuses.count(s)} {s}" for s in ("ok", "failed", "timeout"))
     print(f"{sweep.name}: {len(sweep.missions)} missions: {counts} ({outcome.ran} run now, "

@@ -44,6 +44,22 @@ TICK_S = 1.0
 CONNECT_TIMEOUT_S = 30
 
 
+def pin_to_a_core(dask_worker) -> int | None:
+    """Pin a local cluster's worker ``dask_worker`` (and the missions it starts: a process
+    inherits its parent's CPU affinity) to one of this machine's cores, by the worker's
+    number; the core, or None when there is none of its own to give it (one core, or a
+    worker numbered past the cores: the caller pins only as many workers as cores). A
+    lockstep mission is a serial chain (the world, then each firmware, then the world
+    again), about one core's work; two missions left to the kernel's placement keep waking
+    their processes onto each other's core and waiting there."""
+    cores = sorted(os.sched_getaffinity(0))
+    name = dask_worker.name  # a LocalCluster numbers its workers 0, 1, ...
+    if not isinstance(name, int) or len(cores) < 2 or not 0 <= name < len(cores):
+        return None
+    os.sched_setaffinity(0, {cores[name]})
+    return cores[name]
+
+
 def default_workers() -> int:
     """A mission keeps about 1.5-2 cores busy in bursts (world, firmware, ground station):
     one worker per two cores."""
@@ -108,18 +124,20 @@ def prepare(sweep: Sweep, out: Path) -> Path:
 def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
               scheduler: str | None = None, client=None, rerun_failed: bool = False,
               progress: bool = True, on_event: Callable[[dict], None] | None = None,
-              mcap: bool = False) -> Outcome:
+              mcap: bool = False, pin: bool = True) -> Outcome:
     """Run every mission of ``sweep`` not yet done in ``out``; the rows of all of them (the
     table and ``report.md`` are written too). ``client``: a ``distributed.Client`` to use
     (else one of ``scheduler``'s, else a new local cluster of ``workers``). ``on_event``:
     called with each mission's start and end (a dict; on the client's event loop). ``mcap``:
-    each mission records its ``run.mcap`` too. Raises
+    each mission records its ``run.mcap`` too. ``pin``: a new local cluster's workers each
+    on a core of their own (``pin_to_a_core``). Raises
     ``SweepError`` (nothing made) when the scheduler cannot be reached."""
     out = out.resolve()
     outcome, todo = _resume(sweep, out, rerun_failed)
     with contextlib.ExitStack() as stack:
         signals = stack.enter_context(_Signals()) if todo else None
-        client = stack.enter_context(_connected(workers, scheduler, client)) if todo else None
+        client = stack.enter_context(_connected(workers, scheduler, client, pin)) \
+            if todo else None
         stack.enter_context(_alone(prepare(sweep, out)))
         if todo:
             _Run(sweep, out, todo, outcome, signals, client, progress, on_event, mcap).go()
@@ -190,9 +208,10 @@ def _say(line: str) -> None:
 
 
 @contextlib.contextmanager
-def _connected(workers: int | None, scheduler: str | None, client):
+def _connected(workers: int | None, scheduler: str | None, client, pin: bool = False):
     """``client``, else a client of ``scheduler``'s cluster, else of a new local one (closed
-    on the way out)."""
+    on the way out; its workers pinned to a core each with ``pin``, when there are enough
+    cores)."""
     if client is not None:
         yield client
         return
@@ -213,6 +232,9 @@ def _connected(workers: int | None, scheduler: str | None, client):
             c = stack.enter_context(Client(target, timeout=CONNECT_TIMEOUT_S))
         except OSError as exc:
             raise SweepError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+        n = workers or default_workers()
+        if scheduler is None and pin and n <= len(os.sched_getaffinity(0)):
+            c.run(pin_to_a_core)
         yield c
 
 
