@@ -179,6 +179,17 @@ def test_interval_is_students_t():
         assert report.t_975(dof) == pytest.approx(exact, abs=2e-4)
 
 
+def test_a_figure_names_a_point_that_keeps_the_base_value_base():
+    import pandas as pd
+
+    df = pd.DataFrame({"formation.followers": [2, 4, 4, 8], "formation.shape": [
+        math.nan, math.nan, "box", "box"], "collisions": [0, 2, 6, 9]})
+    fig = report.figure(df, "collisions", "formation.followers",
+                        ("formation.followers", "formation.shape"))
+    labels = sorted(t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    assert labels == ["formation.shape = (base)", "formation.shape = box"]
+
+
 def test_the_table_keeps_its_columns_types_and_resumes_from_row_files(tmp_path):
     rows = [{"point": p, "radio.loss": loss, "replicate": r, "seed": 10 * p + r,
              "waypoints.reached": 5, "stop_reason": "mission complete", "sim_time_s": 3.0,

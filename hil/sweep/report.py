@@ -75,7 +75,8 @@ def figure(df: pd.DataFrame, metric: str, axis: str | None, axes: tuple[str, ...
                 means.append(mean)
                 halves.append(half or 0.0)
                 ax.plot([x_of(value)] * len(rows), rows[metric], ".", color="0.6", ms=4)
-        text = ", ".join(f"{a} = {v}" for a, v in zip(others, _tuple(label), strict=False))
+        text = ", ".join(f"{a} = {_cell(v)}" for a, v in zip(others, _tuple(label),
+                                                            strict=False))
         ax.errorbar(xs, means, yerr=halves, marker="o", capsize=4, label=text or None)
     if others and len(groups) > 1:
         ax.legend(fontsize="small", title=None if len(groups) <= MAX_LINES else
