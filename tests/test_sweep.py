@@ -192,6 +192,17 @@ def test_report_lines_run_along_a_numeric_axis_in_order():
     assert [list(line.get_xdata()) for line in lines] == [[2.0, 3.0, 10.0]] * 2
 
 
+def test_a_figure_names_a_point_that_keeps_the_base_value_base():
+    import pandas as pd
+
+    df = pd.DataFrame({"formation.followers": [2, 4, 4, 8], "formation.shape": [
+        math.nan, math.nan, "box", "box"], "collisions": [0, 2, 6, 9]})
+    fig = report.figure(df, "collisions", "formation.followers",
+                        ("formation.followers", "formation.shape"))
+    labels = sorted(t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    assert labels == ["formation.shape = (base)", "formation.shape = box"]
+
+
 def test_the_table_keeps_its_columns_types_and_resumes_from_row_files(tmp_path):
     rows = [{"point": p, "radio.loss": loss, "replicate": r, "seed": 10 * p + r,
              "waypoints.reached": 5, "stop_reason": "mission complete", "sim_time_s": 3.0,
@@ -245,3 +256,23 @@ def test_cli_errors_are_one_line(tmp_path):
     listed = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", "--list"],
                             capture_output=True, text=True, timeout=60)
     assert listed.returncode == 0 and "distances" in listed.stdout
+
+
+PIN = """
+import os, sys, types
+from agc.hil.sweep.engine import pin_to_a_core
+cores = sorted(os.sched_getaffinity(0))
+got = pin_to_a_core(types.SimpleNamespace(name=int(sys.argv[1])))
+print(got, sorted(os.sched_getaffinity(0)), cores)
+"""
+
+
+@pytest.mark.parametrize("name", [0, 1, 99])
+def test_a_local_worker_is_pinned_to_the_core_of_its_number(name):
+    out = subprocess.run([sys.executable, "-c", PIN, str(name)], capture_output=True,
+                         text=True, check=True).stdout.split(maxsplit=1)
+    cores = sorted(__import__("os").sched_getaffinity(0))
+    if len(cores) < 2 or name >= len(cores):
+        assert out[0] == "None" and out[1].strip() == f"{cores} {cores}"  # left alone
+    else:
+        assert out[0] == str(cores[name]) and out[1].strip() == f"[{cores[name]}] {cores}"

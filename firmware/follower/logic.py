@@ -22,10 +22,18 @@ towards the side where the leader was last seen (it left the field of view there
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from agc.firmware.control.des import DoubleExponentialSmoother
 from agc.firmware.control.laws import GainTuning, Limits, follower_law
+from agc.firmware.control.slot import (
+    LeaderFrameSlot,
+    LeaderMotion,
+    UnicycleTrack,
+    blend,
+    leader_frame_law,
+    slot_in_leader_frame,
+)
 from agc.firmware.control.tracking import (
     MarkerTrack,
     Pose,
@@ -38,6 +46,9 @@ from agc.firmware.control.vision import CameraModel, PanTracker
 from agc.firmware.drivers.pixy2_codec import Block
 from agc.firmware.params import FollowerSection
 from agc.link.messages import FormationCommand, LeaderVelocity, RobotState, StopCommand
+
+ESTIMATE_MIN_SPEED_MPS = 0.1
+"""slot_frame leader: below this estimated leader speed, beta is held (no broadcast)."""
 
 
 @dataclass
@@ -66,6 +77,10 @@ class FollowerState:
     emergency_stopped: bool = False
     target_velocity_mps: tuple[float, float] = (0.0, 0.0)
     """The leader's velocity fed forward, in the follower's frame (TV_X, TV_Y)."""
+    slot: LeaderFrameSlot = field(default_factory=LeaderFrameSlot)
+    """Beyond the paper (``slot_frame = "leader"``): the slot's course in the leader's frame."""
+    course: UnicycleTrack | None = None
+    """Beyond the paper (``slot_frame = "leader"``): the leader's motion from its track."""
     pan_ready_s: float | None = None
     """Beyond the paper: frames before this time were taken while the pan servo was still
     moving to its command (the bearing is not pan + offset) and are not used. None: not
@@ -116,7 +131,10 @@ class FollowerController:
                              RadioVelocity(p.leader_velocity_timeout_s, p.feed_forward_blend_s,
                                            p.heading_offset_s),
                              pan_rad=self.tracker.clamp(p.theta0_rad),
-                             sweep_direction=-1 if p.theta0_rad < 0 else 1)
+                             sweep_direction=-1 if p.theta0_rad < 0 else 1,
+                             course=UnicycleTrack(p.leader_track_accel_mps2,
+                                                  p.leader_track_curvature_walk)
+                             if p.slot_frame == "leader" else None)
 
     def step(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
         for cmd in inputs.formation:
@@ -172,8 +190,10 @@ class FollowerController:
         s.last_seen_s, s.last_bearing_rad = inputs.now_s, theta
         s.z_m, s.theta_rad = s.des_z.update(z), s.des_theta.update(theta)
         if inputs.pose is not None and self.every_tick:
-            s.track.update(inputs.now_s, *marker_in_odometry(inputs.pose,
-                                                             self.p.camera_offset_l_m, z, theta))
+            seen = marker_in_odometry(inputs.pose, self.p.camera_offset_l_m, z, theta)
+            s.track.update(inputs.now_s, *seen)
+            if s.course is not None:
+                s.course.update(inputs.now_s, *seen)
         s.gain_k_per_s = self._gain(s.gain_k_per_s, s.des_z.forecast(self.p.forecast_steps),
                                     te_s)
         if not self.every_tick:
@@ -210,10 +230,45 @@ class FollowerController:
             z, theta = marker_from_odometry(inputs.pose, p.camera_offset_l_m,
                                             *s.track.position_at(inputs.now_s))
         s.z_m, s.theta_rad = z, theta
+        if p.slot_frame == "leader":
+            self._leader_frame_law(s, inputs)
+            return
         s.target_velocity_mps = self._target_velocity(s, inputs)
         s.u_mps, s.r_radps = follower_law(z, theta, s.z0_m, s.theta0_rad, s.gain_k_per_s,
                                           p.camera_offset_l_m, self.limits,
                                           p.exact_linearising, s.target_velocity_mps)
+
+    def _leader_frame_law(self, s: FollowerState, inputs: FollowerInputs) -> None:
+        """``slot_frame = "leader"`` (``agc.firmware.control.slot``): the slot in the leader's
+        frame, its heading and velocity from the broadcast blended into the track's."""
+        p = self.p
+        if inputs.pose is None or s.track.samples < 2 or s.course is None:
+            return
+        motion = s.course.motion(inputs.now_s)
+        velocity = s.course.velocity_mps()
+        w = 0.0
+        if p.feed_forward == "radio":
+            s.radio.learn_offset(inputs.now_s, velocity, inputs.dt_s)
+            w = s.radio.weight
+            if w > 0.0:
+                r = s.radio
+                motion = blend(motion, LeaderMotion(r.u_mps, r.r_radps,
+                                                    r.heading_at(inputs.now_s)), w)
+                bx, by = r.velocity_mps(inputs.now_s)
+                velocity = (velocity[0] + w * (bx - velocity[0]),
+                            velocity[1] + w * (by - velocity[1]))
+        slot_m = slot_in_leader_frame(s.z0_m, s.theta0_rad, p.camera_offset_l_m)
+        # the estimate's (u, r) are noisy where the leader is slow: its curvature, which sets
+        # beta, only above ESTIMATE_MIN_SPEED_MPS (the broadcast's is the command, exact)
+        s.slot.min_speed_mps = LeaderFrameSlot.min_speed_mps + (1.0 - w) * (
+            ESTIMATE_MIN_SPEED_MPS - LeaderFrameSlot.min_speed_mps)
+        s.slot.update(inputs.now_s, slot_m, motion)
+        error, target = s.slot.error_and_velocity(inputs.pose, p.camera_offset_l_m,
+                                                  s.track.position_at(inputs.now_s), slot_m,
+                                                  motion, velocity)
+        s.target_velocity_mps = target
+        s.u_mps, s.r_radps = self.limits.clip(*leader_frame_law(error, target, s.gain_k_per_s,
+                                                                p.camera_offset_l_m))
 
     def _target_velocity(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
         """(TV_X, TV_Y): the track's trend (``estimate``), or the broadcast blended into it
