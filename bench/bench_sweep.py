@@ -14,6 +14,11 @@ Prints the wall times, their ratio (issue 14 asks for <= 0.6 with two workers) a
 machine's cores and load: a mission is about one core's work (a serial chain with short
 parallel bursts), so on two cores two workers each want one.
 Every mission must come back ``ok`` with the same figures both ways (checked).
+
+Measured here (2 cores, nothing else running, one run each, ``--both``): 8 missions of 30 s,
+serial 73.8 s; pinned 42.2 s (ratio 0.573, each mission 9.85 s against 9.21 s alone),
+unpinned 49.0 s (0.664, 11.58 s each). Of 6 s: serial 30.7 s; pinned 0.658, unpinned 0.711
+(the cluster's start-up is a tenth of the serial time there).
 """
 
 from __future__ import annotations
@@ -50,7 +55,9 @@ metrics = ["distances_m.leader-follower1.mean", "followers.follower1.theta_rms_e
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--missions", type=int, default=8, help="an even number")
-    parser.add_argument("--duration", type=float, default=6.0, help="simulated seconds each")
+    parser.add_argument("--duration", type=float, default=30.0,
+                        help="simulated seconds each (default 30: a mission of 6 s is half "
+                             "the local cluster's start-up of about 3 s)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-pin", action="store_true",
                         help="the workers left to the kernel's placement (agc-hil sweep --no-pin)")

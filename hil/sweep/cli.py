@@ -31,7 +31,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, metavar="DIR",
                    help="the sweep's directory (default: sweeps/NAME); the same one resumes")
     s.add_argument("--workers", type=int, metavar="N",
-                   help="local Dask workers, one mission each (default: one per two cores)")
+                   help="local Dask workers, one mission each (default: one per core)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing Dask cluster (e.g. tcp://host:8786); DIR must be "
                         "a path every worker sees")

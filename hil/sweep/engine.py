@@ -61,9 +61,11 @@ def pin_to_a_core(dask_worker) -> int | None:
 
 
 def default_workers() -> int:
-    """A mission keeps about 1.5-2 cores busy in bursts (world, firmware, ground station):
-    one worker per two cores."""
-    return max(1, len(os.sched_getaffinity(0)) // 2)
+    """A lockstep mission is about one core's work (a serial chain of the world and its
+    firmware processes, with short parallel bursts): one worker per core, each pinned to its
+    own (``pin_to_a_core``; ``bench/bench_sweep.py``: 8 missions on 2 cores in 0.57 of the
+    time one after another)."""
+    return max(1, len(os.sched_getaffinity(0)))
 
 
 @dataclass
