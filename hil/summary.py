@@ -214,12 +214,11 @@ def telemetry_from_csv(path: Path) -> list[tuple[float, Telemetry]]:
     return out
 
 
-def _float_rows(path: Path, width_of) -> Iterator[tuple[str, tuple[float, ...]]]:
-    """(line, values) for each whole row of a CSV file after its header, ``width_of`` the
-    header's column count; a row cut short by a kill (or not a row of numbers) ends it."""
+def _float_rows(path: Path, width: int) -> Iterator[tuple[str, tuple[float, ...]]]:
+    """(line, values) for each whole row of ``width`` numbers of a CSV file after its header;
+    a row cut short by a kill (or not a row of numbers) ends it."""
     with path.open(newline="") as f:
-        head = f.readline()
-        width = width_of(head)
+        f.readline()
         for line in f:
             try:
                 row = tuple(float(v) for v in line.strip().split(","))
@@ -243,7 +242,7 @@ def rows_from_csv(path: Path) -> tuple[list[str], Rows, str]:
     names = [c.removesuffix("_x_m") for c in head[1::3]]
     rows = Rows(len(head))
     digest.update(head_line.encode())
-    for line, row in _float_rows(path, lambda _: len(head)):
+    for line, row in _float_rows(path, len(head)):
         rows.append(row)
         digest.update(line.encode())
     return names, rows, digest.hexdigest()
@@ -254,7 +253,7 @@ def mounts_from_csv(path: Path, names: list[str]) -> MountRecord:
     it."""
     rows = Rows(1 + 2 * len(names))
     if path.exists():
-        for _, row in _float_rows(path, lambda _: 1 + 2 * len(names)):
+        for _, row in _float_rows(path, 1 + 2 * len(names)):
             rows.append(row)
     return MountRecord(names, rows)
 
