@@ -1,7 +1,9 @@
 """A fixed-step task scheduler, after ArduPilot's AP_Scheduler.
 
 Tasks are data: name, rate, time budget, function. The scheduler ticks at a base rate,
-sleeping to absolute deadlines (``deadline += period``); each tick it runs the tasks due, in
+sleeping to absolute deadlines (``deadline += period``), the first at the next whole
+multiple of the period on the clock (so robots booted at different instants tick together:
+a lockstep world then advances once a period for all of them, not once for each); each tick it runs the tasks due, in
 table order. It never bursts to catch up: a tick that ends after the next deadline makes the
 next tick run at once (a late tick), and any whole periods already gone by are counted as
 missed and skipped, so the schedule stays on its tick boundaries. A task runs when its
@@ -75,7 +77,8 @@ class Scheduler:
     def run_tick(self) -> None:
         """Run one tick: the tasks due now, then sleep to the next deadline."""
         if self._start_s is None:
-            self._start_s = self.clock.now_s()
+            self._start_s = self._first_deadline_s(self.clock.now_s())
+            self.clock.sleep_until(self._start_s)
         scheduled_s = self._start_s + self._tick * self.period_s
         for task in self.tasks:
             if task.last_tick is None or self._tick - task.last_tick >= task.every_ticks:
@@ -99,6 +102,10 @@ class Scheduler:
             self._tick += skipped
             next_s = self._start_s + self._tick * self.period_s
         self.clock.sleep_until(next_s)
+
+    def _first_deadline_s(self, now_s: float) -> float:
+        """The first tick: the next whole multiple of the period on the clock."""
+        return math.ceil(now_s / self.period_s - 1e-9) * self.period_s
 
     def run(self, should_stop: Callable[[], bool]) -> None:
         while not should_stop():

@@ -92,3 +92,20 @@ def test_a_slow_task_never_starves_a_slower_one():
     assert sched.stats.missed_periods > 0
     gaps = [b - a for a, b in zip(runs, runs[1:], strict=False)]
     assert len(runs) >= 30 and max(gaps) <= 0.15
+
+
+def test_ticks_fall_on_whole_periods_of_the_clock():
+    """Two robots booted at different instants tick at the same instants (a lockstep world
+    then advances once for both): the first tick waits for the next whole period."""
+    ticks = []
+    for booted_s in (0.006944, 0.007031, 0.02):
+        clock = FakeClock()
+        clock.t = booted_s
+        calls = []
+        sched = Scheduler(clock, [Task("ctl", 100, 0.005, calls.append)], 100)
+        for _ in range(3):
+            sched.run_tick()
+        ticks.append(calls)
+    assert ticks[0] == pytest.approx([0.01, 0.02, 0.03])
+    assert ticks[1] == ticks[0]
+    assert ticks[2] == pytest.approx([0.02, 0.03, 0.04])  # on a boundary: at once
