@@ -570,3 +570,37 @@ def test_any_text_is_a_scenario_or_one_scenario_error_line(text):
         parse(text, "x.toml")
     except ScenarioError as exc:
         assert "\n" not in str(exc) and str(exc).startswith("x.toml: ")
+
+
+def test_team8_transport_is_the_teams_transport_studys_team_of_eight_in_its_slots():
+    """The built-in team8_transport: transport's laws with the slots in each follower's own
+    frame, every follower starting in its slot (its camera sees the leader at (z0, theta0)),
+    0.6 m or more apart, within the camera's range and the pan; and the same robots as the
+    study teams_transport's team of eight."""
+    from agc.hil.formation import MAX_RANGE_M
+    from agc.hil.sweep.spec import load_sweep
+    s = load("team8_transport")
+    assert not s.drone and not s.ground_station and s.load is None
+    assert s.waypoints == load("paper").waypoints and s.obstacles == load("paper").obstacles
+    lp = s.leader.params().leader
+    assert lp.arc_curvature_max_per_m == 1.5 and lp.broadcast_velocity and lp.reached_m == 0.8
+    assert len(s.followers) == 8
+    for f in s.followers:
+        p = f.params().follower
+        assert (p.slot_frame, p.feed_forward, p.gain_law) == ("own", "radio", "delay_limited")
+        assert p.exact_linearising and p.reregister
+        cam_x = f.x_m + p.camera_offset_l_m * math.cos(f.heading_rad)
+        cam_y = f.y_m + p.camera_offset_l_m * math.sin(f.heading_rad)
+        z = math.hypot(s.leader.x_m - cam_x, s.leader.y_m - cam_y)
+        bearing = math.atan2(s.leader.y_m - cam_y, s.leader.x_m - cam_x) - f.heading_rad
+        assert (z, bearing) == pytest.approx((p.z0_m, p.theta0_rad), abs=1e-3), f.name
+        assert p.z0_star_m == pytest.approx(p.z0_m + 0.02) and p.z1_m == pytest.approx(
+            p.z0_m + 0.4)
+        assert z < MAX_RANGE_M and abs(bearing) < math.radians(65), f.name
+    points = [(r.x_m, r.y_m) for r in s.robots]
+    assert min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1:]) >= 0.6
+    study = load_sweep("teams_transport")
+    eight = [m for m in study.missions if m.values["formation.followers"] == 8][0]
+    team = parse(eight.text, "teams_transport", None)
+    assert [(r.name, r.x_m, r.y_m, r.params()) for r in team.robots] == \
+        [(r.name, r.x_m, r.y_m, r.params()) for r in s.robots]
