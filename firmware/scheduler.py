@@ -2,14 +2,14 @@
 
 Tasks are data: name, rate, time budget, function. The scheduler ticks at a base rate,
 sleeping to absolute deadlines (``deadline += period``), the first at the next whole
-multiple of the period on the clock (so robots booted at different instants tick together:
-a lockstep world then advances once a period for all of them, not once for each); each tick it runs the tasks due, in
-table order. It never bursts to catch up: a tick that ends after the next deadline makes the
-next tick run at once (a late tick), and any whole periods already gone by are counted as
-missed and skipped, so the schedule stays on its tick boundaries. A task runs when its
-period has passed since its last run (not on tick numbers it divides, which skipped ticks
-could step over for ever: a hung device once starved the telemetry that way). A task that
-runs longer than its budget counts an overrun.
+multiple of the period on the clock (so robots booted at different instants tick together: a
+lockstep world then advances once a period for all of them, not once for each); each tick it
+runs the tasks due, in table order. It never bursts to catch up: a tick that ends after the
+next deadline makes the next tick run at once (a late tick), and any whole periods already
+gone by are counted as missed and skipped, so the schedule stays on its tick boundaries. A
+task runs when its period has passed since its last run (not on tick numbers it divides,
+which skipped ticks could step over for ever: a hung device once starved the telemetry that
+way). A task that runs longer than its budget counts an overrun.
 Durations are measured on the scheduler's clock, so on a lockstep clock (where time stands
 still while the process runs) nothing overruns.
 """

@@ -1,0 +1,142 @@
+"""The floor under a lockstep tick on this machine: the harness's exchanges with nothing else.
+
+    python bench/bench_ipc_floor.py [--robots N] [--ticks N]
+
+One "world" process and N "firmware" processes (the first a leader with one device port,
+the others followers with two) do, every tick, exactly the exchanges a lockstep tick of
+``agc-hil run`` does, and nothing else: the world sends each firmware a wake record over a
+Unix socket; each firmware writes a request to each device pty, waits for the replies, writes
+a speed command to its motor pty and sends a wait record; the world answers each request on
+the pty at once, reads the commands, and when every firmware waits, the next tick. The
+records have the sizes of the real ones (33-byte wake, 57-byte wait; 6-12 byte requests,
+10-20 byte replies). No simulation, no decoding, no control law: what is left is the
+system calls, the process wake-ups (a pty write reaches its reader through a kernel worker)
+and the Python loop around them.
+
+It prints the wall time per tick and what that floor allows: a 10 ms tick in ``t`` ms of
+wall time is at most ``10 / t`` times real time, whatever the world and the firmware compute.
+Compare with ``bench/bench_hil.py``'s per-tick wall time, measured in the same run of the
+machine (the floor moves with the machine's load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import socket
+import struct
+import time
+import tty
+
+WAKE = struct.Struct("<cd" + "Q" * 3)  # 33 bytes: tag, now, three ports' totals
+WAIT = struct.Struct("<cd" + "QQ" * 3)  # 57 bytes
+REQUEST, REPLY, COMMAND, ACK = b"r" * 12, b"R" * 20, b"c" * 12, b"\xff"
+
+
+def firmware(sock: socket.socket, ports: list[int]) -> None:
+    """One firmware's tick, for ever: wake, requests, replies, command, wait."""
+    os.set_blocking(ports[0], True)
+    for fd in ports:
+        tty.setraw(fd)
+    buf = bytearray(WAKE.size)
+    while True:
+        if sock.recv_into(buf, WAKE.size, socket.MSG_WAITALL) < WAKE.size:
+            return
+        for fd in ports:
+            os.read(fd, 64) if select.select([fd], [], [], 0)[0] else None  # last acks
+            os.write(fd, REQUEST)
+        for fd in ports:
+            got = 0
+            while got < len(REPLY):
+                select.select([fd], [], [])
+                got += len(os.read(fd, 64))
+        os.write(ports[0], COMMAND)
+        sock.sendall(WAIT.pack(b"W", 0.0, *([0] * 6)))
+
+
+def world(socks: list[socket.socket], masters: list[list[int]], ticks: int) -> float:
+    """Serve the firmware for ``ticks`` ticks; the wall seconds per tick."""
+    poller = select.epoll()
+    owner = {}
+    for i, (sock, fds) in enumerate(zip(socks, masters, strict=True)):
+        poller.register(sock.fileno(), select.EPOLLIN)
+        owner[sock.fileno()] = (i, None)
+        for k, fd in enumerate(fds):
+            os.set_blocking(fd, False)
+            poller.register(fd, select.EPOLLIN)
+            owner[fd] = (i, k)
+    pending = {fd: 0 for fds in masters for fd in fds}
+    start = None
+    for tick in range(ticks + 20):
+        if tick == 20:
+            start = time.perf_counter()
+        for sock in socks:
+            sock.sendall(WAKE.pack(b"K", tick * 0.01, 0, 0, 0))
+        waiting = 0
+        commands_left = len(socks)
+        while waiting < len(socks) or commands_left:
+            for fd, _ in poller.poll():
+                i, k = owner[fd]
+                if k is None:
+                    socks[i].recv(WAIT.size)
+                    waiting += 1
+                    continue
+                pending[fd] += len(os.read(fd, 4096))
+                while pending[fd] >= len(REQUEST):  # a request or a command: same size
+                    pending[fd] -= len(REQUEST)
+                    command = _is_command(fd, i, masters)
+                    os.write(fd, ACK if command else REPLY)
+                    commands_left -= command
+    assert start is not None
+    return (time.perf_counter() - start) / ticks
+
+
+_served: dict[int, int] = {}
+
+
+def _is_command(fd: int, i: int, masters: list[list[int]]) -> bool:
+    """The motor port's second message of a tick is the speed command (no reply awaited)."""
+    if fd != masters[i][0]:
+        return False
+    _served[fd] = _served.get(fd, 0) + 1
+    return _served[fd] % 2 == 0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, default=3, help="leader + followers (default 3)")
+    ap.add_argument("--ticks", type=int, default=5000, help="ticks measured (default 5000)")
+    args = ap.parse_args()
+    socks, masters, pids = [], [], []
+    for i in range(args.robots):
+        parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        pairs = [os.openpty() for _ in range(1 if i == 0 else 2)]
+        pid = os.fork()
+        if pid == 0:
+            parent.close()
+            for m, _ in pairs:
+                os.close(m)
+            try:
+                firmware(child, [s for _, s in pairs])
+            finally:
+                os._exit(0)
+        child.close()
+        for _, s in pairs:
+            os.close(s)
+        socks.append(parent)
+        masters.append([m for m, _ in pairs])
+        pids.append(pid)
+    try:
+        per_tick_s = world(socks, masters, args.ticks)
+    finally:
+        for sock in socks:
+            sock.close()
+        for pid in pids:
+            os.waitpid(pid, 0)
+    print(f"{args.robots} robots, {args.ticks} ticks: {per_tick_s * 1e3:.3f} ms of wall time a "
+          f"tick: at most x{0.01 / per_tick_s:.1f} real time for a 10 ms tick")
+
+
+if __name__ == "__main__":
+    main()
