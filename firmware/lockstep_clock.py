@@ -49,6 +49,9 @@ def wake_format(n_ports: int) -> struct.Struct:
 
 
 class LockstepClock:
+    shared_time = True
+    """Every participant reads the master's time: a scheduler ticks on its whole periods."""
+
     def __init__(self, arg: str) -> None:
         kind, _, path = arg.partition(":")
         if kind != "unix" or not path:

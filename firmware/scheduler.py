@@ -1,9 +1,11 @@
 """A fixed-step task scheduler, after ArduPilot's AP_Scheduler.
 
 Tasks are data: name, rate, time budget, function. The scheduler ticks at a base rate,
-sleeping to absolute deadlines (``deadline += period``), the first at the next whole
-multiple of the period on the clock (so robots booted at different instants tick together: a
-lockstep world then advances once a period for all of them, not once for each); each tick it
+sleeping to absolute deadlines (``deadline += period``); on a clock whose time several
+processes share (``shared_time``: the harness's lockstep clock) the first at the next whole
+multiple of the period, so robots booted at different instants tick together and the world
+advances once a period for all of them, not once for each (on wall clocks the processes of a
+real-time run keep the phases they booted with, and do not all wake at once); each tick it
 runs the tasks due, in table order. It never bursts to catch up: a tick that ends after the
 next deadline makes the next tick run at once (a late tick), and any whole periods already
 gone by are counted as missed and skipped, so the schedule stays on its tick boundaries. A
@@ -77,7 +79,9 @@ class Scheduler:
     def run_tick(self) -> None:
         """Run one tick: the tasks due now, then sleep to the next deadline."""
         if self._start_s is None:
-            self._start_s = self._first_deadline_s(self.clock.now_s())
+            now_s = self.clock.now_s()
+            self._start_s = self._first_deadline_s(now_s) if getattr(
+                self.clock, "shared_time", False) else now_s
             self.clock.sleep_until(self._start_s)
         scheduled_s = self._start_s + self._tick * self.period_s
         for task in self.tasks:

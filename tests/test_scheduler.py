@@ -94,12 +94,17 @@ def test_a_slow_task_never_starves_a_slower_one():
     assert len(runs) >= 30 and max(gaps) <= 0.15
 
 
-def test_ticks_fall_on_whole_periods_of_the_clock():
-    """Two robots booted at different instants tick at the same instants (a lockstep world
-    then advances once for both): the first tick waits for the next whole period."""
+class SharedClock(FakeClock):
+    shared_time = True
+
+
+def test_ticks_fall_on_whole_periods_of_a_shared_clock():
+    """Two robots booted at different instants on the lockstep clock tick at the same
+    instants (the world then advances once for both): the first tick waits for the next whole
+    period. On a wall clock a process keeps the phase it booted with."""
     ticks = []
     for booted_s in (0.006944, 0.007031, 0.02):
-        clock = FakeClock()
+        clock = SharedClock()
         clock.t = booted_s
         calls = []
         sched = Scheduler(clock, [Task("ctl", 100, 0.005, calls.append)], 100)
@@ -109,3 +114,11 @@ def test_ticks_fall_on_whole_periods_of_the_clock():
     assert ticks[0] == pytest.approx([0.01, 0.02, 0.03])
     assert ticks[1] == ticks[0]
     assert ticks[2] == pytest.approx([0.02, 0.03, 0.04])  # on a boundary: at once
+
+    clock = FakeClock()
+    clock.t = 0.006944
+    calls = []
+    sched = Scheduler(clock, [Task("ctl", 100, 0.005, calls.append)], 100)
+    sched.run_tick()
+    sched.run_tick()
+    assert calls == pytest.approx([0.006944, 0.016944])
