@@ -50,16 +50,17 @@ class FollowerApp:
 
     def control(self, now_s: float) -> None:
         assert self.controller is not None and self.state is not None
-        received = [r.message for r in self.io.radio.poll()] if self.io.radio else []
-        formation = tuple(m for m in received if isinstance(m, FormationCommand))
-        stops = tuple(m for m in received if isinstance(m, StopCommand))
-        velocity = tuple(m for m in received if isinstance(m, LeaderVelocity))
         # camera and motor board are on two ports: both requests in flight at once (each
-        # driver first reads what its device said to the command posted last tick)
+        # driver first reads what its device said to the command posted last tick), and the
+        # radio's frames decoded and verified while the devices answer
         self.camera.begin_get_blocks(1 << (self.params.follower.marker_signature - 1))
         if self.camera.posted_ok is False:
             self._servo = -1  # the servo command was not taken: send it again
         self.io.motors.begin_read_encoders()
+        received = [r.message for r in self.io.radio.poll()] if self.io.radio else []
+        formation = tuple(m for m in received if isinstance(m, FormationCommand))
+        stops = tuple(m for m in received if isinstance(m, StopCommand))
+        velocity = tuple(m for m in received if isinstance(m, LeaderVelocity))
         blocks = self.camera.finish_get_blocks()
         encoders = self.io.motors.finish_read_encoders()
         if encoders is not None:

@@ -38,10 +38,13 @@ class LeaderApp:
 
     def control(self, now_s: float) -> None:
         assert self.io.radio is not None
+        # the encoder request goes out first: the radio's frames are decoded and verified
+        # while the motor board answers
+        self.io.motors.begin_read_encoders()
         received = [r.message for r in self.io.radio.poll()]
         commands = tuple(m for m in received if isinstance(m, WaypointCommand))
         stops = tuple(m for m in received if isinstance(m, StopCommand))
-        encoders = self.io.motors.read_encoders()
+        encoders = self.io.motors.finish_read_encoders()
         u, r = leader_step(self.state, LeaderInputs(now_s, encoders, commands, stops),
                            self.params)
         self.io.drive(u, r)
