@@ -1,6 +1,6 @@
 """The floor under a lockstep tick on this machine: the harness's exchanges with nothing else.
 
-    python bench/bench_ipc_floor.py [--robots N] [--ticks N]
+    python bench/bench_ipc_floor.py [--robots N] [--ticks N] [--work ADVANCE ANSWER FIRMWARE]
 
 One "world" process and N "firmware" processes (the first a leader with one device port,
 the others followers with two) do, every tick, exactly the exchanges a lockstep tick of
@@ -17,6 +17,12 @@ It prints the wall time per tick and what that floor allows: a 10 ms tick in ``t
 wall time is at most ``10 / t`` times real time, whatever the world and the firmware compute.
 Compare with ``bench/bench_hil.py``'s per-tick wall time, measured in the same run of the
 machine (the floor moves with the machine's load).
+
+``--work`` (milliseconds) adds busy time standing for the computing: the world's advance
+each tick (physics, air, operator, recorder), its answer to each device request (decoding, a
+camera frame), and each firmware's computing after its replies. With the world's and the
+firmware's measured CPU per tick it shows what a tick costs with that much computing on the
+critical path, and what a given cut of it would buy.
 """
 
 from __future__ import annotations
@@ -34,7 +40,14 @@ WAIT = struct.Struct("<cd" + "QQ" * 3)  # 57 bytes
 REQUEST, REPLY, COMMAND, ACK = b"r" * 12, b"R" * 20, b"c" * 12, b"\xff"
 
 
-def firmware(sock: socket.socket, ports: list[int]) -> None:
+def spin(seconds: float) -> None:
+    """Busy for ``seconds`` of wall time: stands for computing (``--work``)."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+def firmware(sock: socket.socket, ports: list[int], work_s: float) -> None:
     """One firmware's tick, for ever: wake, requests, replies, command, wait."""
     os.set_blocking(ports[0], True)
     for fd in ports:
@@ -51,11 +64,13 @@ def firmware(sock: socket.socket, ports: list[int]) -> None:
             while got < len(REPLY):
                 select.select([fd], [], [])
                 got += len(os.read(fd, 64))
+        spin(work_s)
         os.write(ports[0], COMMAND)
         sock.sendall(WAIT.pack(b"W", 0.0, *([0] * 6)))
 
 
-def world(socks: list[socket.socket], masters: list[list[int]], ticks: int) -> float:
+def world(socks: list[socket.socket], masters: list[list[int]], ticks: int,
+          advance_s: float, answer_s: float) -> float:
     """Serve the firmware for ``ticks`` ticks; the wall seconds per tick."""
     poller = select.epoll()
     owner = {}
@@ -71,6 +86,7 @@ def world(socks: list[socket.socket], masters: list[list[int]], ticks: int) -> f
     for tick in range(ticks + 20):
         if tick == 20:
             start = time.perf_counter()
+        spin(advance_s)
         for sock in socks:
             sock.sendall(WAKE.pack(b"K", tick * 0.01, 0, 0, 0))
         waiting = 0
@@ -86,6 +102,7 @@ def world(socks: list[socket.socket], masters: list[list[int]], ticks: int) -> f
                 while pending[fd] >= len(REQUEST):  # a request or a command: same size
                     pending[fd] -= len(REQUEST)
                     command = _is_command(fd, i, masters)
+                    spin(0.0 if command else answer_s)
                     os.write(fd, ACK if command else REPLY)
                     commands_left -= command
     assert start is not None
@@ -107,6 +124,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=3, help="leader + followers (default 3)")
     ap.add_argument("--ticks", type=int, default=5000, help="ticks measured (default 5000)")
+    ap.add_argument("--work", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                    metavar=("ADVANCE_MS", "ANSWER_MS", "FIRMWARE_MS"),
+                    help="busy time standing for computing: the world's advance each tick, "
+                         "its answer to each request, each firmware's after its replies")
     args = ap.parse_args()
     socks, masters, pids = [], [], []
     for i in range(args.robots):
@@ -118,7 +139,7 @@ def main() -> None:
             for m, _ in pairs:
                 os.close(m)
             try:
-                firmware(child, [s for _, s in pairs])
+                firmware(child, [s for _, s in pairs], args.work[2] / 1e3)
             finally:
                 os._exit(0)
         child.close()
@@ -128,7 +149,7 @@ def main() -> None:
         masters.append([m for m, _ in pairs])
         pids.append(pid)
     try:
-        per_tick_s = world(socks, masters, args.ticks)
+        per_tick_s = world(socks, masters, args.ticks, args.work[0] / 1e3, args.work[1] / 1e3)
     finally:
         for sock in socks:
             sock.close()
