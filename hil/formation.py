@@ -25,9 +25,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from agc.firmware.params import unknown
 from agc.hil.errors import HarnessError
 
 SHAPES = ("v", "line", "column", "box")
+FORMATION_KEYS = ("shape", "followers", "spacing_m")
 MAX_FOLLOWERS = 8
 CAMERA_OFFSET_M = 0.18
 Z0_STAR_MARGIN_M = 0.02
@@ -90,6 +92,9 @@ def start_pose(slot: Slot, leader_x_m: float = 0.0, leader_y_m: float = 0.0) -> 
 
 def robot_tables(table: dict, leader_x_m: float = 0.0, leader_y_m: float = 0.0) -> list[dict]:
     """``[formation]`` -> one ``[[robot]]`` table per follower (as a scenario would write)."""
+    for key in table:
+        if key not in FORMATION_KEYS:
+            raise FormationError(f"formation.{key}: {unknown(list(FORMATION_KEYS), key)}")
     shape = table.get("shape", "v")
     followers = table.get("followers", 2)
     spacing = table.get("spacing_m", 0.8)

@@ -604,3 +604,15 @@ def test_team8_transport_is_the_teams_transport_studys_team_of_eight_in_its_slot
     team = parse(eight.text, "teams_transport", None)
     assert [(r.name, r.x_m, r.y_m, r.params()) for r in team.robots] == \
         [(r.name, r.x_m, r.y_m, r.params()) for r in s.robots]
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("spacing_m =", "spacing =", "formation.spacing: unknown key; did you mean 'spacing_m'?"),
+    ("[formation]\n", "[formation]\nshap = \"line\"\n",
+     "formation.shap: unknown key; did you mean 'shape'?"),
+])
+def test_a_misspelt_formation_key_is_named_with_the_nearest(old, new, message):
+    text = load("team8").text
+    assert old in text
+    found = _fails(text.replace(old, new, 1))
+    assert message in found and "\n" not in found, found
