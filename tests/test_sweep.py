@@ -203,6 +203,30 @@ def test_a_figure_names_a_point_that_keeps_the_base_value_base():
     assert labels == ["formation.shape = (base)", "formation.shape = box"]
 
 
+def test_axes_that_change_with_another_are_drawn_against_it_only():
+    """A team size's points set each new robot's slot with keys of their own: each key is an
+    axis, but one that follows the team size adds no figure. Two axes of a grid both stay."""
+    import pandas as pd
+
+    nan = math.nan
+    df = pd.DataFrame({"point": [0, 0, 1, 1, 2, 2],
+                       "formation.followers": [4, 4, 6, 6, 8, 8],
+                       "robot.follower5.x_m": [nan, nan, -1.5, -1.5, -1.5, -1.5],
+                       "robot.follower7.x_m": [nan, nan, nan, nan, -2.4, -2.4],
+                       "label": ["four", "four", "six", "six", "eight", "eight"]})
+    axes = ("robot.follower5.x_m", "formation.followers", "robot.follower7.x_m", "label")
+    drawn, followed = report.drawn_axes(df, axes)
+    assert drawn == ("formation.followers",)  # finer than the slots; before its twin label
+    assert followed == {"robot.follower5.x_m": "formation.followers",
+                        "robot.follower7.x_m": "formation.followers",
+                        "label": "formation.followers"}
+    text = report._followers_text(followed)
+    assert text == ["- `robot.follower5.x_m`, `robot.follower7.x_m`, `label` change with "
+                    "`formation.followers`: drawn against it only"]
+    grid = pd.DataFrame({"point": [0, 1, 2, 3], "k": [2, 2, 3, 3], "fps": [30, 60, 30, 60]})
+    assert report.drawn_axes(grid, ("k", "fps")) == (("k", "fps"), {})
+
+
 def test_the_table_keeps_its_columns_types_and_resumes_from_row_files(tmp_path):
     rows = [{"point": p, "radio.loss": loss, "replicate": r, "seed": 10 * p + r,
              "waypoints.reached": 5, "stop_reason": "mission complete", "sim_time_s": 3.0,

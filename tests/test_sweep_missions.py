@@ -108,6 +108,15 @@ def test_a_2x2_sweep_of_two_seeds_tabulates_resumes_and_repeats(client, tmp_path
     assert table.read(tmp_path / "a").equals(df)
     assert len(list((tmp_path / "a" / "missions").iterdir())) == 8
 
+    def ctrl_c(_out):  # Ctrl-C while the report is drawn: stops it, keeps the table
+        raise KeyboardInterrupt
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("agc.hil.sweep.report.write_report", ctrl_c)
+        stopped = run_sweep(sweep, tmp_path / "a", client=client, progress=False)
+    assert (stopped.report, stopped.interrupted) == (None, "SIGINT")
+    assert table.read(tmp_path / "a").equals(df)
+
     run_sweep(sweep, tmp_path / "b", client=client, progress=False)
     repeat = table.read(tmp_path / "b")
     assert repeat.drop(columns=list(UNSTABLE)).equals(df.drop(columns=list(UNSTABLE)))

@@ -144,8 +144,14 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
         if todo:
             _Run(sweep, out, todo, outcome, signals, client, progress, on_event, mcap).go()
         outcome.killed = procs.end(out)
-        if save(sweep, out, outcome):
+        saved = save(sweep, out, outcome)
+    if saved:  # Ctrl-C is Ctrl-C again here: it stops the drawing, the table stays
+        try:
             outcome.report = _report(out)
+        except KeyboardInterrupt:
+            _say(f"no report: stopped while drawing it (agc-hil sweep --report {out} draws "
+                 f"it)")
+            outcome.interrupted = outcome.interrupted or signal.SIGINT.name
     return outcome
 
 

@@ -111,6 +111,29 @@ def _positions(df: pd.DataFrame, axis: str | None, ax):
     return values.index
 
 
+def drawn_axes(df: pd.DataFrame, axes: tuple[str, ...]) -> tuple[tuple[str, ...], dict]:
+    """The axes to draw against, and for each one left out the axis it follows.
+
+    An axis *follows* another when, over the sweep's points, each value of the other comes
+    with one value of it: drawn against it, its figure says nothing the other's does not
+    (a team size's points set each new robot's slot with a dozen keys, every one an axis).
+    An axis is left out when it follows a finer one, or one listed before it that follows
+    it back (two that change together: the first is drawn)."""
+    points = df.drop_duplicates("point")[list(axes)] if "point" in df else df[list(axes)]
+    cells = points.astype(object).where(points.notna(), "(base)").astype(str)
+
+    def follows(b: str, a: str) -> bool:
+        return bool((cells.groupby(a)[b].nunique() <= 1).all())
+
+    followed: dict[str, str] = {}
+    for i, b in enumerate(axes):
+        for j, a in enumerate(axes):
+            if a != b and follows(b, a) and (not follows(a, b) or j < i):
+                followed[b] = a
+                break
+    return tuple(a for a in axes if a not in followed), followed
+
+
 def write_report(out: Path) -> Path:
     """Figures in ``out/report/`` and ``out/report.md``; its path. Raises ``SweepError`` for a
     directory without results."""
@@ -121,21 +144,37 @@ def write_report(out: Path) -> Path:
         raise SweepError(f"{out}: not a sweep's directory with results ({exc})") from None
     axes, metrics = tuple(info["axes"]), tuple(info["metrics"])
     ok = df[df["status"] == "ok"]
+    drawn, followed = drawn_axes(df, axes) if axes else ((), {})
     pictures = []
     (out / "report").mkdir(exist_ok=True)
     for metric in metrics:
         if ok.empty or not _numeric(ok, metric) or ok[metric].isna().all():
             continue
-        for axis in axes or (None,):
+        for axis in drawn or (None,):
             name = f"{_slug(metric)}--{_slug(axis) if axis else 'seeds'}.png"
-            figure(ok, metric, axis, axes).savefig(out / "report" / name, dpi=100)
+            figure(ok, metric, axis, drawn).savefig(out / "report" / name, dpi=100)
             pictures.append((metric, axis, name))
     path = out / "report.md"
-    path.write_text(markdown(info, df, pictures))
+    path.write_text(markdown(info, df, pictures, followed))
     return path
 
 
-def markdown(info: dict, df: pd.DataFrame, pictures: list) -> str:
+def _followers_text(followed: dict) -> list[str]:
+    """Which axes are not drawn on their own, grouped by the axis they follow."""
+    by_axis: dict[str, list[str]] = {}
+    for b, a in followed.items():
+        while a in followed:  # to the drawn axis
+            a = followed[a]
+        by_axis.setdefault(a, []).append(b)
+    lines = []
+    for a, bs in by_axis.items():
+        shown = ", ".join(f"`{b}`" for b in bs[:3])
+        more = f" and {len(bs) - 3} more" if len(bs) > 3 else ""
+        lines.append(f"- {shown}{more} change with `{a}`: drawn against it only")
+    return lines
+
+
+def markdown(info: dict, df: pd.DataFrame, pictures: list, followed: dict | None = None) -> str:
     axes, metrics = info["axes"], info["metrics"]
     counts = df["status"].value_counts()
     statuses = ", ".join(f"{counts.get(s, 0)} {s}" for s in table.KEPT)
@@ -146,7 +185,11 @@ def markdown(info: dict, df: pd.DataFrame, pictures: list) -> str:
              f"{info['seeds']}; agc {versions}.",
              "", "Each figure is the mean over the seeds that ran to their end (`ok`) ± the "
              "half-width of its 95 % interval (Student's t); n is how many.", ""]
-    lines += _point_table(df, axes, metrics)
+    if followed:
+        lines += ["Axes that change with another over the points (each value of the other "
+                  "comes with one of theirs), left out of the figures and the table below "
+                  "(`results.csv` has them):", "", *_followers_text(followed), ""]
+    lines += _point_table(df, [a for a in axes if a not in (followed or {})], metrics)
     bad = df[df["status"] != "ok"]
     if not bad.empty:
         lines += ["", "## Missions that did not run to their end", "",
