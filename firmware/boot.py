@@ -25,7 +25,7 @@ from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
 from agc.firmware.params import ConfigError, Params, load
 from agc.firmware.ports import Port, open_port
 from agc.firmware.robot import BootError, Log, RobotIO
-from agc.firmware.scheduler import Scheduler, Task
+from agc.firmware.scheduler import Scheduler, Task, set_fifo_priority
 from agc.firmware.security import (
     ReplayState,
     SendCounter,
@@ -77,8 +77,23 @@ def build_parser(kind: str) -> argparse.ArgumentParser:
                    help="the team key file (agc-gs keygen); overrides [security] key_file")
     p.add_argument("--clock", default="wall", metavar="SPEC",
                    help=f"time source: {', '.join(sorted(CLOCKS))} (default: wall)")
+    p.add_argument("--rt-priority", type=_rt_priority, default=0, metavar="N",
+                   help="run the loop under SCHED_FIFO at priority N (1-99), so other work on "
+                        "the computer cannot delay a tick (needs CAP_SYS_NICE or an rtprio "
+                        "limit; else it says so and runs at normal priority); default 0: "
+                        "normal priority")
     p.add_argument("--version", action="version", version=f"agc-{kind} {__version__}")
     return p
+
+
+def _rt_priority(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 99:
+        raise argparse.ArgumentTypeError(f"expected a priority 0-99, got {text!r}")
+    return n
 
 
 def _open_ports(kind: str, args: argparse.Namespace, params: Params) -> dict[str, Port]:
@@ -152,6 +167,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
         if radio is not None and counter is not None and radio.addr16 is not None:
             radio.sealer = make_sealer(keys[0], radio.addr16, counter)
         extra = boot_app()
+        extra.append("priority " + set_fifo_priority(args.rt_priority))
         log.raw(_banner(kind, params, args, ports, io, extra, app))
     except (BootError, RadioError) as exc:  # a device that does not answer
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -19,6 +19,7 @@ still while the process runs) nothing overruns.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -121,3 +122,19 @@ class Scheduler:
                 "tasks": {t.name: {"runs": t.runs, "overruns": t.overruns,
                                    "max_ms": round(t.max_duration_s * 1e3, 3)}
                           for t in self.tasks}}
+
+
+def set_fifo_priority(priority: int, reset_on_fork: bool = False) -> str:
+    """The calling thread under SCHED_FIFO at ``priority`` (1-99) if the OS lets it (0: left
+    alone); says which, for a banner. Threads it starts later inherit it; processes it
+    starts too, unless ``reset_on_fork``."""
+    if priority == 0:
+        return "normal (SCHED_OTHER)"
+    try:
+        policy = os.SCHED_FIFO | (os.SCHED_RESET_ON_FORK if reset_on_fork else 0)
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:  # AttributeError: no such call on this OS
+        why = getattr(exc, "strerror", None) or "not supported here"
+        return (f"normal: SCHED_FIFO {priority} refused ({why}; it needs CAP_SYS_NICE or an "
+                f"rtprio limit)")
+    return f"SCHED_FIFO {priority}"

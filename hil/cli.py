@@ -286,6 +286,9 @@ def _report(summary: dict, out: Path) -> None:
     if rejected:
         print("  rejected (robots: commands; groundstation, operator: telemetry): " +
               ", ".join(f"{r} {n}" for r, n in rejected.items()))
+    priority = summary.get("world_priority")
+    if priority and priority.startswith("normal:"):
+        print(f"  world priority {priority}: device answers may come late")
     print(f"summary: {out / 'summary.json'}")
 
 

@@ -64,6 +64,11 @@ def robot_config(spec: RobotSpec, leader_addr16: int | None = None, seq_start: i
     return "\n".join(lines)
 
 
+FIRMWARE_RT_PRIORITY = 10
+"""SCHED_FIFO priority of the firmware in real-time runs: above every normal process, below
+the kernel's own real-time threads (50 and up)."""
+
+
 def firmware_command(spec: RobotSpec, realtime: bool = False,
                      image: Path | None = None) -> list[str]:
     """The robot's own command line; from its built image (``python3 leader.pyz``) or the
@@ -72,8 +77,9 @@ def firmware_command(spec: RobotSpec, realtime: bool = False,
                                                          f"agc.firmware.{spec.role}.main"]
     args = [*start, "--motors", f"dev/{spec.name}-motors", "--radio", f"dev/{spec.name}-radio",
             "--config", f"{spec.name}.toml"]
-    if not realtime:
-        args += ["--clock", CLOCK]
+    # in real time each firmware's loop under SCHED_FIFO, as on its own computer nothing else
+    # would delay it (where the OS refuses, the firmware says so and runs as it is)
+    args += ["--rt-priority", str(FIRMWARE_RT_PRIORITY)] if realtime else ["--clock", CLOCK]
     if spec.role == "follower":
         args += ["--camera", f"dev/{spec.name}-camera"]
     return args

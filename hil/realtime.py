@@ -12,13 +12,36 @@ port; the loop watches those ports for room and hands the rest over as soon as t
 
 from __future__ import annotations
 
+import contextlib
+import os
 import selectors
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
+from agc.firmware.scheduler import set_fifo_priority
 from agc.hil.clock import WallClock
 from agc.hil.world import DevicePort, World
 
 MAX_WAIT_S = 0.05
+WORLD_RT_PRIORITY = 10
+"""SCHED_FIFO priority of the world's thread (``hil/run.py`` asks for it): it stands for the
+devices, which answer at once on a robot, so nothing else on the machine may hold up an
+answer the firmware is waiting for (at normal priority the station, the camera's renderer
+and the recording took its core for 2-5 ms a few times a second)."""
+
+
+@contextlib.contextmanager
+def fifo_thread(priority: int = WORLD_RT_PRIORITY) -> Iterator[str]:
+    """This thread under SCHED_FIFO while in the block (the processes it starts meanwhile at
+    normal priority), then as it was; yields what the OS granted (``set_fifo_priority``)."""
+    before = (os.sched_getscheduler(0), os.sched_getparam(0)) \
+        if hasattr(os, "sched_getscheduler") else None
+    note = set_fifo_priority(priority, reset_on_fork=True)
+    try:
+        yield note
+    finally:
+        if before is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, *before)
 
 
 def serve_realtime(world: World, clock: WallClock, until_s: float,

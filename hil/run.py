@@ -11,6 +11,8 @@ after the processes started raises only once they are gone.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import signal
 import time
@@ -37,7 +39,7 @@ from agc.hil.launch import (
 )
 from agc.hil.mcap.record import McapOptions
 from agc.hil.operator import ScriptedOperator
-from agc.hil.realtime import serve_realtime
+from agc.hil.realtime import fifo_thread, serve_realtime
 from agc.hil.restarts import Restarter
 from agc.hil.rss import RssSampler, growth
 from agc.hil.scenario import Scenario, ScenarioError
@@ -128,12 +130,19 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         "clock": "realtime" if realtime else "lockstep", "started": time.time()}))
     try:
         with _Signals() as signals, Team(run_dir) as team:
+            # what was built so far stays: a full collection need not walk it again (in
+            # real time such a walk held the world 20-25 ms, every robot missing two
+            # periods); done before any process starts, as it takes a while (0.2 s after
+            # the real-time renderer's fork, whose pages it copies)
+            gc.collect()
+            gc.freeze()
             wall_start = time.monotonic()
             _start(stage, team, realtime, images, ui, operators)
             outcome = _serve(stage, team, duration, signals, on_progress, profile)
             wall = time.monotonic() - wall_start
             summary = _summary(stage, team, outcome, wall, profile)
     finally:
+        gc.unfreeze()  # a process that runs again (tests, a notebook) frees this run's objects
         stage.close()
     return summary
 
@@ -193,24 +202,26 @@ def _serve(stage: Stage, team: Team, duration: float, signals: _Signals, on_prog
     if profile is not None:
         profile.instrument(world)
     cpu_start_s = time.process_time()
-    if realtime:
-        serve_realtime(world, clock, duration, should_stop, progress)
-    else:
-        world.serve(len(team.procs), duration, should_stop, progress)
-    cpu: dict[str, float | None] = {"world": time.process_time() - cpu_start_s}
-    cpu |= {n: process_cpu_s(p.pid) for n, p in team.procs.items()}
-    if profile is not None:
-        profile.stop()
-    reason = "interrupted" if signals.caught is not None else world.stop_reason
-    feed_at_stop = stage.drone.feed_frames if stage.drone is not None else None
-    gone = set(team.exited()) | set(world.disconnected)  # before anybody was asked to stop
-    sampler.close()
-    team.stop(lambda done: _drain(world, clock if realtime else None, done))
+    with fifo_thread() if realtime else contextlib.nullcontext() as priority:
+        if realtime:
+            serve_realtime(world, clock, duration, should_stop, progress)
+        else:
+            world.serve(len(team.procs), duration, should_stop, progress)
+        cpu: dict[str, float | None] = {"world": time.process_time() - cpu_start_s}
+        cpu |= {n: process_cpu_s(p.pid) for n, p in team.procs.items()}
+        if profile is not None:
+            profile.stop()
+        reason = "interrupted" if signals.caught is not None else world.stop_reason
+        feed_at_stop = stage.drone.feed_frames if stage.drone is not None else None
+        gone = set(team.exited()) | set(world.disconnected)  # before anybody was asked to stop
+        sampler.close()
+        team.stop(lambda done: _drain(world, clock if realtime else None, done))
     died = {n: code for n, code in team.exit_statuses().items() if n in gone}
     return {"reason": reason or "process died", "died": died, "cpu": cpu,
             "feed_at_stop": feed_at_stop, "restarts": restarter.record,
             "rss": growth(sampler.rows),
-            "signal": signals.caught.name if signals.caught is not None else None}
+            "signal": signals.caught.name if signals.caught is not None else None,
+            "world_priority": priority}
 
 
 def _drain(world: World, clock: WallClock | None, done: Callable[[], bool]) -> None:
@@ -231,7 +242,7 @@ def _summary(stage: Stage, team: Team, outcome: dict, wall: float,
         "clock": "realtime" if stage.realtime else "lockstep", "wall_time_s": wall,
         "realtime_factor": world.now_s / wall if wall > 0 else None,
         "stop_reason": outcome["reason"], "signal": outcome["signal"],
-        "exit_status": team.exit_statuses(),
+        "world_priority": outcome["world_priority"], "exit_status": team.exit_statuses(),
         "died": {n: {"exit_status": code, "log_tail": team.tail(n)}
                  for n, code in outcome["died"].items()},
         "drone": stage.drone_summary(outcome["feed_at_stop"]),

@@ -53,6 +53,8 @@ class Stage:
             if scenario.drone:
                 self.drone = DroneRig(world, scenario, GS if scenario.ground_station else
                                       "drone", mavlink_key, epoch)
+                if realtime:
+                    self.drone.start_render_process()
             if scenario.ground_station:
                 self.clicks = self._ground_station_ports()
             self.key = self._key(KEY_FILE, "team", team_keys)

@@ -113,6 +113,7 @@ def test_follower_boots_with_camera_and_stops_on_sigint(tmp_path):
     try:
         text = "".join(_read_until(proc, "loop"))
         assert "agc-follower 0.1.0" in text and "Pixy2 hw 0x2201" in text and "316x208" in text
+        assert "priority normal (SCHED_OTHER)" in text  # no --rt-priority
         _read_until(proc, "TARGET_LOST")  # no marker in view
         proc.send_signal(signal.SIGINT)
         assert "motors commanded to zero" in _read_until(proc, "stopped")[-1]
@@ -172,6 +173,8 @@ def test_bad_starts_give_one_line(tmp_path):
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
                       "--clock", "sundial"], 2, "unknown clock")
     _fails("leader", ["--motors", "loop://", "--config", str(cfg)], 2, "--radio")
+    _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
+                      "--rt-priority", "100"], 2, "--rt-priority: expected a priority 0-99")
     from agc.hil.sim_keys import derived_key, write_key
 
     write_key(tmp_path / "sim.key", derived_key("team", "paper", 1))

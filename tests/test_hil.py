@@ -97,6 +97,15 @@ def test_realtime_mode_runs_the_same_processes_on_wall_clocks(agc_team):
     assert s["clock"] == "realtime" and s["stop_reason"] == "duration reached"
     assert set(s["exit_status"].values()) == {0}
     assert "clock wall" in (result.run_dir / "leader.log").read_text()
+    # each firmware's loop and the world's thread ask for SCHED_FIFO; where the OS refuses,
+    # they say so and run on
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the world's thread: as it was again
+    granted = s["world_priority"] == "SCHED_FIFO 10"
+    assert granted or s["world_priority"].startswith("normal: SCHED_FIFO 10 refused")
+    for name in ("leader", "follower1", "follower2"):
+        banner = (result.run_dir / f"{name}.log").read_text()
+        assert ("priority SCHED_FIFO 10" if granted else "priority normal: SCHED_FIFO 10 "
+                "refused") in banner
     for d in s["deadlines"].values():
         assert d["ticks"] > 0 and d["overruns"] is not None and d["missed"] is not None
 

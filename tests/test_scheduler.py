@@ -122,3 +122,23 @@ def test_ticks_fall_on_whole_periods_of_a_shared_clock():
     sched.run_tick()
     sched.run_tick()
     assert calls == pytest.approx([0.006944, 0.016944])
+
+
+def test_fifo_priority_is_asked_for_and_a_refusal_is_said_not_raised(monkeypatch):
+    from agc.firmware import scheduler
+
+    asked = []
+    monkeypatch.setattr(scheduler.os, "sched_setscheduler",
+                        lambda pid, policy, param: asked.append((pid, policy,
+                                                                 param.sched_priority)))
+    assert scheduler.set_fifo_priority(0) == "normal (SCHED_OTHER)" and asked == []
+    assert scheduler.set_fifo_priority(10) == "SCHED_FIFO 10"
+    assert asked == [(0, scheduler.os.SCHED_FIFO, 10)]
+
+    def refuse(*_args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(scheduler.os, "sched_setscheduler", refuse)
+    assert scheduler.set_fifo_priority(10) == (
+        "normal: SCHED_FIFO 10 refused (Operation not permitted; it needs CAP_SYS_NICE or an "
+        "rtprio limit)")

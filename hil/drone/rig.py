@@ -6,10 +6,12 @@ the next advance like radio bytes (so lockstep stays exact). The camera renders 
 (``groundstation/frame_feed.py`` has the feed's format): in lockstep each frame goes to a
 shared frame ring and its record on the feed (both ends are ours: no JPEG round trip); in
 real-time runs as a JPEG, kept as ``latest_jpeg`` for the MJPEG stream, rendered and
-compressed on the worker thread and handed over when done; a frame already a period late, or
-due while the last is still being drawn, is dropped, so rendering never holds up the answers
-the firmware is waiting for. In lockstep with no ground station nobody sees the frames, so
-none is rendered.
+compressed in a worker process of its own (``start_render_process``) and handed over when
+done; a frame already a period late, or due while the last is still being drawn, is dropped,
+so rendering never holds up the answers the firmware is waiting for. (Not a thread there:
+the world's thread answering a device would wait for the interpreter's lock while the worker
+held it, and a worker waiting for a core holds it for a whole time slice, 3-5 ms.) In
+lockstep with no ground station nobody sees the frames, so none is rendered.
 In lockstep the frame is rendered on a worker thread from the poses at its instant, while the
 world goes on answering the firmware (time stands still meanwhile, so nothing it draws from
 changes), and handed to the feed just before the ground station is next woken: the station
@@ -24,7 +26,6 @@ import zlib
 from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import resources
 
-import cv2
 import numpy as np
 
 from agc.groundstation import mavlink_signing
@@ -35,6 +36,7 @@ from agc.groundstation.tags import TAG_IDS
 from agc.hil.drone.autopilot import Autopilot
 from agc.hil.drone.camera import ROBOT_TOP_M, DroneCameraRenderer, RobotTop
 from agc.hil.drone.copter import Quadcopter
+from agc.hil.drone.render_process import RenderProcess
 from agc.hil.errors import HarnessError
 from agc.hil.pty import PtyPort
 from agc.hil.scenario import Scenario
@@ -42,7 +44,6 @@ from agc.hil.world import DevicePort, World
 
 OWNER = "drone"
 AUTOPILOT_PERIOD_S = 0.01
-JPEG_QUALITY = 85
 SWITCH_INTERVAL_S = 0.0005
 
 
@@ -91,6 +92,10 @@ class DroneRig:
         """The newest frame as a JPEG, for the MJPEG stream (real-time runs)."""
         self._ring: FrameRing | None = None
         self._pool: ThreadPoolExecutor | None = None
+        self._process: RenderProcess | None = None
+        """Real time: the renderer's process (``start_render_process``)."""
+        self._asked = False
+        """Real time: a frame asked of it, not yet taken."""
         self._inflight: Future | None = None
         """Lockstep: the frame being rendered on the worker, until it is handed over."""
         self.frames = 0
@@ -144,7 +149,7 @@ class DroneRig:
         if wall_now_s is not None:
             self._deliver_ready()
             late = wall_now_s() - now_s > self._period_s
-            if late or self._inflight is not None:  # a real camera drops a frame it is late for
+            if late or self._asked:  # a real camera drops a frame it is late for
                 self.dropped_frames += 1
                 return
         c = self.autopilot.copter
@@ -155,13 +160,25 @@ class DroneRig:
                    for i, (n, tag) in enumerate(self._followers)]
         if c.altitude_m > 2.0:
             self._count_centred(robots[0], c)
-        if not realtime and self.owner == OWNER:
+        pose = (c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad, robots)
+        if realtime:
+            if self._process is None:
+                self.start_render_process()
+            assert self._process is not None
+            self._asked = self._process.ask(*pose)
+            self.dropped_frames += not self._asked  # the process is gone: no frame
+            return
+        if self.owner == OWNER:
             return  # lockstep with no ground station: nobody sees the frames
-        if not realtime:  # handed over at the station's next wake
-            self._deliver()
-        render = self._render_jpeg if realtime else self._render_to_ring
-        self._inflight = self._worker().submit(render, c.east_m, c.north_m,
-                                               max(c.altitude_m, 0.5), c.yaw_rad, robots)
+        self._deliver()  # the last, before the next is drawn (else at the station's wake)
+        self._inflight = self._worker().submit(self._render_to_ring, *pose)
+
+    def start_render_process(self) -> None:
+        """Real time: render and compress the frames in a process of its own
+        (``render_process.py``), forked now: the harness calls this while the world's
+        process has no other thread."""
+        if self._process is None:
+            self._process = RenderProcess(self.renderer)
 
     def _worker(self) -> ThreadPoolExecutor:
         if self._pool is None:
@@ -180,19 +197,14 @@ class DroneRig:
             self._ring = FrameRing(image.shape[1], image.shape[0])
         return self._ring.put(image)
 
-    def _render_jpeg(self, east_m, north_m, altitude_m, yaw_rad, robots) -> bytes:
-        """On the worker thread (real time): render and compress (b"" if that failed)."""
-        image = self.renderer.render(east_m, north_m, altitude_m, yaw_rad, robots)
-        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        return jpeg.tobytes() if ok else b""
-
     def _deliver_ready(self) -> None:
         """Real time, on the world's thread: a finished frame to the MJPEG stream and the
         feed (whole frames are dropped while the station has not taken the last)."""
-        if self._inflight is None or not self._inflight.done():
+        if not self._asked or self._process is None or not self._process.ready():
             return
-        jpeg, self._inflight = self._inflight.result(), None
-        if not jpeg:
+        jpeg, self._asked = self._process.take(), False
+        if not jpeg:  # not compressed, or the process died: nothing to show
+            self.dropped_frames += 1
             return
         self.latest_jpeg = jpeg
         self.frames += 1
@@ -220,6 +232,10 @@ class DroneRig:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+        if self._process is not None:
+            self._process.close()
+            self._process = None
         if self._ring is not None:
             self._ring.close()
             self._ring = None
+
