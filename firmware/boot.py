@@ -268,8 +268,9 @@ def _loop(prog: str, app: App, clock: Clock, params: Params, ports: dict[str, Po
         app.io.keep_security_state(clock.now_s(), force=True)
         report = scheduler.report()
         why = signal.Signals(stop["signal"]).name if stop["signal"] else "error"
-        longest = ", ".join(f"{name} {task['max_ms']:.1f} ms"
-                            for name, task in report["tasks"].items())
+        longest = ", ".join(f"{name} {task['max_ms']:.1f} ms" + (
+            f" (over budget {task['overruns']} times)" if task["overruns"] else "")
+            for name, task in report["tasks"].items())
         log(clock.now_s(), f"stopped ({why}); motors commanded to zero; ticks "
                            f"{report['ticks']}, overruns {report['overruns']}, "
                            f"missed {report['missed']}; longest {longest}")
