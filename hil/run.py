@@ -209,6 +209,8 @@ def _serve(stage: Stage, team: Team, duration: float, signals: _Signals, on_prog
             world.serve(len(team.procs), duration, should_stop, progress)
         cpu: dict[str, float | None] = {"world": time.process_time() - cpu_start_s}
         cpu |= {n: process_cpu_s(p.pid) for n, p in team.procs.items()}
+        if stage.drone is not None and stage.drone.render_pid is not None:
+            cpu["drone camera"] = process_cpu_s(stage.drone.render_pid)
         if profile is not None:
             profile.stop()
         reason = "interrupted" if signals.caught is not None else world.stop_reason

@@ -7,6 +7,7 @@ the MJPEG server), whatever state the run ended in.
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 from http.server import ThreadingHTTPServer
@@ -53,8 +54,12 @@ class Stage:
             if scenario.drone:
                 self.drone = DroneRig(world, scenario, GS if scenario.ground_station else
                                       "drone", mavlink_key, epoch)
-                if realtime:
-                    self.drone.start_render_process()
+                if realtime or scenario.ground_station:  # someone sees the frames
+                    # what is built so far, frozen out of the collector first: collecting
+                    # it after the fork would copy each page it touches
+                    gc.collect()
+                    gc.freeze()
+                    self.drone.start_render_process(realtime)
             if scenario.ground_station:
                 self.clicks = self._ground_station_ports()
             self.key = self._key(KEY_FILE, "team", team_keys)

@@ -1,11 +1,16 @@
-"""The drone camera's renderer in a process of its own, for real-time runs.
+"""The drone camera's renderer in a process of its own.
 
 The world's thread asks for a frame (``ask``: the camera's pose and the robots' tops) and,
-later, takes its JPEG when it is ready (``ready``, ``take``), over one pipe: no thread on
-the world's side, so nothing there ever holds the interpreter's lock the world's thread
-waits for (a pool's helper threads would, and at normal priority they can be made to wait
-for a core while holding it). Forked, so it needs no imports and no main module to run
-again; the harness starts it before the world's process has other threads.
+later, takes what came of it (``ready``, ``take``), over one pipe: in real time the frame's
+JPEG; in lockstep the record of the raw frame the process put in the frame ring (shared
+memory, ``groundstation/frame_feed.py``), which the station reads. No thread on the world's
+side, so nothing there holds the interpreter's lock the world's thread waits for (a worker
+thread did: in lockstep it cost the world about 0.7 ms a tick of waiting; in real time,
+at normal priority, it could be made to wait for a core while holding it). Forked, so it
+needs no imports and no main module to run again; the harness starts it before the world's
+process has other threads. In lockstep the frames are the same bytes as drawn on the spot:
+the process's renderer is the rig's, copied before it drew anything, and draws the same
+frames in the same order.
 
 Not modelled: nothing; this is plumbing. The frames are the renderer's own
 (``hil/drone/camera.py``), drawn from a copy of it (its noise its own).
@@ -20,6 +25,7 @@ from multiprocessing.connection import Connection
 
 import cv2
 
+from agc.groundstation.frame_feed import FrameRing
 from agc.hil.drone.camera import DroneCameraRenderer, RobotTop
 
 JPEG_QUALITY = 85
@@ -27,10 +33,11 @@ STOP_TIMEOUT_S = 5.0
 
 
 class RenderProcess:
-    def __init__(self, renderer: DroneCameraRenderer) -> None:
+    def __init__(self, renderer: DroneCameraRenderer, ring: FrameRing | None = None) -> None:
+        """``ring``: put each frame there and answer its record (else: answer its JPEG)."""
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_serve, args=(child, renderer), daemon=True,
+        self.process = ctx.Process(target=_serve, args=(child, renderer, ring), daemon=True,
                                    name="drone-camera")
         self.process.start()
         child.close()
@@ -52,7 +59,8 @@ class RenderProcess:
         return not self.gone and self._conn.poll()
 
     def take(self) -> bytes:
-        """The JPEG asked for (b"" if it could not be compressed, or the process is gone)."""
+        """What the frame asked for came to (waiting for it): its JPEG or its ring record;
+        b"" if it could not be compressed, or the process is gone."""
         try:
             return self._conn.recv_bytes()
         except (EOFError, OSError):
@@ -69,7 +77,7 @@ class RenderProcess:
         self._conn.close()
 
 
-def _serve(conn: Connection, renderer: DroneCameraRenderer) -> None:
+def _serve(conn: Connection, renderer: DroneCameraRenderer, ring: FrameRing | None) -> None:
     """The process: a frame for each request, until None or the pipe's end."""
     # Ctrl-C reaches the terminal's whole process group: the world stops the run, and this
     # process with it, in order
@@ -83,8 +91,12 @@ def _serve(conn: Connection, renderer: DroneCameraRenderer) -> None:
         if asked is None:
             return
         image = renderer.render(*asked)
-        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if ring is not None:
+            answer = ring.put(image)
+        else:
+            ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+            answer = jpeg.tobytes() if ok else b""
         try:
-            conn.send_bytes(jpeg.tobytes() if ok else b"")
+            conn.send_bytes(answer)
         except OSError:
             return

@@ -3,27 +3,23 @@
 
 The autopilot ticks every 10 ms of world time; MAVLink bytes from the ground station wait for
 the next advance like radio bytes (so lockstep stays exact). The camera renders at ``fps``
-(``groundstation/frame_feed.py`` has the feed's format): in lockstep each frame goes to a
-shared frame ring and its record on the feed (both ends are ours: no JPEG round trip); in
-real-time runs as a JPEG, kept as ``latest_jpeg`` for the MJPEG stream, rendered and
-compressed in a worker process of its own (``start_render_process``) and handed over when
+(``groundstation/frame_feed.py`` has the feed's format) in a process of its own
+(``render_process.py``: a worker thread in the world's process would hold the interpreter's
+lock the world's thread needs to answer the firmware). In lockstep each frame is drawn from
+the poses at its instant while the world goes on answering the firmware (time stands still
+meanwhile, so nothing it draws from changes), put in a shared frame ring, and its record
+handed to the feed just before the ground station is next woken: the station sees the same
+frame at the same tick as if it had been drawn on the spot (both ends are ours: no JPEG
+round trip). With no ground station nobody sees the frames, so none is rendered. In real
+time each frame is a JPEG, kept as ``latest_jpeg`` for the MJPEG stream and handed over when
 done; a frame already a period late, or due while the last is still being drawn, is dropped,
-so rendering never holds up the answers the firmware is waiting for. (Not a thread there:
-the world's thread answering a device would wait for the interpreter's lock while the worker
-held it, and a worker waiting for a core holds it for a whole time slice, 3-5 ms.) In
-lockstep with no ground station nobody sees the frames, so none is rendered.
-In lockstep the frame is rendered on a worker thread from the poses at its instant, while the
-world goes on answering the firmware (time stands still meanwhile, so nothing it draws from
-changes), and handed to the feed just before the ground station is next woken: the station
-sees the same frame at the same tick as if it had been drawn on the spot.
+so rendering never holds up the answers the firmware is waiting for.
 """
 
 from __future__ import annotations
 
 import random
-import sys
 import zlib
-from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import resources
 
 import numpy as np
@@ -44,7 +40,6 @@ from agc.hil.world import DevicePort, World
 
 OWNER = "drone"
 AUTOPILOT_PERIOD_S = 0.01
-SWITCH_INTERVAL_S = 0.0005
 
 
 def default_calibration() -> str:
@@ -91,13 +86,10 @@ class DroneRig:
         self.latest_jpeg: bytes | None = None
         """The newest frame as a JPEG, for the MJPEG stream (real-time runs)."""
         self._ring: FrameRing | None = None
-        self._pool: ThreadPoolExecutor | None = None
         self._process: RenderProcess | None = None
-        """Real time: the renderer's process (``start_render_process``)."""
+        """The renderer's process (``start_render_process``)."""
         self._asked = False
-        """Real time: a frame asked of it, not yet taken."""
-        self._inflight: Future | None = None
-        """Lockstep: the frame being rendered on the worker, until it is handed over."""
+        """A frame asked of it, not yet taken."""
         self.frames = 0
         self.dropped_frames = 0
         self.feed_frames = 0
@@ -160,42 +152,34 @@ class DroneRig:
                    for i, (n, tag) in enumerate(self._followers)]
         if c.altitude_m > 2.0:
             self._count_centred(robots[0], c)
-        pose = (c.east_m, c.north_m, max(c.altitude_m, 0.5), c.yaw_rad, robots)
-        if realtime:
-            if self._process is None:
-                self.start_render_process()
-            assert self._process is not None
-            self._asked = self._process.ask(*pose)
-            self.dropped_frames += not self._asked  # the process is gone: no frame
-            return
-        if self.owner == OWNER:
+        if not realtime and self.owner == OWNER:
             return  # lockstep with no ground station: nobody sees the frames
-        self._deliver()  # the last, before the next is drawn (else at the station's wake)
-        self._inflight = self._worker().submit(self._render_to_ring, *pose)
-
-    def start_render_process(self) -> None:
-        """Real time: render and compress the frames in a process of its own
-        (``render_process.py``), forked now: the harness calls this while the world's
-        process has no other thread."""
         if self._process is None:
-            self._process = RenderProcess(self.renderer)
+            self.start_render_process(realtime)
+        assert self._process is not None
+        if not realtime:
+            self._deliver()  # the last, before the next is drawn (else at the station's wake)
+        self._asked = self._process.ask(c.east_m, c.north_m, max(c.altitude_m, 0.5),
+                                        c.yaw_rad, robots)
+        self.dropped_frames += not self._asked  # the process is gone: no frame
 
-    def _worker(self) -> ThreadPoolExecutor:
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="drone-camera")
+    def start_render_process(self, realtime: bool) -> None:
+        """Render the frames in a process of its own (``render_process.py``), forked now:
+        the harness calls this while the world's process has no other thread. In real time
+        it compresses them; in lockstep it puts them in the frame ring, and each is handed
+        to the feed just before the station is next woken (or the next one is drawn)."""
+        if self._process is not None:
+            return
+        if not realtime:
+            cal = self.renderer.cal
+            self._ring = FrameRing(cal.width_px, cal.height_px)
             self.world.before_wake[self.owner] = self._deliver
-            # the world's thread answers the firmware at once: when it wants the GIL back
-            # from the worker's Python, let it wait half a millisecond at most, not 5 ms
-            sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
-        return self._pool
+        self._process = RenderProcess(self.renderer, self._ring)
 
-    def _render_to_ring(self, east_m, north_m, altitude_m, yaw_rad, robots) -> bytes:
-        """On the worker thread (OpenCV lets go of the GIL): render, copy into the ring;
-        returns the record that announces the frame."""
-        image = self.renderer.render(east_m, north_m, altitude_m, yaw_rad, robots)
-        if self._ring is None:
-            self._ring = FrameRing(image.shape[1], image.shape[0])
-        return self._ring.put(image)
+    @property
+    def render_pid(self) -> int | None:
+        """The render process's pid (None before it starts)."""
+        return None if self._process is None else self._process.process.pid
 
     def _deliver_ready(self) -> None:
         """Real time, on the world's thread: a finished frame to the MJPEG stream and the
@@ -217,21 +201,21 @@ class DroneRig:
             self.feed_frames += 1
 
     def _deliver(self) -> None:
-        """Lockstep: the frame in flight onto the feed, before the station is woken (so it
-        sees the frame at the same tick as if it had been rendered on the spot) or the next
-        frame is drawn."""
-        if self._inflight is None:
+        """Lockstep: the frame asked for onto the feed (waiting for it), before the station
+        is woken (so it sees the frame at the same tick as if it had been rendered on the
+        spot) or the next frame is drawn."""
+        if not self._asked or self._process is None:
             return
-        record, self._inflight = self._inflight.result(), None
+        record, self._asked = self._process.take(), False
+        if not record:  # the process died
+            self.dropped_frames += 1
+            return
         self.video.write(record)
         self.frames += 1
         self.feed_frames += 1
 
     def close(self) -> None:
         """Stop the worker; remove the frame ring (if one was made)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
         if self._process is not None:
             self._process.close()
             self._process = None
