@@ -147,6 +147,9 @@ class Scenario:
     drone_calibration: str = ""
     """An absolute path (a relative one in the file is taken from the file's folder)."""
     drone_fps: float = 30.0
+    drone_video_delay_frames: int = 1
+    """Frame periods between a frame's instant and the station getting it (the video link's
+    delay; 0: at once)."""
     drone_battery_s: float = 1200.0
     """The drone's flight time on its battery; its failsafe lands it at 20 % left."""
     drone_tag_size_m: float = 0.2
@@ -256,6 +259,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "existing file (relative: from the scenario's folder)"),
                                  "camera calibration (empty: the built-in one)"),
               "fps": Key(float, 30.0, Number(1.0, 120.0), "drone camera frame rate", "frames/s"),
+              "video_delay_frames": Key(int, 1, Number(0, 1), "frame periods from a frame's "
+                                        "instant to the station getting it (a video link's "
+                                        "delay, lockstep; 0: at once)", "frames"),
               "battery_s": Key(float, 1200.0, Number(60.0, 30 * DAY_S), "flight time on a "
                                "full battery (the failsafe lands it at 20 % left: 16 min "
                                "into the default's); a tethered drone: longer than the run"),
@@ -656,7 +662,8 @@ def _settings(r: _Reader, data: dict, site: _Site, base_dir: Path | None) -> dic
                 pixel_noise_dn=noise["pixel_noise_dn"], lighting=noise["lighting"],
                 drone=drone["enabled"], drone_x_m=drone["x_m"], drone_y_m=drone["y_m"],
                 drone_calibration=_calibration(r, drone["calibration"], base_dir),
-                drone_fps=drone["fps"], drone_tag_size_m=drone["tag_size_m"],
+                drone_fps=drone["fps"], drone_video_delay_frames=drone["video_delay_frames"],
+                drone_tag_size_m=drone["tag_size_m"],
                 drone_battery_s=drone["battery_s"], mavlink_loss=drone["mavlink_loss"],
                 ground_station=gs["enabled"], gs_altitude_m=gs["altitude_m"])
 

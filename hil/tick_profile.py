@@ -24,6 +24,7 @@ from agc.hil.events import Event
 
 LOOP = "world loop (Python)"
 WAITING = "waiting for the processes"
+FRAME_WAIT = "drone camera (its process: waiting for the frame)"
 
 
 def _section_of(event: Event) -> str:
@@ -37,7 +38,7 @@ def _section_of(event: Event) -> str:
     if module.endswith("recorder"):
         return "recorder"
     if name.endswith("_frame"):
-        return "drone camera (render, JPEG, feed)"
+        return "drone camera (asking for a frame)"
     if module.startswith("agc.hil.drone"):
         return "drone autopilot (MAVLink)"
     return f"other events ({module})"
@@ -89,6 +90,8 @@ class TickProfile:
         for rig in world.rigs.values():
             if rig.camera is not None and rig.camera.renderer is not None:
                 self.wrap(rig.camera.renderer, "observe", "follower cameras (render, segment)")
+        for name, hook in world.before_wake.items():  # the drone camera's frame, handed over
+            world.before_wake[name] = self.timed(FRAME_WAIT, hook)
         world.events.runner = self.run_event
         world.selector_wait = self.timed(WAITING, world.selector_wait)
         self.started, self.on = time.perf_counter(), True

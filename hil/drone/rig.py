@@ -99,6 +99,12 @@ class DroneRig:
         """Frames (while flying above 2 m) with the leader in the central 20 % of the image:
         within 10 % of the width and of the height of the centre."""
         self._period_s = 1.0 / scenario.drone_fps
+        self._delay_s = scenario.drone_video_delay_frames * self._period_s
+        """Lockstep: from a frame's instant to the station getting it (the video link's
+        delay). One frame period by default: the frame is drawn meanwhile, beside the
+        world's work, instead of on the tick's critical path (0.9 ms a tick)."""
+        self._asked_s = 0.0
+        """The instant of the frame asked for."""
         self._leader = scenario.leader.name
         self._followers = follower_marks(scenario)
         world.every(AUTOPILOT_PERIOD_S, self._tick)
@@ -157,8 +163,9 @@ class DroneRig:
         if self._process is None:
             self.start_render_process(realtime)
         assert self._process is not None
-        if not realtime:
-            self._deliver()  # the last, before the next is drawn (else at the station's wake)
+        if not realtime:  # the last, before the next is drawn (its delay is at most a period)
+            self._deliver(due_only=False)
+        self._asked_s = now_s
         self._asked = self._process.ask(c.east_m, c.north_m, max(c.altitude_m, 0.5),
                                         c.yaw_rad, robots)
         self.dropped_frames += not self._asked  # the process is gone: no frame
@@ -200,11 +207,13 @@ class DroneRig:
             self.video.write(jpeg_record(jpeg))
             self.feed_frames += 1
 
-    def _deliver(self) -> None:
-        """Lockstep: the frame asked for onto the feed (waiting for it), before the station
-        is woken (so it sees the frame at the same tick as if it had been rendered on the
-        spot) or the next frame is drawn."""
+    def _deliver(self, due_only: bool = True) -> None:
+        """Lockstep: the frame asked for onto the feed (waiting for it, if need be) once its
+        delay has passed, before the station is woken (so the station sees it at the same
+        tick whatever the render's wall time), or before the next frame is drawn."""
         if not self._asked or self._process is None:
+            return
+        if due_only and self.world.now_s < self._asked_s + self._delay_s - 1e-9:
             return
         record, self._asked = self._process.take(), False
         if not record:  # the process died
