@@ -132,8 +132,8 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
         with _Signals() as signals, Team(run_dir) as team:
             # what was built so far stays: a full collection need not walk it again (in
             # real time such a walk held the world 20-25 ms, every robot missing two
-            # periods); done before any process starts, as it takes a while (0.2 s after
-            # the real-time renderer's fork, whose pages it copies)
+            # periods); before any process starts, so that it holds up nobody (the stage
+            # froze what it had before it forked the camera's renderer; Stage.close thaws)
             gc.collect()
             gc.freeze()
             wall_start = time.monotonic()
@@ -142,7 +142,6 @@ def run(scenario: Scenario, run_dir: Path, *, seed: int | None = None,
             wall = time.monotonic() - wall_start
             summary = _summary(stage, team, outcome, wall, profile)
     finally:
-        gc.unfreeze()  # a process that runs again (tests, a notebook) frees this run's objects
         stage.close()
     return summary
 

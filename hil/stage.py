@@ -199,3 +199,4 @@ class Stage:
             recorder.close()
         self.world.close()
         self._pcap.close()
+        gc.unfreeze()  # what the run froze (here, and in hil/run.py), to be freed when unused

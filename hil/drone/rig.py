@@ -7,10 +7,11 @@ the next advance like radio bytes (so lockstep stays exact). The camera renders 
 (``render_process.py``: a worker thread in the world's process would hold the interpreter's
 lock the world's thread needs to answer the firmware). In lockstep each frame is drawn from
 the poses at its instant while the world goes on answering the firmware (time stands still
-meanwhile, so nothing it draws from changes), put in a shared frame ring, and its record
-handed to the feed just before the ground station is next woken: the station sees the same
-frame at the same tick as if it had been drawn on the spot (both ends are ours: no JPEG
-round trip). With no ground station nobody sees the frames, so none is rendered. In real
+meanwhile, so nothing it draws from changes), put in a shared frame ring (both ends are
+ours: no JPEG round trip), and its record handed to the feed when the video link's delay
+(``[drone] video_delay_frames``, a frame period by default) has passed, just before the
+station is next woken: what the station sees, and when, does not depend on how long the
+render took. With no ground station nobody sees the frames, so none is rendered. In real
 time each frame is a JPEG, kept as ``latest_jpeg`` for the MJPEG stream and handed over when
 done; a frame already a period late, or due while the last is still being drawn, is dropped,
 so rendering never holds up the answers the firmware is waiting for.
