@@ -16,6 +16,10 @@ from agc.firmware.scheduler import Scheduler
 from agc.firmware.security import ReplayState
 from agc.link import messages
 
+BOOT_TRIES = 3
+"""How many times boot asks the motor board for its version before it gives up (each try
+waits the board's reply timeout, 20 ms by default)."""
+
 
 class BootError(FirmwareError, RuntimeError):
     """A device that does not answer as it should at boot; one clear line."""
@@ -51,7 +55,11 @@ class RobotIO:
 
     def boot(self) -> None:
         m = self.params.motors
-        version = self.motors.read_version()
+        version = None
+        for _ in range(BOOT_TRIES):  # a board just powered up may miss the first request
+            version = self.motors.read_version()
+            if version is not None:
+                break
         if version is None or not self.motors.set_serial_timeout(m.serial_timeout_s):
             raise BootError(f"motor board at {self.motors.port.url} (address 0x{m.address:02X}) "
                             f"does not answer RoboClaw packet serial")

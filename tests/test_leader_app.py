@@ -247,3 +247,22 @@ def test_the_send_counter_never_repeats_across_restarts(tmp_path):
         SendCounter(path)
     with pytest.raises(SecurityError, match="counter file"):
         SendCounter(tmp_path / "no-such-dir" / "leader.counter")
+
+
+def test_boot_asks_a_board_that_missed_its_first_request_again():
+    """A board just powered up may miss the first request: boot asks up to BOOT_TRIES times,
+    and gives up (one line) only after that."""
+    from agc.firmware import robot
+
+    params = parse(CONFIG)
+    board = MotorBoard(Bench(params).port("motors"))
+    answers = iter([None, None, "USB Roboclaw 2x15a v4.2.8"])
+    board.read_version = lambda: next(answers)  # type: ignore[method-assign]
+    io = RobotIO(params, board, None)
+    io.boot()
+    assert io.motor_version == "USB Roboclaw 2x15a v4.2.8"
+    asked = []
+    board.read_version = lambda: asked.append(1)  # type: ignore[method-assign,func-returns-value]
+    with pytest.raises(robot.BootError, match="does not answer RoboClaw packet serial"):
+        RobotIO(params, board, None).boot()
+    assert len(asked) == robot.BOOT_TRIES
