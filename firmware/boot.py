@@ -17,7 +17,7 @@ from types import FrameType
 from typing import Protocol
 
 from agc.firmware import __version__
-from agc.firmware.cliutil import OneLineParser
+from agc.firmware.cliutil import OneLineParser, integer
 from agc.firmware.clock import CLOCKS, Clock, make_clock
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
@@ -77,23 +77,13 @@ def build_parser(kind: str) -> argparse.ArgumentParser:
                    help="the team key file (agc-gs keygen); overrides [security] key_file")
     p.add_argument("--clock", default="wall", metavar="SPEC",
                    help=f"time source: {', '.join(sorted(CLOCKS))} (default: wall)")
-    p.add_argument("--rt-priority", type=_rt_priority, default=0, metavar="N",
+    p.add_argument("--rt-priority", type=integer(0, 99), default=0, metavar="N",
                    help="run the loop under SCHED_FIFO at priority N (1-99), so other work on "
                         "the computer cannot delay a tick (needs CAP_SYS_NICE or an rtprio "
                         "limit; else it says so and runs at normal priority); default 0: "
                         "normal priority")
     p.add_argument("--version", action="version", version=f"agc-{kind} {__version__}")
     return p
-
-
-def _rt_priority(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        n = -1
-    if not 0 <= n <= 99:
-        raise argparse.ArgumentTypeError(f"expected a priority 0-99, got {text!r}")
-    return n
 
 
 def _open_ports(kind: str, args: argparse.Namespace, params: Params) -> dict[str, Port]:

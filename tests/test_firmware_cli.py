@@ -174,7 +174,7 @@ def test_bad_starts_give_one_line(tmp_path):
                       "--clock", "sundial"], 2, "unknown clock")
     _fails("leader", ["--motors", "loop://", "--config", str(cfg)], 2, "--radio")
     _fails("leader", ["--radio", "loop://", "--motors", "loop://", "--config", str(cfg),
-                      "--rt-priority", "100"], 2, "--rt-priority: expected a priority 0-99")
+                      "--rt-priority", "100"], 2, "--rt-priority: expected an integer from 0 to 99")
     from agc.hil.sim_keys import derived_key, write_key
 
     write_key(tmp_path / "sim.key", derived_key("team", "paper", 1))
