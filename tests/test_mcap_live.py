@@ -31,9 +31,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-async def watch(port: int, done: threading.Event, subscribed: threading.Event) -> dict:
+async def watch(port: int, done: threading.Event, subscribed: threading.Event,
+                served: threading.Event) -> dict:
     """Subscribe to WANTED as they are advertised; the first message of each, decoded, and
-    whether the run was still going when it came."""
+    whether the run was still going when it came; ``served`` set once all have come."""
     got, channels, subs = {}, {}, {}
     async with aiohttp.ClientSession() as session, session.ws_connect(
             f"ws://127.0.0.1:{port}/", protocols=("foxglove.sdk.v1",)) as ws:
@@ -61,26 +62,31 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event) -
                                 data=__import__("base64").b64decode(ch["schema"]))
                 decode = DecoderFactory().decoder_for("protobuf", schema)
                 got.setdefault(topic, (t_ns, decode(msg.data[13:]), not done.is_set()))
+            elif msg.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED):
+                raise AssertionError(f"the server closed with only {sorted(got)} received")
             else:
                 raise AssertionError(f"unexpected {msg.type}")
+    served.set()
     return got
 
 
 @pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "realtime"])
 def test_a_foxglove_client_gets_poses_and_an_image_during_the_run(tmp_path, realtime):
-    port, started, subscribed, done = free_port(), threading.Event(), threading.Event(), \
-        threading.Event()
+    port, started, subscribed, served, done = free_port(), threading.Event(), \
+        threading.Event(), threading.Event(), threading.Event()
     client: dict = {}
 
-    def progress(now_s, _world, _operator) -> None:
+    def progress(now_s, world, _operator) -> None:
         started.set()
         if not realtime and now_s >= 0.3:  # hold lockstep (seconds ahead of any viewer)
             subscribed.wait(TIMEOUT_S)    # until the client has subscribed
+        if realtime and served.is_set():  # in real time: run until the client has all
+            world.stop_reason = "client served"  # (however long a loaded machine takes)
 
     def watcher() -> None:  # run() wants the main thread (its signal handlers)
         try:
             if started.wait(TIMEOUT_S):
-                client["got"] = asyncio.run(watch(port, done, subscribed))
+                client["got"] = asyncio.run(watch(port, done, subscribed, served))
         except BaseException as exc:  # reported below
             client["error"] = exc
         finally:
@@ -90,14 +96,14 @@ def test_a_foxglove_client_gets_poses_and_an_image_during_the_run(tmp_path, real
     thread.start()
     try:
         summary = run(with_ground_station(load("paper"), False), tmp_path / "run",
-                      duration_s=3.0 if realtime else 2.0, realtime=realtime,
+                      duration_s=TIMEOUT_S if realtime else 2.0, realtime=realtime,
                       on_progress=progress,
                       mcap=McapOptions(file=False, foxglove=f"127.0.0.1:{port}"))
     finally:
         done.set()
         thread.join(TIMEOUT_S * 2)
     assert "error" not in client, client.get("error")
-    assert summary["stop_reason"] == "duration reached"
+    assert summary["stop_reason"] == ("client served" if realtime else "duration reached")
     assert not (tmp_path / "run" / "run.mcap").exists()  # file=False: only served
     got = client["got"]
     t_ns, pose, during = got[topics.pose("leader")]
