@@ -26,7 +26,15 @@ def _scenario_with_drone() -> str:
 def test_realtime_run_serves_mavlink_and_the_camera(agc_team):
     seen: dict = {}
 
+    user_done = threading.Event()
+
     def user(world):
+        try:
+            fly(world)
+        finally:
+            user_done.set()
+
+    def fly(world):
         mavlink_pty = world.by_path["dev/drone-mavlink"].pty.path
         conn = mavutil.mavlink_connection(mavlink_pty, baud=57600, source_system=255)
         hb = conn.wait_heartbeat(timeout=10)
@@ -57,13 +65,16 @@ def test_realtime_run_serves_mavlink_and_the_camera(agc_team):
         if not started and world.video_url and world.rigs["leader"].robot:
             started["thread"] = threading.Thread(target=user, args=(world,), daemon=True)
             started["thread"].start()
+        if user_done.is_set() and now_s >= 8.0:  # the user is through (however long a
+            world.stop_reason = "user done"      # loaded machine took), and 8 s of video
 
-    result = agc_team("drone.toml", text=_scenario_with_drone(), duration_s=14.0,
+    result = agc_team("drone.toml", text=_scenario_with_drone(), duration_s=60.0,
                       realtime=True, on_progress=on_progress)
     started["thread"].join(timeout=10)
+    assert result.summary["stop_reason"] == "user done"
     assert seen["mode"] == "STABILIZE" and seen["ack"] == 0 and seen["altitude_m"] > 3.5
     frame = seen["frame"]
     assert isinstance(frame, np.ndarray) and frame.shape == (480, 640, 3)
     assert LeaderDetector().detect(frame) is not None  # the leader is under the drone
-    assert result.summary["drone"]["frames"] > 200  # 30 fps for 14 s
+    assert result.summary["drone"]["frames"] > 200  # 30 fps for 8 s or more
     assert result.summary["drone"]["mode"] == "GUIDED"
