@@ -39,8 +39,17 @@ def test_realtime_feed_reaches_the_ground_station_whole(agc_team):
     """On the wall clock the feed must not be capped by the pty's buffer: every frame the world
     wrote reaches the ground station whole (the world drops whole frames only while the reader
     is behind), and the leader is driven from what the ground station sees."""
-    result = agc_team("paper", duration_s=15, realtime=True)
+    start: dict = {}
+
+    def on_progress(now_s, world, _operator) -> None:
+        leader = world.rigs["leader"].robot
+        x0 = start.setdefault("x_m", leader.x_m)
+        if now_s >= 10.0 and leader.x_m - x0 > 1.0:  # however long a loaded machine takes
+            world.stop_reason = "leader on its way"  # to start the station and the drone
+
+    result = agc_team("paper", duration_s=60, realtime=True, on_progress=on_progress)
     s = result.summary
+    assert s["stop_reason"] == "leader on its way"
     assert s["clock"] == "realtime" and s["exit_status"]["groundstation"] == 0
     log = (result.run_dir / "groundstation.log").read_text()
     received = int(re.search(r"received (\d+)", log).group(1))

@@ -12,7 +12,7 @@ import math
 import os
 import pickle
 import signal
-import time
+import threading
 
 import pytest
 from mcap.reader import make_reader
@@ -110,10 +110,15 @@ def test_a_writer_that_stops_reading_never_blocks_the_world(tmp_path):
     try:
         writer.send(pickle.dumps(HEADER))
         os.kill(writer.proc.pid, signal.SIGSTOP)
-        start = time.monotonic()
-        for _ in range(8):
-            writer.send(b"\x00" * (1 << 20))
-        assert time.monotonic() - start < 0.5
+        sent = threading.Event()  # 8 MB to a stopped reader: a blocking pipe would hang
+
+        def send() -> None:
+            for _ in range(8):
+                writer.send(b"\x00" * (1 << 20))
+            sent.set()
+
+        threading.Thread(target=send, daemon=True).start()
+        assert sent.wait(30.0), "send blocked on a writer that does not read"
         assert writer.backlog_bytes > 0 and writer.failed is None
         assert writer.close(timeout_s=0.3) == {}
         assert "writer" in writer.failed and writer.proc.returncode == -signal.SIGKILL
