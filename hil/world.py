@@ -105,7 +105,7 @@ class World:
         """Called when every participant waits, before time moves on (lockstep)."""
         self.before_wake: dict[str, Callable[[], None]] = {}
         """By participant name: called just before it is woken (lockstep), to hand it what
-        is due by then (the drone camera's frame rendered on a worker thread)."""
+        is due by then (the drone camera's frame, rendered in a process of its own)."""
         self.video_url: str | None = None
         self.ui_url: str | None = None
         """The ground station's operator page, once it is up."""
