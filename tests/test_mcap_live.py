@@ -5,6 +5,7 @@ receives poses and an image during the run, in lockstep and in real time."""
 from __future__ import annotations
 
 import asyncio
+import base64
 import json
 import socket
 import struct
@@ -34,8 +35,10 @@ def free_port() -> int:
 async def watch(port: int, done: threading.Event, subscribed: threading.Event,
                 served: threading.Event) -> dict:
     """Subscribe to WANTED as they are advertised; the first message of each, decoded, and
-    whether the run was still going when it came; ``served`` set once all have come."""
-    got, channels, subs = {}, {}, {}
+    whether the run was still going when it came; ``served`` set once all have come. Each
+    topic is unsubscribed once it has come (the client does no more than it must: in real
+    time it shares its process with the world's loop)."""
+    got, channels, subs, advertised = {}, {}, {}, set()
     async with aiohttp.ClientSession() as session, session.ws_connect(
             f"ws://127.0.0.1:{port}/", protocols=("foxglove.sdk.v1",)) as ws:
         while len(got) < len(WANTED):
@@ -46,6 +49,7 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
                     continue
                 new = []
                 for ch in op["channels"]:
+                    advertised.add(ch["topic"])
                     if ch["topic"] in WANTED and ch["topic"] not in subs.values():
                         channels[ch["id"]] = ch
                         subs[len(subs) + 1] = ch["topic"]
@@ -57,13 +61,18 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
             elif msg.type == aiohttp.WSMsgType.BINARY and msg.data[0] == 0x01:
                 sub_id, t_ns = struct.unpack_from("<IQ", msg.data, 1)
                 topic = subs[sub_id]
+                if topic in got:  # sent before our unsubscribe reached the server
+                    continue
                 ch = next(c for c in channels.values() if c["topic"] == topic)
                 schema = Schema(id=1, name=ch["schemaName"], encoding="protobuf",
-                                data=__import__("base64").b64decode(ch["schema"]))
+                                data=base64.b64decode(ch["schema"]))
                 decode = DecoderFactory().decoder_for("protobuf", schema)
-                got.setdefault(topic, (t_ns, decode(msg.data[13:]), not done.is_set()))
+                got[topic] = (t_ns, decode(msg.data[13:]), not done.is_set())
+                await ws.send_str(json.dumps({"op": "unsubscribe", "subscriptionIds": [sub_id]}))
             elif msg.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED):
-                raise AssertionError(f"the server closed with only {sorted(got)} received")
+                raise AssertionError(f"the server closed with only {sorted(got)} received "
+                                     f"(subscribed: {sorted(subs.values())}; advertised: "
+                                     f"{sorted(advertised)})")
             else:
                 raise AssertionError(f"unexpected {msg.type}")
     served.set()
