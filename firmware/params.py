@@ -341,6 +341,9 @@ class FollowerSection(_Section):
                                           "the Kalman filter of its track allows (per root s)")
     leader_track_curvature_walk: float = _key(1.0, Number(0.001, 100.0), "the same, for its "
                                               "path's curvature: 1/m per root metre driven")
+    leader_track_noise_m: float = _key(0.01, Number(0.0005, 1.0), "the same: the marker's "
+                                       "position noise it assumes (the camera's jitter at "
+                                       "the leader's range), per frame")
     leader_addr16: int = _key(0x0010, ADDR16, "the leader's radio address: the only sender "
                               "whose velocity broadcast is taken")
     leader_velocity_timeout_s: float = _key(0.1, Number(0.02, 2.0), "radio feed-forward: a "

@@ -133,7 +133,8 @@ class FollowerController:
                              pan_rad=self.tracker.clamp(p.theta0_rad),
                              sweep_direction=-1 if p.theta0_rad < 0 else 1,
                              course=UnicycleTrack(p.leader_track_accel_mps2,
-                                                  p.leader_track_curvature_walk)
+                                                  p.leader_track_curvature_walk,
+                                                  p.leader_track_noise_m)
                              if p.slot_frame == "leader" else None)
 
     def step(self, s: FollowerState, inputs: FollowerInputs) -> tuple[float, float]:
