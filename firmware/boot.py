@@ -18,7 +18,7 @@ from typing import Protocol
 
 from agc.firmware import __version__
 from agc.firmware.cliutil import OneLineParser, integer
-from agc.firmware.clock import CLOCKS, Clock, make_clock
+from agc.firmware.clock import Clock, make_clock
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
@@ -76,7 +76,8 @@ def build_parser(kind: str) -> argparse.ArgumentParser:
     p.add_argument("--key", metavar="FILE",
                    help="the team key file (agc-gs keygen); overrides [security] key_file")
     p.add_argument("--clock", default="wall", metavar="SPEC",
-                   help=f"time source: {', '.join(sorted(CLOCKS))} (default: wall)")
+                   help="time source: wall (default), or lockstep:unix:PATH (the harness's "
+                        "time master)")
     p.add_argument("--rt-priority", type=integer(0, 99), default=0, metavar="N",
                    help="run the loop under SCHED_FIFO at priority N (1-99), so other work on "
                         "the computer cannot delay a tick (needs CAP_SYS_NICE or an rtprio "

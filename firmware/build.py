@@ -9,6 +9,7 @@ with fixed timestamps, so the same sources give the same image bytes.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import sys
 import zipfile
@@ -53,13 +54,20 @@ def build(app: str, output: Path) -> str:
     return hashlib.sha256(output.read_bytes()).hexdigest()
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="agc-firmware", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     b = sub.add_parser("build", help="build a firmware image (zipapp)")
-    b.add_argument("app", choices=sorted(APPS))
-    b.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.pyz")
-    args = parser.parse_args(argv)
+    b.add_argument("app", choices=sorted(APPS), metavar="ROLE",
+                   help=f"which robot's firmware: {' or '.join(sorted(APPS))}")
+    b.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.pyz",
+                   help="the image to write (replaced if it exists); run it as python3 "
+                        "FILE.pyz --help")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         digest = build(args.app, args.output)
     except OSError as exc:

@@ -60,13 +60,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dest", type=ADDR16, default=0x0010, metavar="ADDR16",
                    help="the leader's 16-bit address, 0x0000-0xFFFD (default 0x0010)")
     s.add_argument("--baud", type=one_of(XBEE_BAUDS, "baud"), default=115200, metavar="BAUD",
-                   help=f"the radio's UART rate, one of {', '.join(map(str, XBEE_BAUDS))}")
+                   help=f"the radio's UART rate, one of {', '.join(map(str, XBEE_BAUDS))} "
+                        f"(default 115200)")
     signing.add_arguments(s)
     k = sub.add_parser("keygen", help="make a team key file (for the robots and this station)")
-    k.add_argument("file")
-    k.add_argument("--key-id", type=integer(0, SIMULATION_KEY_ID - 1), default=1,
-                   help=f"0-{SIMULATION_KEY_ID - 1} ({SIMULATION_KEY_ID} is the harness's "
-                        f"simulation-only id); a new id for each rotation")
+    k.add_argument("file", metavar="FILE",
+                   help="the key file to write (mode 600; an existing file is not replaced)")
+    k.add_argument("--key-id", type=integer(0, SIMULATION_KEY_ID - 1), default=1, metavar="N",
+                   help=f"the key's id, 0-{SIMULATION_KEY_ID - 1} (default 1; "
+                        f"{SIMULATION_KEY_ID} is the harness's simulation-only id); a new id "
+                        f"for each rotation")
     pw = sub.add_parser("passwd", help="set an operator's password for the page (agc-gs run "
                                        "--operators FILE)")
     pw.add_argument("--file", required=True, metavar="FILE",
@@ -80,14 +83,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("run", help="the whole ground station: radio, drone, video, waypoints "
                               "(agc-gs run --help)", add_help=False)
     d = sub.add_parser("detect", help="find the robots in one drone image")
-    d.add_argument("image")
+    d.add_argument("image", metavar="IMAGE",
+                   help="the drone camera's image (a file OpenCV reads: PNG, JPEG, ...)")
     d.add_argument("--calib", required=True, metavar="FILE", help="OpenCV calibration YAML")
     d.add_argument("--altitude", type=number(0.0, MAX_ALTITUDE_M, "m", above=True),
                    required=True, metavar="METRES",
-                   help=f"the camera's height above the ground, 0-{MAX_ALTITUDE_M:g} m")
+                   help=f"the camera's height above the ground, above 0 and at most "
+                        f"{MAX_ALTITUDE_M:g} m")
     d.add_argument("--yaw", type=number(-math.tau, math.tau, "rad"), default=0.0,
                    metavar="RADIANS", help="drone heading from north, clockwise, -2pi to 2pi")
-    d.add_argument("--json", action="store_true")
+    d.add_argument("--json", action="store_true",
+                   help="print the result as one JSON object (default: lines of text)")
     return p
 
 

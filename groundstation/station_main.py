@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 
 from agc.firmware.cliutil import ADDR16, OneLineParser, integer, number
-from agc.firmware.clock import CLOCKS, Clock, make_clock
+from agc.firmware.clock import Clock, make_clock
 from agc.firmware.drivers.xbee_radio import XBeeRadio
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
@@ -94,7 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink-key", metavar="FILE",
                    help="sign the MAVLink link with this key (a key file as agc-gs keygen "
                         "writes; the drone must hold the same key); unsigned without it")
-    p.add_argument("--clock", default="wall", help=f"{', '.join(sorted(CLOCKS))}")
+    p.add_argument("--clock", default="wall", metavar="SPEC",
+                   help="time source: wall (default), or lockstep:unix:PATH (the harness's "
+                        "time master)")
     p.add_argument("--state", metavar="FILE",
                    help="keep the waypoint queue here across restarts (read at start, "
                         "written atomically as it changes)")

@@ -37,6 +37,22 @@ MAX_SEED = 2**63 - 1
 MAX_DURATION_S = 30 * 24 * 3600.0
 """As ``agc.hil.run.MAX_DURATION_S`` (not imported: that module loads OpenCV)."""
 COPTER_RATE_HZ = (1.0, 1000.0)
+MCAP_RATE_HZ = (0.0, 1000.0)
+"""As ``agc.hil.mcap.record.McapOptions``' camera and video rates (not imported: that module
+loads the recording's machinery)."""
+
+
+def _foxglove_address(text: str) -> str:
+    """``HOST:PORT`` for ``--foxglove``, checked as it is parsed: an argparse type."""
+    from agc.hil.mcap.live import parse_address
+
+    try:
+        parse_address(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected HOST:PORT (e.g. 127.0.0.1:8765; port 0-65535, 0: any free one), "
+            f"got {text!r}") from None
+    return text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,32 +97,43 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mcap-profile", choices=("foxglove", "ros2"), default="foxglove",
                    help="run.mcap in Foxglove's schemas (default) or as ROS 2 messages, "
                         "for ros2 bag info / play")
-    r.add_argument("--mcap-camera-rate", type=float, default=5.0, metavar="HZ",
-                   help="followers' camera images recorded per second (default 5; 0: none; "
-                        "their blocks are recorded every frame)")
-    r.add_argument("--mcap-video-rate", type=float, default=5.0, metavar="HZ",
-                   help="drone video frames recorded per second (default 5; 0: none)")
-    r.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
+    r.add_argument("--mcap-camera-rate", type=number(*MCAP_RATE_HZ, "Hz"), default=5.0,
+                   metavar="HZ",
+                   help=f"followers' camera images recorded per second, {MCAP_RATE_HZ[0]:g}-"
+                        f"{MCAP_RATE_HZ[1]:g} Hz (default 5; 0: none; their blocks are "
+                        f"recorded every frame)")
+    r.add_argument("--mcap-video-rate", type=number(*MCAP_RATE_HZ, "Hz"), default=5.0,
+                   metavar="HZ",
+                   help=f"drone video frames recorded per second, {MCAP_RATE_HZ[0]:g}-"
+                        f"{MCAP_RATE_HZ[1]:g} Hz (default 5; 0: none)")
+    r.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", type=_foxglove_address,
+                   metavar="HOST:PORT",
                    help="serve the recording's channels live over Foxglove's WebSocket "
                         "protocol (default 127.0.0.1:8765; port 0: any free one)")
     add_sweep_parser(sub)
     pl = sub.add_parser("plot", help="draw the figures of a run directory")
-    pl.add_argument("run_dir", type=Path)
+    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                    help="a run directory (agc-hil run --out), with its trajectories.csv")
     sm = sub.add_parser("summarize", help="rebuild summary.json from a run directory's "
                                           "records (a run that was killed), marked incomplete")
-    sm.add_argument("run_dir", type=Path)
+    sm.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                    help="a run directory (agc-hil run --out); its summary.json is rewritten")
     ex = sub.add_parser("export", help="build a run directory's run.mcap from its records "
                                        "(an older run, or one made with --no-mcap)")
-    ex.add_argument("run_dir", type=Path)
+    ex.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                    help="a run directory (agc-hil run --out)")
     ex.add_argument("--mcap", action="store_true", required=True,
                     help="write RUN_DIR/run.mcap (the only export there is)")
-    ex.add_argument("--mcap-profile", choices=("foxglove", "ros2"), default="foxglove")
+    ex.add_argument("--mcap-profile", choices=("foxglove", "ros2"), default="foxglove",
+                    help="run.mcap in Foxglove's schemas (default) or as ROS 2 messages, "
+                         "for ros2 bag info / play")
     ex.add_argument("--force", action="store_true", help="replace an existing run.mcap")
     c = sub.add_parser("copter", help="the emulated ArduCopter alone, on the wall clock, for "
                                       "MAVProxy, QGroundControl or pymavlink")
     c.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
-                   help="udpout:HOST:PORT (default udpout:127.0.0.1:14550), udpin:, tcpin: "
-                        "(listen, as ArduPilot SITL on 5760), tcp: (connect), or pty")
+                   help="udpout:HOST:PORT (send to; default udpout:127.0.0.1:14550), "
+                        "tcpin:HOST:PORT (listen, as ArduPilot SITL on 5760; port 0: any "
+                        "free one), tcp:HOST:PORT (connect), or pty")
     c.add_argument("--rate", type=number(*COPTER_RATE_HZ, "Hz"), default=50.0, metavar="HZ",
                    help=f"physics and telemetry scheduling rate, {COPTER_RATE_HZ[0]:g}-"
                         f"{COPTER_RATE_HZ[1]:g} Hz (default 50)")

@@ -16,7 +16,9 @@ config overrides against ``firmware/params.py``. Errors are
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -719,10 +721,35 @@ def with_ground_station(scenario: Scenario, on: bool) -> Scenario:
     return dataclasses.replace(scenario, drone=on, ground_station=on)
 
 
+def builtin_names(package: str) -> list[str]:
+    """The built-in names in ``package`` (``agc.hil.scenarios``, ``agc.hil.studies``): its
+    TOML files' stems, sorted."""
+    return sorted(entry.name.removesuffix(".toml") for entry in resources.files(package).iterdir()
+                  if entry.name.endswith(".toml"))
+
+
+def unknown_name(name: str, what: str, package: str) -> str | None:
+    """Why a bare name (no path separator, no ``.toml``) that is neither one of ``package``'s
+    built-ins nor an existing file cannot be loaded, in one line (with the nearest built-in
+    when one is close); None for anything else (a path: its own error when read)."""
+    if "/" in name or os.sep in name or name.endswith(".toml") or Path(name).exists():
+        return None
+    names = builtin_names(package)
+    if name in names:
+        return None
+    near = difflib.get_close_matches(name, names, n=1)
+    return (f"unknown {what} {name!r}: neither a built-in {what} ({', '.join(names)}) nor a "
+            f"file" + (f"; did you mean {near[0]!r}?" if near else ""))
+
+
 def load(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario file; raises ``ScenarioError``."""
     builtin = resources.files("agc.hil.scenarios").joinpath(f"{name_or_path}.toml")
     if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
         return parse(builtin.read_text(), f"{name_or_path} (built-in)")
+    why = unknown_name(name_or_path, "scenario", "agc.hil.scenarios")
+    if why is not None:
+        raise ScenarioError(why)
     try:
         raw = Path(name_or_path).read_bytes()
     except OSError as exc:

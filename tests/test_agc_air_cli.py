@@ -78,6 +78,8 @@ def test_loss_shows_in_statistics(agc_air):
     (["--radio", "gs"], "NAME=ADDR16"),
     (["--radio", "gs=zz"], "bad 16-bit address"),
     (["--radio", "gs=0x1", "--radio", "gs=0x2"], "unique"),
+    (["--radio", "gs=0x1", "--radio", "drone=0x2", "--radio", "leader=1"],
+     "agc-air: error: radios 'gs' and 'leader' have the same 16-bit address 0x0001"),
     (["--radio", "gs=0x1", "--loss", "2"],
      "argument --loss: expected a number from 0 to 1, got '2'"),
     (["--radio", "gs=0x1", "--channel", "0x30"], "channel"),
@@ -99,6 +101,9 @@ def test_help_names_every_option():
     assert proc.returncode == 0
     for option in ("--radio", "--pcap", "--loss", "--seed", "--api-mode", "--baud"):
         assert option in proc.stdout
+    text = " ".join(proc.stdout.split())  # argparse wraps the lines
+    assert "(default 0x0C)" in text and "(default 0x3332)" in text  # as the ranges: hex
+    assert "None" not in text and "(default 12)" not in text and "13106" not in text
 
 
 def test_sigterm_also_flushes_pcap_and_prints_statistics(agc_air, tmp_path):

@@ -16,13 +16,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agc.firmware import cliutil
+from agc.firmware import boot, cliutil
+from agc.firmware import build as firmware_build
+from agc.firmware.follower import main as follower_main
+from agc.firmware.leader import main as leader_main
 from agc.firmware.security import SecurityError, SendCounter
 from agc.groundstation import cli as gs_cli
 from agc.groundstation.signing import write_new_key
 from agc.hil import cli as hil_cli
 from agc.hil.drone.rig import default_calibration
 from agc.hil.radio import cli as air_cli
+from agc.hil.sweep import cli as sweep_cli
 
 PROPERTY = settings(max_examples=40, suppress_health_check=[HealthCheck.function_scoped_fixture])
 CAL = default_calibration()
@@ -99,7 +103,8 @@ def no_run(monkeypatch):
 
     for module, name in ((gs_cli, "_send"), (gs_cli, "_keygen"), (gs_cli, "_detect"),
                          (station_main, "_open"), (hil_cli, "_run"), (hil_cli, "_copter"),
-                         (air_cli, "RadioSite")):
+                         (sweep_cli, "_sweep"), (air_cli, "RadioSite"),
+                         (boot, "_catch_stop_signals")):  # the firmware's first act
         monkeypatch.setattr(module, name, ran)
 
 
@@ -113,6 +118,9 @@ GS_SEND = ["send", "--radio", "loop://", "--d", "1", "--alpha", "0", "--no-auth"
 GS_RUN = ["run", "--radio", "loop://", "--mavlink", "udpin:127.0.0.1:0", "--video", "x.avi",
           "--calib", CAL, "--no-auth", "--no-ui"]
 GS_DETECT = ["detect", "frame.png", "--calib", CAL, "--altitude", "4"]
+LEADER = ["--radio", "loop://", "--motors", "loop://", "--config", "leader.toml"]
+FOLLOWER = ["--camera", "loop://", "--motors", "loop://", "--config", "follower.toml"]
+SWEEP = ["sweep", "distances"]
 
 CASES = {
     # agc-gs send
@@ -143,6 +151,14 @@ CASES = {
     ("agc-hil run", "--seed"): (hil_cli.main, ["run"], bad_integers(0, 2**63 - 1)),
     ("agc-hil run", "--duration"): (hil_cli.main, ["run"],
                                     bad_floats(0.0, hil_cli.MAX_DURATION_S, True)),
+    ("agc-hil run", "--mcap-camera-rate"): (hil_cli.main, ["run"], bad_floats(0.0, 1000.0)),
+    ("agc-hil run", "--mcap-video-rate"): (hil_cli.main, ["run"], bad_floats(0.0, 1000.0)),
+    ("agc-hil sweep", "--workers"): (hil_cli.main, SWEEP,
+                                     bad_integers(1, sweep_cli.MAX_WORKERS)),
+    ("agc-hil sweep", "--seeds"): (hil_cli.main, SWEEP, bad_integers(1, sweep_cli.MAX_SEEDS)),
+    ("agc-hil sweep", "--duration"): (hil_cli.main, SWEEP, bad_floats(*sweep_cli.DURATION_S)),
+    ("agc-hil sweep", "--timeout"): (hil_cli.main, SWEEP,
+                                     bad_floats(0.0, sweep_cli.MAX_TIMEOUT_S, True)),
     ("agc-hil copter", "--rate"): (hil_cli.main, ["copter"], bad_floats(1.0, 1000.0)),
     # agc-air (a value that slipped through would serve radios until killed: none may)
     ("agc-air", "--loss"): (air_cli.main, ["--radio", "gs=0x1"], bad_floats(0.0, 1.0)),
@@ -154,6 +170,9 @@ CASES = {
     ("agc-air", "--api-mode"): (air_cli.main, ["--radio", "gs=0x1"], bad_choices((1, 2))),
     ("agc-air", "--radio"): (air_cli.main, ["--radio", "gs=0x1"], bad_integers(0, 0xFFFE).map(
         lambda t: f"leader={t}")),
+    # agc-leader, agc-follower (a value that slipped through would boot the robot)
+    ("agc-leader", "--rt-priority"): (leader_main.main, LEADER, bad_integers(0, 99)),
+    ("agc-follower", "--rt-priority"): (follower_main.main, FOLLOWER, bad_integers(0, 99)),
 }
 
 
@@ -181,9 +200,20 @@ def test_the_types_take_what_is_in_range():
     assert cliutil.integer(0, 0xFFFD)("0x0010") == 16
     assert cliutil.integer(0, 10)(" 7 ") == 7
     assert cliutil.one_of((1200, 9600))("9600") == 9600
-    from agc.hil import run
+    from agc.hil import run, scenario
+    from agc.hil.mcap.record import McapOptions
+    from agc.hil.sweep import spec
 
     assert hil_cli.MAX_DURATION_S == run.MAX_DURATION_S
+    assert sweep_cli.MAX_SEEDS == spec.MAX_SEEDS
+    duration = scenario.SCHEMA[""]["duration_s"].allowed  # what --duration sets
+    assert (duration.lo, duration.hi) == sweep_cli.DURATION_S
+    longest_default = spec.TIMEOUT_BASE_S + spec.TIMEOUT_PER_SIM_S * duration.hi
+    assert longest_default == sweep_cli.MAX_TIMEOUT_S
+    for hz in hil_cli.MCAP_RATE_HZ:  # the recording takes the command line's whole range
+        McapOptions(camera_rate_hz=hz, video_rate_hz=hz)
+    with pytest.raises(ValueError):
+        McapOptions(camera_rate_hz=hil_cli.MCAP_RATE_HZ[1] + 1)
 
 
 @pytest.mark.parametrize("text", ["-5", "abc", "1e3", "1.5", "", str(2**32), "0x10"])
@@ -251,14 +281,28 @@ def _parsers():
     yield "agc-gs run", station_main.build_parser()
     yield from subcommands("agc-hil", hil_cli.build_parser())
     yield "agc-air", air_cli.build_parser()
+    for kind in ("leader", "follower"):
+        yield f"agc-{kind}", boot.build_parser(kind)
+    yield from subcommands("agc-firmware", firmware_build.build_parser())  # no numbers
 
 
-def _default(action) -> str:
+NO_DEFAULT = {
+    ("agc-hil run", "seed"): "the scenario's",
+    ("agc-hil run", "duration"): "the scenario's",
+    ("agc-hil sweep", "workers"): "one per core",
+    ("agc-hil sweep", "seeds"): "the file's",
+    ("agc-hil sweep", "duration"): "the file's, else the scenario's",
+    ("agc-hil sweep", "timeout"): "the file's, else 120 s + 4 x the duration",
+}
+"""What an option without a default value (None) stands for."""
+
+
+def _default(prog: str, action) -> str:
     value, kind = action.default, action.type
     if action.required:
         return "required"
     if value is None:
-        return "the scenario's"  # agc-hil run --seed, --duration
+        return NO_DEFAULT[prog, action.dest]
     if action.dest == "count" and value == 0:
         return "0 (until Ctrl-C)"
     if isinstance(kind, cliutil.Integer) and kind.hex_range:
@@ -273,7 +317,7 @@ def cli_rows() -> list[str]:
         for action in parser._actions:
             if isinstance(action.type, cliutil.Number | cliutil.Integer | cliutil.OneOf):
                 rows.append(f"| `{prog}` | `{action.option_strings[0]}` | "
-                            f"{action.type.expected} | {_default(action)} |")
+                            f"{action.type.expected} | {_default(prog, action)} |")
     return rows
 
 

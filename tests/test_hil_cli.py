@@ -37,7 +37,18 @@ def test_run_writes_summary_and_plots(tmp_path):
 
 
 @pytest.mark.parametrize("args,expected", [
-    (["run", "no-such-scenario"], "cannot read scenario"),
+    (["run", "no-such-scenario"], "agc-hil: error: unknown scenario 'no-such-scenario': "
+                                  "neither a built-in scenario (paper, "),
+    (["run", "transprot"], "nor a file; did you mean 'transport'?"),
+    (["run", "./transprot"], "cannot read scenario ./transprot: No such file"),  # a path
+    (["run", "--mcap-camera-rate=-1"],
+     "argument --mcap-camera-rate: expected a number from 0 to 1000 Hz, got '-1'"),
+    (["run", "--mcap-video-rate", "inf"],
+     "argument --mcap-video-rate: expected a number from 0 to 1000 Hz, got 'inf'"),
+    (["run", "--foxglove", "nonsense"],
+     "agc-hil run: error: argument --foxglove: expected HOST:PORT (e.g. 127.0.0.1:8765; "
+     "port 0-65535, 0: any free one), got 'nonsense'"),
+    (["run", "--foxglove=127.0.0.1:65536"], "argument --foxglove: expected HOST:PORT"),
     (["run", "--duration", "-1"], "argument --duration: expected a number above 0"),
     (["run", "--duration", "inf"], "argument --duration: expected a number above 0"),
     (["run", "--duration", "nan"], "argument --duration: expected a number above 0"),
@@ -55,3 +66,4 @@ def test_bad_input_is_one_line(tmp_path, args, expected):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and expected in lines[0], proc.stderr
+    assert not (tmp_path / "runs").exists()  # refused before a run directory was made

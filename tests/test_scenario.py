@@ -360,6 +360,25 @@ def test_drone_calibration_is_a_file_found_from_the_scenario_folder(tmp_path):
         load(str(path))
 
 
+def test_an_unknown_scenario_name_lists_the_built_ins_and_the_nearest(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    names = sorted(e.name.removesuffix(".toml") for e in
+                   resources.files("agc.hil.scenarios").iterdir() if e.name.endswith(".toml"))
+    assert S.builtin_names("agc.hil.scenarios") == names and "transport" in names
+    with pytest.raises(ScenarioError) as err:
+        load("transprot")
+    assert str(err.value) == (f"unknown scenario 'transprot': neither a built-in scenario "
+                              f"({', '.join(names)}) nor a file; did you mean 'transport'?")
+    with pytest.raises(ScenarioError, match=r"^unknown scenario 'qqq': .* nor a file$"):
+        load("qqq")  # nothing near: no guess
+    (tmp_path / "mine").write_text("name = [\n")  # a file of that name: read as a file
+    with pytest.raises(ScenarioError, match="^mine: ") as err:
+        load("mine")
+    assert "unknown scenario" not in str(err.value)
+    with pytest.raises(ScenarioError, match="cannot read scenario sub/transprot: No such"):
+        load("sub/transprot")  # a path, as before
+
+
 def test_load_reports_unreadable_and_non_utf8_files_in_one_line(tmp_path):
     with pytest.raises(ScenarioError, match="cannot read scenario .*none.toml: No such file"):
         load(str(tmp_path / "none.toml"))

@@ -168,6 +168,23 @@ def test_every_built_in_study_validates_and_says_how_long_it_takes():
         tomllib.loads(text)
 
 
+def test_an_unknown_study_name_lists_the_built_ins_and_the_nearest(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SweepError) as err:
+        load_sweep("gain_fp")
+    assert str(err.value) == ("unknown study 'gain_fp': neither a built-in study (distances, "
+                              "gain_fps, radio_loss, teams, teams_transport) nor a file; did "
+                              "you mean 'gain_fps'?")
+    with pytest.raises(SweepError, match=r"^unknown study 'zzz': .* nor a file$"):
+        load_sweep("zzz")  # nothing near: no guess
+    (tmp_path / "mine").write_text("[sweep\n")  # a file of that name: read as a file
+    with pytest.raises(SweepError, match="^mine: ") as err:
+        load_sweep("mine")
+    assert "unknown study" not in str(err.value)
+    with pytest.raises(SweepError, match="cannot read sweep gain_fp.toml: No such file"):
+        load_sweep("gain_fp.toml")  # a path, as before
+
+
 def test_interval_is_students_t():
     n, mean, half = report.interval([1.0, 2.0, 3.0, 4.0])
     assert (n, mean) == (4, 2.5)
@@ -269,8 +286,19 @@ def test_cli_errors_are_one_line(tmp_path):
     bad.write_text(QUICK + '[grid]\n"radio.loss" = [2]\n')
     for args, expected in [
             ([str(bad)], "point 0 (radio.loss = 2): radio.loss: expected 0 <= loss <= 1"),
-            ([str(bad), "--workers", "0"], "--workers: expected N >= 1"),
-            (["nothing-here"], "cannot read sweep nothing-here"),
+            ([str(bad), "--workers", "0"],
+             "argument --workers: expected an integer from 1 to 1024, got '0'"),
+            ([str(bad), "--seeds", "1.5"],
+             "argument --seeds: expected an integer from 1 to 10000, got '1.5'"),
+            ([str(bad), "--duration", "0.5"],
+             "argument --duration: expected a number from 1 to 86400 s, got '0.5'"),
+            ([str(bad), "--timeout", "inf"],
+             "argument --timeout: expected a number above 0 and at most 345720 s, got 'inf'"),
+            ([str(bad), "--timeout=0"], "argument --timeout: expected a number above 0"),
+            (["nothing-here"], "unknown study 'nothing-here': neither a built-in study "
+                               "(distances, gain_fps, "),
+            (["gain_fp"], "nor a file; did you mean 'gain_fps'?"),
+            (["./nothing-here"], "cannot read sweep ./nothing-here: No such file"),
             (["--report", str(tmp_path)], "not a sweep's directory")]:
         proc = subprocess.run([sys.executable, "-m", "agc.hil.cli", "sweep", *args],
                               cwd=tmp_path, capture_output=True, text=True, timeout=60)

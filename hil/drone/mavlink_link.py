@@ -155,8 +155,8 @@ def open_link(url: str) -> UdpOut | PtyLink | TcpLink:
     lowest = 0 if scheme == "tcpin" else 1  # tcpin:HOST:0 listens on any free port
     if scheme not in ("udpout", "tcp", "tcpin") or not host or not port.isdecimal() \
             or not lowest <= int(port) <= 65535:
-        raise LinkError(f"expected udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT (port "
-                        f"1-65535) or pty, got {url!r}")
+        raise LinkError(f"expected udpout:HOST:PORT or tcp:HOST:PORT (port 1-65535), "
+                        f"tcpin:HOST:PORT (port 0-65535; 0: any free one) or pty, got {url!r}")
     if scheme != "udpout":
         return TcpLink(scheme, host, int(port))
     return UdpOut(host, int(port))

@@ -40,26 +40,26 @@ def _radio(text: str) -> RadioSpec:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog="agc-air", description=__doc__.split("\n\n")[0],
-                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = OneLineParser(prog="agc-air", description=__doc__.split("\n\n")[0])
     p.add_argument("--radio", action="append", type=_radio, required=True, metavar="NAME=ADDR16",
-                   help="a radio and its 16-bit address MY (repeat for each radio; "
-                        "0xFFFE sends with the 64-bit address)")
-    p.add_argument("--pcap", metavar="FILE", help="write the air to FILE (link type 195)")
+                   help="a radio and its 16-bit address MY, 0x0000-0xFFFE (repeat for each "
+                        "radio; 0xFFFE sends with the 64-bit address); required")
+    p.add_argument("--pcap", metavar="FILE",
+                   help="write the air to FILE (link type 195; default: no capture)")
     p.add_argument("--loss", type=number(0.0, 1.0), default=0.0, metavar="P",
-                   help="packet error rate on every frame (data and ACK), 0..1")
+                   help="packet error rate on every frame (data and ACK), 0-1 (default 0)")
     p.add_argument("--seed", type=integer(0, MAX_SEED), default=0, metavar="N",
-                   help=f"seed of every random draw, 0-{MAX_SEED}")
+                   help=f"seed of every random draw, 0-{MAX_SEED} (default 0)")
     p.add_argument("--api-mode", type=one_of((1, 2)), default=2, metavar="AP",
-                   help="initial AP, 1 or 2")
+                   help="initial AP, 1 or 2 (default 2)")
     p.add_argument("--baud", type=one_of(tuple(sorted(BD_BY_BAUD)), "baud"), default=115200,
                    metavar="BAUD", help=f"UART rate the radios model (BD), one of "
-                                        f"{', '.join(map(str, sorted(BD_BY_BAUD)))}; 9600 "
-                                        f"cannot carry 50 Hz waypoints")
+                                        f"{', '.join(map(str, sorted(BD_BY_BAUD)))} (default "
+                                        f"115200); 9600 cannot carry 50 Hz waypoints")
     p.add_argument("--channel", type=integer(0x0B, 0x1A, hex_range=True), default=0x0C,
-                   metavar="CH", help="802.15.4 channel CH, 0x0B-0x1A")
+                   metavar="CH", help="802.15.4 channel CH, 0x0B-0x1A (default 0x0C)")
     p.add_argument("--pan", type=integer(0, 0xFFFF, hex_range=True), default=0x3332,
-                   metavar="ID", help="PAN ID, 0x0000-0xFFFF")
+                   metavar="ID", help="PAN ID, 0x0000-0xFFFF (default 0x3332)")
     return p
 
 
@@ -67,9 +67,14 @@ def _check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
     names = [r.name for r in args.radio]
     if len(set(names)) != len(names):
         parser.error(f"radio names must be unique, got {names}")
-    shorts = [r.addr16 for r in args.radio if r.addr16 < 0xFFFE]
-    if len(set(shorts)) != len(shorts):
-        parser.error("two radios have the same 16-bit address")
+    first: dict[int, str] = {}
+    for r in args.radio:
+        if r.addr16 >= 0xFFFE:  # 64-bit addressing only: any number of them
+            continue
+        if r.addr16 in first:
+            parser.error(f"radios {first[r.addr16]!r} and {r.name!r} have the same 16-bit "
+                         f"address 0x{r.addr16:04X}")
+        first[r.addr16] = r.name
 
 
 def main(argv: list[str] | None = None) -> int:

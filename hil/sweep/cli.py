@@ -19,9 +19,20 @@ import signal
 import sys
 from pathlib import Path
 
+from agc.firmware.cliutil import integer, number
+from agc.hil.scenario import DAY_S
 from agc.hil.sweep import SweepError
 
 EXTRA = "pip install 'agc[sweep]'"
+MAX_WORKERS = 1024
+"""Local Dask workers, one mission (a team of processes) each."""
+MAX_SEEDS = 10_000
+"""As ``agc.hil.sweep.spec.MAX_SEEDS`` (not imported here: that module loads pandas)."""
+DURATION_S = (1.0, DAY_S)
+"""As a scenario's ``duration_s``, which ``--duration`` sets in every point."""
+MAX_TIMEOUT_S = 120.0 + 4.0 * DAY_S
+"""The default wall-time limit of the longest mission (``spec.TIMEOUT_BASE_S`` +
+``spec.TIMEOUT_PER_SIM_S`` x a day), 4 days: finite, so no mission runs for ever."""
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -30,17 +41,21 @@ def add_parser(sub) -> argparse.ArgumentParser:
     s.add_argument("sweep", nargs="?", help="a built-in study's name or a sweep file (TOML)")
     s.add_argument("--out", type=Path, metavar="DIR",
                    help="the sweep's directory (default: sweeps/NAME); the same one resumes")
-    s.add_argument("--workers", type=int, metavar="N",
-                   help="local Dask workers, one mission each (default: one per core)")
+    s.add_argument("--workers", type=integer(1, MAX_WORKERS), metavar="N",
+                   help=f"local Dask workers, one mission each, 1-{MAX_WORKERS} (default: one "
+                        f"per core)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing Dask cluster (e.g. tcp://host:8786); DIR must be "
                         "a path every worker sees")
-    s.add_argument("--seeds", type=int, metavar="N", help="seeds per point (the file's: default)")
-    s.add_argument("--duration", type=float, metavar="S",
-                   help="simulated seconds of every mission (default: the file's)")
-    s.add_argument("--timeout", type=float, metavar="S",
-                   help="wall-time limit of each mission (default: the file's, else 120 s + "
-                        "4 x its duration)")
+    s.add_argument("--seeds", type=integer(1, MAX_SEEDS), metavar="N",
+                   help=f"seeds (missions) per point, 1-{MAX_SEEDS} (default: the file's)")
+    s.add_argument("--duration", type=number(*DURATION_S, "s"), metavar="S",
+                   help=f"simulated seconds of every mission, {DURATION_S[0]:g}-"
+                        f"{DURATION_S[1]:g} s (default: the file's, else the scenario's)")
+    s.add_argument("--timeout", type=number(0.0, MAX_TIMEOUT_S, "s", above=True), metavar="S",
+                   help=f"wall-time limit of each mission, above 0 and at most "
+                        f"{MAX_TIMEOUT_S:g} s (default: the file's, else 120 s + 4 x its "
+                        f"duration)")
     s.add_argument("--rerun-failed", action="store_true",
                    help="run again the missions whose results are failed or timeout")
     s.add_argument("--report", type=Path, metavar="DIR",
@@ -87,13 +102,9 @@ def _list() -> int:
 def _check(args: argparse.Namespace) -> None:
     if args.sweep is None:
         raise SweepError("give a sweep (a built-in study or a file), --report DIR or --list")
-    if args.workers is not None and args.workers < 1:
-        raise SweepError(f"--workers: expected N >= 1, got {args.workers}")
     if args.workers is not None and args.scheduler:
         raise SweepError("--workers is for the local cluster; a --scheduler's cluster has "
                          "its own workers")
-    if args.timeout is not None and not args.timeout > 0:
-        raise SweepError(f"--timeout: expected a number of seconds > 0, got {args.timeout}")
 
 
 def _sweep(args: argparse.Namespace) -> int:

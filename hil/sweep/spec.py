@@ -40,7 +40,7 @@ from typing import TypedDict
 import tomli_w
 
 from agc.firmware.params import decode, shown, toml_tables, unknown
-from agc.hil.scenario import ScenarioError, parse
+from agc.hil.scenario import ScenarioError, parse, unknown_name
 from agc.hil.sweep import SweepError, metrics, overrides, table
 
 SWEEP_KEYS = ("name", "scenario", "seed", "seeds", "duration_s", "timeout_s", "metrics")
@@ -115,6 +115,9 @@ def load_sweep(name_or_path: str, **override) -> Sweep:
     if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
         return parse_sweep(builtin.read_text(), f"{name_or_path} (built-in study)", None,
                            **override)
+    why = unknown_name(name_or_path, "study", "agc.hil.studies")
+    if why is not None:
+        raise SweepError(why)
     try:
         raw = Path(name_or_path).read_bytes()
     except OSError as exc:
