@@ -37,6 +37,17 @@ def _estimate() -> str:
         .replace("broadcast_velocity = true", "broadcast_velocity = false")
 
 
+def _steady_camera() -> str:
+    """(a) behind a camera with half the jitter (a steadier mast: 5 mm and 0.25 degrees), the
+    track filter as it is (the blob width's whole pixels stay): what the estimate needs of
+    the sensor (``docs/results.md``). Telling the filter 5 mm made it follow the pixels'
+    noise: worse (peaks 4.0-4.2 cm, RMS 1.4-1.7 cm on seeds 1-4)."""
+    text = _estimate().replace("range_m = 0.01\n", "range_m = 0.005\n") \
+        .replace("bearing_deg = 0.5\n", "bearing_deg = 0.25\n")
+    assert "range_m = 0.005" in text and "bearing_deg = 0.25" in text
+    return text
+
+
 def _own_frame() -> str:
     return _estimate().replace('slot_frame = "leader"', 'slot_frame = "own"')
 
@@ -45,6 +56,7 @@ VARIANTS = {
     "paper": ("the paper's laws (17), (19), (23)", lambda: load("transport_paper").text),
     "arcs_own_a": ("leader on arcs, slots in the own frame, (a)", _own_frame),
     "transport_a": ("arcs + slots in the leader's frame, (a) estimate", _estimate),
+    "transport_a_steady": ("(a) estimate behind a camera of half the jitter", _steady_camera),
     "transport_b": ("arcs + slots in the leader's frame, (b) broadcast (`transport`)",
                     lambda: load("transport").text),
 }
