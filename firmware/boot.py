@@ -22,6 +22,7 @@ from agc.firmware.clock import Clock, make_clock
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.drivers.xbee_radio import RadioError, XBeeRadio
+from agc.firmware.durable_file import BackgroundWriter
 from agc.firmware.params import ConfigError, Params, load
 from agc.firmware.ports import Port, open_port
 from agc.firmware.robot import BootError, Log, RobotIO
@@ -174,7 +175,7 @@ def run(kind: str, argv: list[str] | None = None) -> int:
 def _security(args: argparse.Namespace, params: Params) -> tuple[list[TeamKey], ReplayState]:
     """The team keys (none when authentication is off) and the replay state."""
     sec = params.security
-    replay = ReplayState(sec.replay_state_file or None)
+    replay = ReplayState(sec.replay_state_file or None, BackgroundWriter("replay-state"))
     if not sec.authenticate or not args.radio:  # no radio: no commands to check
         return [], replay
     path = args.key or sec.key_file
@@ -197,7 +198,7 @@ def _send_counter(args: argparse.Namespace, params: Params,
         return None
     path = params.security.counter_file or \
         f"{args.key or params.security.key_file}.robot{params.robot.robot_id}.counter"
-    return SendCounter(path)
+    return SendCounter(path, writer=BackgroundWriter("send-counter"))
 
 
 def _security_line(params: Params, io: RobotIO) -> str:

@@ -8,7 +8,9 @@ counter), written atomically at most once per ``SAVE_PERIOD_S`` and at shutdown;
 crash, commands accepted since the last save could be replayed once (``docs/security.md``).
 The send counter file holds the first counter not yet handed out; ``SendCounter`` reserves
 ``COUNTER_BLOCK`` at a time, writing the file before using any, so a crash skips counters
-and never repeats one (the ground station counts its commands with the same class).
+and never repeats one (the ground station counts its commands with the same class). Both
+can write off the caller's thread (``durable_file.BackgroundWriter``): a control loop does
+not wait for the storage's fsync.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import stat
 from collections.abc import Callable
 from pathlib import Path
 
+from agc.firmware.durable_file import BackgroundWriter, write_atomically
 from agc.firmware.errors import FirmwareError
 from agc.link import auth, messages
 from agc.link.auth import SIMULATION_KEY_ID, KeyFileError, TeamKey, Verifier, parse_keys
@@ -58,8 +61,14 @@ def refuse_simulation_keys(keys: list[TeamKey], source: str, clock_spec: str) ->
 
 
 class ReplayState:
-    def __init__(self, path: str | Path | None) -> None:
+    """The replay state's file. With a ``writer`` the periodic saves are written off the
+    caller's thread (the loop does not wait for the storage's fsync); a forced save (at
+    shutdown) waits for those and writes in the caller. Without one, every save is written
+    in the caller."""
+
+    def __init__(self, path: str | Path | None, writer: BackgroundWriter | None = None) -> None:
         self.path = Path(path) if path else None
+        self._writer = writer
         self._saved: dict[int, int] = {}
         self._next_save_s = 0.0
 
@@ -75,19 +84,21 @@ class ReplayState:
         return dict(self._saved)
 
     def maybe_save(self, now_s: float, last_counter: dict[int, int], force: bool = False) -> None:
-        if self.path is None or last_counter == self._saved:
+        """Save ``last_counter`` if it changed, at most once per ``SAVE_PERIOD_S`` unless
+        ``force`` (which returns once it is on the storage). Raises OSError."""
+        if self.path is None:
             return
-        if not force and now_s < self._next_save_s:
+        if force and self._writer is not None:
+            self._writer.flush()
+        if last_counter == self._saved or not force and now_s < self._next_save_s:
             return
         self._next_save_s = now_s + SAVE_PERIOD_S
-        tmp = self.path.with_name(self.path.name + ".tmp")
         body = json.dumps({"last_counter": {f"0x{k:04X}": v for k, v in
                                             sorted(last_counter.items())}})
-        with open(tmp, "w") as f:
-            f.write(body)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
+        if force or self._writer is None:
+            write_atomically(self.path, body)
+        else:
+            self._writer.post(self.path, body)
         self._saved = dict(last_counter)
 
 
@@ -100,10 +111,14 @@ class SendCounter:
     """A sender's counter (a robot's, for its telemetry and velocity broadcast; the ground
     station's, for its commands), never repeated under a key across restarts. Reads the
     file at once (``SecurityError`` if it is unreadable or holds no counter) and reserves
-    the first block at once, so a file that cannot be written fails at boot."""
+    the first block at once, so a file that cannot be written fails at boot. With a
+    ``writer``, the next block is reserved off the caller's thread when half of this one is
+    used, and taken over when this one runs out (waiting for it then only if it is not yet
+    written): the loop does not wait for the storage."""
 
-    def __init__(self, path: str | Path, block: int = COUNTER_BLOCK) -> None:
-        self.path, self.block = Path(path), block
+    def __init__(self, path: str | Path, block: int = COUNTER_BLOCK,
+                 writer: BackgroundWriter | None = None) -> None:
+        self.path, self.block, self._writer = Path(path), block, writer
         try:
             text = self.path.read_text().strip() if self.path.exists() else "1"
         except (OSError, ValueError) as exc:  # ValueError: not UTF-8
@@ -113,26 +128,39 @@ class SendCounter:
             raise SecurityError(f"counter file {path}: expected a counter from 0 to "
                                 f"{MAX_COUNTER}, got {text[:40]!r}")
         self._limit = self._next
+        self._ahead: int | None = None
+        """The next block's limit, posted to the writer (not yet taken over)."""
         self._reserve()
 
     def next(self) -> int:
         if self._next >= self._limit:
-            self._reserve()
+            self._take_next_block()
         value = self._next
         self._next += 1
+        if self._writer is not None and self._ahead is None and \
+                self._limit - self._next <= self.block // 2 and \
+                self._limit + self.block <= MAX_COUNTER:
+            self._ahead = self._limit + self.block
+            self._writer.post(self.path, f"{self._ahead}\n")
         return value
+
+    def _take_next_block(self) -> None:
+        if self._ahead is None:
+            self._reserve()
+            return
+        assert self._writer is not None  # only a writer reserves ahead
+        try:
+            self._writer.flush()
+        except OSError as exc:
+            raise SecurityError(f"counter file {self.path}: {exc.strerror}") from None
+        self._limit, self._ahead = self._ahead, None
 
     def _reserve(self) -> None:
         limit = self._next + self.block
         if limit > MAX_COUNTER:
             raise SecurityError(f"counter file {self.path}: counters used up; rotate the key")
-        tmp = self.path.with_name(self.path.name + ".tmp")
         try:
-            with open(tmp, "w") as f:
-                f.write(f"{limit}\n")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
+            write_atomically(self.path, f"{limit}\n")
         except OSError as exc:
             raise SecurityError(f"counter file {self.path}: {exc.strerror}") from None
         self._limit = limit

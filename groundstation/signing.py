@@ -8,6 +8,7 @@ import argparse
 import os
 
 from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.durable_file import BackgroundWriter
 from agc.firmware.security import SecurityError, SendCounter, load_keys, refuse_simulation_keys
 from agc.link import auth
 
@@ -49,7 +50,8 @@ def counters(key: auth.TeamKey | None, args) -> SendCounter | None:
     ``agc.firmware.security.SendCounter``: a block reserved on disk before any is used)."""
     if key is None:
         return None
-    return SendCounter(args.counter_file or f"{args.key}.counter")
+    return SendCounter(args.counter_file or f"{args.key}.counter",
+                       writer=BackgroundWriter("send-counter"))
 
 
 def sealer(key: auth.TeamKey | None, counters: SendCounter | None, radio: XBeeRadio):

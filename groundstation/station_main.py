@@ -20,6 +20,7 @@ import cv2
 from agc.firmware.cliutil import ADDR16, OneLineParser, integer, number
 from agc.firmware.clock import Clock, make_clock
 from agc.firmware.drivers.xbee_radio import XBeeRadio
+from agc.firmware.durable_file import BackgroundWriter
 from agc.firmware.ports import Port, PortError, open_port
 from agc.firmware.scheduler import Scheduler, Task
 from agc.firmware.security import ReplayState, load_keys, refuse_simulation_keys
@@ -220,7 +221,7 @@ def _open(args) -> Opened:
     radio.receiver.ignore = (messages.TYPE_LEADER_VELOCITY,)
     radio.configure({"RN": 3})
     radio.sealer = signing.sealer(key, counters, radio)
-    replay = ReplayState(args.replay_state)
+    replay = ReplayState(args.replay_state, BackgroundWriter("replay-state"))
     radio.receiver.verifier = telemetry_auth.make_verifier(
         keys, telemetry_auth.robot_addresses(args.leader, followers), replay)
     ui = None
