@@ -1,6 +1,7 @@
 """Benchmark of the HIL harness: how fast the paper mission runs, and where a tick's time goes.
 
-    python bench/bench_hil.py [--duration S] [--profile-s S] [--realtime-s S] [--skip-realtime]
+    python bench/bench_hil.py [--duration S] [--profile-s S] [--realtime-s S]
+                              [--skip-realtime | --realtime-only]
 
 In one run, on this machine:
 1. the paper mission in lockstep without the ground station (the operator sends (d, alpha))
@@ -11,7 +12,9 @@ In one run, on this machine:
    sections (``hil/tick_profile.py``, wall time) and every process's CPU time, both per
    10 ms tick;
 3. ``--realtime`` with the ground station and the drone for ``--realtime-s``: each process's
-   ticks, overruns and missed periods, and the video frames that reached the station.
+   ticks, overruns and missed periods, and the video frames that reached the station; and
+   the machine's own stalls meanwhile (``stall_canary.py``: a period missed in a stall the
+   canary saw too is the machine's, not the harness's).
 Wall-clock figures depend on the machine and its load: compare runs made together.
 """
 
@@ -19,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,6 +33,9 @@ from agc.hil.scenario import load, with_ground_station
 from agc.hil.tick_profile import TickProfile
 
 STEADY_FROM_S = 3.0
+CANARY = Path(__file__).with_name("stall_canary.py")
+CANARY_MARGIN_S = 10.0
+"""The canary watches this much longer than the run (its start and its stop)."""
 TICK_S = 0.01
 
 
@@ -71,7 +79,14 @@ def breakdown(ground_station: bool, out: Path, duration_s: float) -> dict:
 
 
 def realtime(out: Path, duration_s: float) -> dict:
-    s = run(load("paper"), out, duration_s=duration_s, realtime=True)
+    """The real-time run, with ``stall_canary.py`` beside it: the machine's own stalls."""
+    canary = subprocess.Popen([sys.executable, str(CANARY), str(duration_s + CANARY_MARGIN_S)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        s = run(load("paper"), out, duration_s=duration_s, realtime=True)
+        machine = json.loads(canary.communicate(timeout=3 * CANARY_MARGIN_S)[0])
+    finally:
+        canary.kill()
     per = {}
     for name, d in s["deadlines"].items():
         ticks = d["ticks"] or 0
@@ -79,6 +94,7 @@ def realtime(out: Path, duration_s: float) -> dict:
                      "missed_pct": 100 * d["missed"] / ticks if ticks else None}
     gs = s["deadlines"].get("groundstation")
     return {"sim_time_s": s["sim_time_s"], "processes": per, "ground_station": gs,
+            "machine": machine,
             "feed_fps": s["drone"]["feed_frames"] / s["sim_time_s"],
             "rendered_fps": s["drone"]["frames"] / s["sim_time_s"]}
 
@@ -101,6 +117,18 @@ def _print_breakdown(label: str, b: dict) -> None:
                                           for k, v in b["cpu_ms_per_tick"].items()))
 
 
+def lockstep(report: dict, t: Path, duration_s: float, profile_s: float) -> None:
+    """Sections 1 and 2, into ``report``."""
+    report["without_ground_station"] = mission(False, t / "direct", duration_s)
+    _print_mission("operator sends (d, alpha)", report["without_ground_station"])
+    report["with_ground_station"] = mission(True, t / "gs", duration_s)
+    _print_mission("with the drone and the ground station", report["with_ground_station"])
+    report["tick_without_ground_station"] = breakdown(False, t / "p1", profile_s)
+    _print_breakdown("without the ground station", report["tick_without_ground_station"])
+    report["tick_with_ground_station"] = breakdown(True, t / "p2", profile_s)
+    _print_breakdown("with the ground station", report["tick_with_ground_station"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=400.0,
@@ -108,19 +136,15 @@ def main() -> None:
     parser.add_argument("--profile-s", type=float, default=30.0,
                         help="simulated seconds of each profiled run")
     parser.add_argument("--realtime-s", type=float, default=60.0, help="real-time run length")
-    parser.add_argument("--skip-realtime", action="store_true")
+    only = parser.add_mutually_exclusive_group()
+    only.add_argument("--skip-realtime", action="store_true", help="sections 1 and 2 only")
+    only.add_argument("--realtime-only", action="store_true", help="section 3 only")
     args = parser.parse_args()
     report: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        report["without_ground_station"] = mission(False, t / "direct", args.duration)
-        _print_mission("operator sends (d, alpha)", report["without_ground_station"])
-        report["with_ground_station"] = mission(True, t / "gs", args.duration)
-        _print_mission("with the drone and the ground station", report["with_ground_station"])
-        report["tick_without_ground_station"] = breakdown(False, t / "p1", args.profile_s)
-        _print_breakdown("without the ground station", report["tick_without_ground_station"])
-        report["tick_with_ground_station"] = breakdown(True, t / "p2", args.profile_s)
-        _print_breakdown("with the ground station", report["tick_with_ground_station"])
+        if not args.realtime_only:
+            lockstep(report, t, args.duration, args.profile_s)
         if not args.skip_realtime:
             rt = report["realtime"] = realtime(t / "rt", args.realtime_s)
             print(f"real time, {rt['sim_time_s']:.1f} s with the ground station: video "
@@ -130,6 +154,12 @@ def main() -> None:
                     f" ({d['overrun_pct']:.3f} % overruns, {d['missed_pct']:.3f} % missed)")
                 print(f"  {name:14s} ticks {d['ticks']}  overruns {d['overruns']}  "
                       f"missed {d['missed']}{pct}")
+            m = rt["machine"]
+            longest = max((ms for _, ms in m["stalls"]), default=0.0)
+            steal = "" if m["steal_s"] is None else f", steal {m['steal_s']:.2f} s"
+            print(f"  the machine itself (stall_canary.py, {m['policy']}): "
+                  f"{len(m['stalls'])} stalls over 4 ms in {m['seconds']:.0f} s, longest "
+                  f"{longest:.1f} ms{steal}")
     print(json.dumps(report))
 
 
