@@ -125,9 +125,10 @@ class DroneCameraRenderer:
         frame = cv2.remap(ideal, self.map_xy, self.map_frac, cv2.INTER_LINEAR)
         if blur_px > 1:
             frame = cv2.blur(frame, (blur_px, 1))
-        if self.noise_dn > 0:
+        if self.noise_dn > 0:  # in place: the same bytes, no frame-sized allocations
             k = int(self.rng.integers(len(self._noise_up)))
-            frame = cv2.subtract(cv2.add(frame, self._noise_up[k]), self._noise_down[k])
+            cv2.add(frame, self._noise_up[k], dst=frame)
+            cv2.subtract(frame, self._noise_down[k], dst=frame)
         return frame
 
     def _draw_robot(self, img, robot: RobotTop, ce, cn, alt, yaw) -> None:
