@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import re
 import socket
 import struct
 import threading
@@ -23,7 +24,13 @@ from agc.hil.scenario import load, with_ground_station
 
 pytestmark = pytest.mark.slow
 TIMEOUT_S = 30.0
+REALTIME_CAP_S = 90.0
+"""The real-time run's length at most: it stops once the client has its messages. The
+recording's writer yields the CPU to the run (nice 5), so on a machine busy with other
+missions its live feed can fall tens of seconds behind."""
 WANTED = (topics.pose("leader"), topics.image(topics.camera("follower1")))
+UNKNOWN_CHANNEL = re.compile(r"Unknown channel ID: (\d+)")
+RESUBSCRIBE_S = 0.05
 
 
 def free_port() -> int:
@@ -38,13 +45,25 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
     whether the run was still going when it came; ``served`` set once all have come. Each
     topic is unsubscribed once it has come (the client does no more than it must: in real
     time it shares its process with the world's loop)."""
-    got, channels, subs, advertised = {}, {}, {}, set()
+    got, channels, subs, advertised, resubscribed = {}, {}, {}, set(), 0
     async with aiohttp.ClientSession() as session, session.ws_connect(
             f"ws://127.0.0.1:{port}/", protocols=("foxglove.sdk.v1",)) as ws:
         while len(got) < len(WANTED):
-            msg = await ws.receive(timeout=TIMEOUT_S)
+            msg = await ws.receive(timeout=REALTIME_CAP_S)
             if msg.type == aiohttp.WSMsgType.TEXT:
                 op = json.loads(msg.data)
+                unknown = UNKNOWN_CHANNEL.search(op.get("message", "")) \
+                    if op["op"] == "status" else None
+                if unknown:  # foxglove-sdk's race: a subscription that came right after the
+                    # channel's advertise, before the server had registered it for this
+                    # client, is refused; a client subscribes again (as Foxglove does)
+                    channel_id = int(unknown.group(1))
+                    sub_id = next(k for k, t in subs.items()
+                                  if t == channels[channel_id]["topic"])
+                    await asyncio.sleep(RESUBSCRIBE_S)
+                    await ws.send_str(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": sub_id, "channelId": channel_id}]}))
+                    resubscribed += 1
                 if op["op"] != "advertise":
                     continue
                 new = []
@@ -71,8 +90,8 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
                 await ws.send_str(json.dumps({"op": "unsubscribe", "subscriptionIds": [sub_id]}))
             elif msg.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED):
                 raise AssertionError(f"the server closed with only {sorted(got)} received "
-                                     f"(subscribed: {sorted(subs.values())}; advertised: "
-                                     f"{sorted(advertised)})")
+                                     f"(subscribed: {sorted(subs.values())}, again "
+                                     f"{resubscribed} times; advertised: {sorted(advertised)})")
             else:
                 raise AssertionError(f"unexpected {msg.type}")
     served.set()
@@ -105,12 +124,12 @@ def test_a_foxglove_client_gets_poses_and_an_image_during_the_run(tmp_path, real
     thread.start()
     try:
         summary = run(with_ground_station(load("paper"), False), tmp_path / "run",
-                      duration_s=TIMEOUT_S if realtime else 2.0, realtime=realtime,
+                      duration_s=REALTIME_CAP_S if realtime else 2.0, realtime=realtime,
                       on_progress=progress,
                       mcap=McapOptions(file=False, foxglove=f"127.0.0.1:{port}"))
     finally:
         done.set()
-        thread.join(TIMEOUT_S * 2)
+        thread.join(TIMEOUT_S * 2)  # the client's own receive times out by then
     assert "error" not in client, client.get("error")
     assert summary["stop_reason"] == ("client served" if realtime else "duration reached")
     assert not (tmp_path / "run" / "run.mcap").exists()  # file=False: only served
