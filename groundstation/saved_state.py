@@ -19,10 +19,10 @@ sessions and its formation requests.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from agc.firmware.durable_file import write_atomically
 from agc.groundstation.errors import GroundStationError
 from agc.groundstation.waypoints import Waypoint, WaypointQueue
 
@@ -92,14 +92,8 @@ def load(path: str | Path) -> SavedState:
 
 def save(path: str | Path, state: SavedState) -> None:
     """Atomically: the file holds the old state or the new one, never a part."""
-    p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
     try:
-        with open(tmp, "w") as f:
-            f.write(state.to_json())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
+        write_atomically(Path(path), state.to_json())
     except OSError as exc:
         raise StateError(f"station state {path}: {exc.strerror}") from None
 
