@@ -46,6 +46,7 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
     topic is unsubscribed once it has come (the client does no more than it must: in real
     time it shares its process with the world's loop)."""
     got, channels, subs, advertised, resubscribed = {}, {}, {}, set(), 0
+    first_advertise: set[str] = set()
     async with aiohttp.ClientSession() as session, session.ws_connect(
             f"ws://127.0.0.1:{port}/", protocols=("foxglove.sdk.v1",)) as ws:
         while len(got) < len(WANTED):
@@ -67,6 +68,7 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
                 if op["op"] != "advertise":
                     continue
                 new = []
+                first_advertise = first_advertise or {ch["topic"] for ch in op["channels"]}
                 for ch in op["channels"]:
                     advertised.add(ch["topic"])
                     if ch["topic"] in WANTED and ch["topic"] not in subs.values():
@@ -95,6 +97,7 @@ async def watch(port: int, done: threading.Event, subscribed: threading.Event,
             else:
                 raise AssertionError(f"unexpected {msg.type}")
     served.set()
+    got["first advertise"] = first_advertise
     return got
 
 
@@ -134,6 +137,9 @@ def test_a_foxglove_client_gets_poses_and_an_image_during_the_run(tmp_path, real
     assert summary["stop_reason"] == ("client served" if realtime else "duration reached")
     assert not (tmp_path / "run" / "run.mcap").exists()  # file=False: only served
     got = client["got"]
+    # every channel the run logs from its start is made before the server listens, so the
+    # client's first advertise (at connection) already holds them, the camera's too
+    assert set(WANTED) <= got["first advertise"]
     t_ns, pose, during = got[topics.pose("leader")]
     assert during and pose.frame_id == "site" and pose.pose.position.x > -1.0
     t_ns, image, during = got[topics.image(topics.camera("follower1"))]

@@ -23,6 +23,7 @@ from agc.hil.mcap.writer import Writer, serve
 from agc.hil.plant import Obstacle
 from agc.link import mac, messages
 
+WAIT_S = 30.0
 HEADER = wire.Header("leader", ("follower1",), {0: "leader", 1: "follower1"},
                      (wire.Body("leader"), wire.Body("follower1", 0.2)), False,
                      (Obstacle(1.0, 1.0, 2.0, 2.0),), ((3.0, 4.0),))
@@ -152,3 +153,74 @@ def test_a_writer_killed_mid_run_fails_the_recording_not_the_run(tmp_path, monke
     assert "the recording failed" in capsys.readouterr().err
     assert summary["trajectory_sha256"] == plain["trajectory_sha256"]
     assert summary["sim_time_s"] == plain["sim_time_s"]
+
+
+def test_a_live_server_advertises_the_headers_channels_at_connection(tmp_path):
+    """With ``--foxglove`` the header's channels are made before the server listens, so a
+    client that connects before any record is advertised them all at once (foxglove-sdk
+    refuses a subscription that comes right after a mid-run advertise); the file keeps no
+    channel without messages."""
+    import asyncio
+    import json
+    import socket
+    import threading
+
+    import aiohttp
+    from mcap.reader import make_reader
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    (tmp_path / "leader.log").write_text("[   0.500] leader: waypoint 1\n")
+    leader_telemetry = dataclasses.replace(TELEMETRY, robot_id=0)
+    psdu = mac.encode(mac.data_frame(5, 0x3332, 0x0001, mac.AddrMode.SHORT, 0x0010,
+                                     mac.AddrMode.SHORT, messages.encode(TELEMETRY), True))
+    data = _frames([(wire.SAMPLE, 0.0, (0.0, 0.0, 0.0, 3.0, 4.0, math.pi, 0.25)),
+                    (wire.RADIO, 0.01, psdu),
+                    (wire.TELEMETRY, 0.02, _fields(TELEMETRY)),
+                    (wire.TELEMETRY, 0.02, _fields(leader_telemetry)),
+                    (wire.FILES, 0.04), (wire.END, 0.05)])
+    header_len = wire.LENGTH.size + len(pickle.dumps(HEADER))
+    read_fd, write_fd = os.pipe()
+    ready = threading.Event()
+
+    class Out(io.StringIO):
+        def write(self, text: str) -> int:
+            ready.set()
+            return super().write(text)
+
+    path, result = tmp_path / "run.mcap", {}
+
+    def writer() -> None:
+        with os.fdopen(read_fd, "rb") as stdin:
+            result["done"] = serve(stdin, Out(), tmp_path, path, "foxglove",
+                                   f"127.0.0.1:{port}")
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    with os.fdopen(write_fd, "wb") as stdin:
+        stdin.write(data[:header_len])  # the header only: no record yet
+        stdin.flush()
+        assert ready.wait(WAIT_S), "the writer never said it was ready"
+
+        async def first_advertise() -> set[str]:
+            async with aiohttp.ClientSession() as session, session.ws_connect(
+                    f"ws://127.0.0.1:{port}/", protocols=("foxglove.sdk.v1",)) as ws:
+                while True:
+                    op = json.loads((await ws.receive(timeout=WAIT_S)).data)
+                    if op["op"] == "advertise":
+                        return {ch["topic"] for ch in op["channels"]}
+
+        advertised = asyncio.run(first_advertise())
+        stdin.write(data[header_len:])
+    thread.join(WAIT_S)
+    assert result["done"]["complete"]
+    assert advertised == {topics.pose("leader"), topics.pose("follower1"), topics.TF,
+                          topics.SITE, topics.LOG, topics.DISTANCES, topics.RADIO,
+                          topics.telemetry("leader"), topics.telemetry("follower1"),
+                          topics.formation("follower1")}
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    counts = summary.statistics.channel_message_counts
+    assert advertised <= {ch.topic for ch in summary.channels.values() if counts.get(ch.id)}

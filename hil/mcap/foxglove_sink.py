@@ -18,7 +18,8 @@ from foxglove import channels as fch
 from foxglove import messages as fm
 
 from agc.hil.mcap import topics
-from agc.hil.mcap.model import SEC_NS, CameraModel, Pose, Transform
+from agc.hil.mcap.model import DRONE, SEC_NS, CameraModel, Pose, Transform
+from agc.hil.mcap.wire import Header
 
 _NUM = {"type": ["number", "null"]}
 _INT = {"type": "integer"}
@@ -97,12 +98,42 @@ class FoxgloveSink:
             ch = self._channels[topic] = cls(topic, context=self.context)
         return cast(_C, ch)
 
-    def _json(self, topic: str, kind: str, msg: dict, t_ns: int) -> None:
+    def _json_channel(self, topic: str, kind: str) -> _Channel:
+        """``topic``'s channel of JSON messages in the ``kind`` schema (made on first use)."""
         ch = self._channels.get(topic)
         if ch is None:
             ch = self._channels[topic] = foxglove.Channel(topic, schema=SCHEMAS[kind],
                                                           context=self.context)
-        ch.log(json.dumps(msg, separators=(",", ":")).encode(), log_time=t_ns)
+        return ch
+
+    def _json(self, topic: str, kind: str, msg: dict, t_ns: int) -> None:
+        self._json_channel(topic, kind).log(json.dumps(msg, separators=(",", ":")).encode(),
+                                            log_time=t_ns)
+
+    def open_channels(self, header: Header) -> None:
+        """Make now the channels ``header`` says the run will log, before a live server
+        listens: a client then gets them all advertised when it connects. (A channel made
+        mid-run is advertised to the clients already connected, and foxglove-sdk 0.30
+        refuses a subscription that comes right after that advertise: "Unknown channel ID".)
+        Only channels every run logs; the rest are still made on first use."""
+        for body in header.bodies:
+            self._typed(topics.pose(body.name), fch.PoseInFrameChannel)
+        if header.drone:
+            self._typed(topics.pose(DRONE), fch.PoseInFrameChannel)
+        self._typed(topics.TF, fch.FrameTransformsChannel)
+        self._typed(topics.SITE, fch.SceneUpdateChannel)
+        self._typed(topics.LOG, fch.LogChannel)
+        self._json_channel(topics.DISTANCES, "distances")
+        self._json_channel(topics.RADIO, "radio")
+        for robot in (header.leader, *header.followers):
+            self._json_channel(topics.telemetry(robot), "telemetry")
+        for robot in header.followers:
+            self._json_channel(topics.formation(robot), "formation")
+        for spec in header.cameras:  # the followers' (the drone's video: only with a station)
+            self._typed(topics.image(spec.model.frame), fch.CompressedImageChannel)
+            self._typed(topics.calibration(spec.model.frame), fch.CameraCalibrationChannel)
+            self._json_channel(topics.blocks(spec.robot), "blocks")
+            self._typed(topics.image_annotations(spec.robot), fch.ImageAnnotationsChannel)
 
     # -- the site and the bodies --------------------------------------------------------
     def scene(self, t_ns: int, obstacles, waypoints, obstacle_height_m: float) -> None:

@@ -25,6 +25,8 @@ from agc.link import auth, mac, messages
 CAMERA_HEIGHT_M = 0.30
 """Height of a follower's camera above the ground (the frame tree only)."""
 SEC_NS = 1_000_000_000
+DRONE = "drone"
+"""The copter's body name (its pose's topic)."""
 
 
 def ns(t_s: float) -> int:
@@ -131,7 +133,7 @@ def drone_camera(east_m: float, north_m: float, altitude_m: float,
 def drone_pose(east_m: float, north_m: float, altitude_m: float, yaw_cw_rad: float,
                roll_rad: float, pitch_rad: float) -> Pose:
     """The copter (heading clockwise from north, roll and pitch FRD) in ``site``."""
-    return Pose("drone", east_m, north_m, altitude_m, math.pi / 2 - yaw_cw_rad, roll_rad,
+    return Pose(DRONE, east_m, north_m, altitude_m, math.pi / 2 - yaw_cw_rad, roll_rad,
                 -pitch_rad)
 
 

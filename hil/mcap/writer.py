@@ -60,11 +60,12 @@ class Fanout:
         return call
 
 
-def open_sinks(path: Path | None, profile: str,
-               live: str | None) -> tuple[Fanout, list[Callable[[], None]]]:
+def open_sinks(path: Path | None, profile: str, live: str | None,
+               header: wire.Header | None = None) -> tuple[Fanout, list[Callable[[], None]]]:
     """The sinks writing ``path`` (None: no file) in ``profile`` and serving ``live``
-    (HOST:PORT, always Foxglove's schemas), and what closes them, in order. Raises
-    ``McapError`` (a port in use) or ValueError (a bad address or profile)."""
+    (HOST:PORT, always Foxglove's schemas), and what closes them, in order; with ``live``,
+    ``header``'s channels are made before the server listens (``FoxgloveSink.open_channels``).
+    Raises ``McapError`` (a port in use) or ValueError (a bad address or profile)."""
     if profile not in ("foxglove", "ros2"):
         raise ValueError(f"--mcap-profile: expected foxglove or ros2, got {profile!r}")
     sinks: list = []
@@ -85,6 +86,8 @@ def open_sinks(path: Path | None, profile: str,
                                             compression_threads=0))
             closers.append(writer.close)
         if live is not None:
+            if header is not None:
+                sink.open_channels(header)
             closers.append(start_server(context, live).stop)
         sinks.append(sink)
     if path is not None and profile == "ros2":
@@ -295,7 +298,7 @@ def serve(stdin, out, run_dir: Path, path: Path | None, profile: str,
     if first is None:
         raise McapError("the recording's stream ended before its header")
     header = pickle.loads(first)
-    sink, closers = open_sinks(path, profile, live)
+    sink, closers = open_sinks(path, profile, live, header)
     try:
         print(json.dumps({"ready": True}), file=out, flush=True)
         writer, batches = Writer(sink, header, run_dir), 0
