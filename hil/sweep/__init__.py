@@ -12,6 +12,14 @@ processes of a mission, ``table`` writes and reads the results, ``engine`` drive
 
 from agc.hil.errors import HarnessError
 
+MAX_SEEDS = 10_000
+"""Seeds (missions) per point, at most."""
+TIMEOUT_BASE_S = 120.0
+TIMEOUT_PER_SIM_S = 4.0
+"""The default wall-time limit of a mission: the harness's start and stop, then four times
+slower than real time (lockstep missions run 1-3 times faster than real time on two free
+cores)."""
+
 
 class SweepError(HarnessError, ValueError):
     """A sweep that cannot run as given (a bad file, key, value or directory): one line."""

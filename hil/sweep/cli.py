@@ -20,19 +20,19 @@ import sys
 from pathlib import Path
 
 from agc.firmware.cliutil import integer, number
-from agc.hil.scenario import DAY_S
-from agc.hil.sweep import SweepError
+from agc.firmware.params import Number
+from agc.hil.scenario import SCHEMA
+from agc.hil.sweep import MAX_SEEDS, TIMEOUT_BASE_S, TIMEOUT_PER_SIM_S, SweepError
 
 EXTRA = "pip install 'agc[sweep]'"
 MAX_WORKERS = 1024
 """Local Dask workers, one mission (a team of processes) each."""
-MAX_SEEDS = 10_000
-"""As ``agc.hil.sweep.spec.MAX_SEEDS`` (not imported here: that module loads pandas)."""
-DURATION_S = (1.0, DAY_S)
-"""As a scenario's ``duration_s``, which ``--duration`` sets in every point."""
-MAX_TIMEOUT_S = 120.0 + 4.0 * DAY_S
-"""The default wall-time limit of the longest mission (``spec.TIMEOUT_BASE_S`` +
-``spec.TIMEOUT_PER_SIM_S`` x a day), 4 days: finite, so no mission runs for ever."""
+_DURATION = SCHEMA[""]["duration_s"].allowed
+assert isinstance(_DURATION, Number)  # a range of seconds
+DURATION_S = (_DURATION.lo, _DURATION.hi)
+"""A scenario's ``duration_s`` bounds, which ``--duration`` sets in every point."""
+MAX_TIMEOUT_S = TIMEOUT_BASE_S + TIMEOUT_PER_SIM_S * DURATION_S[1]
+"""The default wall-time limit of the longest mission: finite, so no mission runs for ever."""
 
 
 def add_parser(sub) -> argparse.ArgumentParser:

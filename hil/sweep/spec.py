@@ -41,16 +41,19 @@ import tomli_w
 
 from agc.firmware.params import decode, shown, toml_tables, unknown
 from agc.hil.scenario import ScenarioError, parse, unknown_name
-from agc.hil.sweep import SweepError, metrics, overrides, table
+from agc.hil.sweep import (
+    MAX_SEEDS,
+    TIMEOUT_BASE_S,
+    TIMEOUT_PER_SIM_S,
+    SweepError,
+    metrics,
+    overrides,
+    table,
+)
 
 SWEEP_KEYS = ("name", "scenario", "seed", "seeds", "duration_s", "timeout_s", "metrics")
 TABLES = ("sweep", "set", "grid", "point")
-MAX_SEEDS = 10_000
 MAX_MISSIONS = 100_000
-TIMEOUT_BASE_S = 120.0
-TIMEOUT_PER_SIM_S = 4.0
-"""The default wall-time limit: the harness's start and stop, then four times slower than
-real time (lockstep missions run 1-3 times faster than real time on two free cores)."""
 
 
 @dataclass(frozen=True)
