@@ -728,11 +728,24 @@ def builtin_names(package: str) -> list[str]:
                   if entry.name.endswith(".toml"))
 
 
+def _bare(name: str) -> bool:
+    """A name that may be a built-in's: no path separator, no ``.toml``."""
+    return "/" not in name and os.sep not in name and not name.endswith(".toml")
+
+
+def builtin_text(name: str, package: str) -> str | None:
+    """The text of ``package``'s built-in ``name``; None when ``name`` names none."""
+    if not _bare(name):
+        return None
+    entry = resources.files(package).joinpath(f"{name}.toml")
+    return entry.read_text() if entry.is_file() else None
+
+
 def unknown_name(name: str, what: str, package: str) -> str | None:
-    """Why a bare name (no path separator, no ``.toml``) that is neither one of ``package``'s
-    built-ins nor an existing file cannot be loaded, in one line (with the nearest built-in
-    when one is close); None for anything else (a path: its own error when read)."""
-    if "/" in name or os.sep in name or name.endswith(".toml") or Path(name).exists():
+    """Why a bare name that is neither one of ``package``'s built-ins nor an existing file
+    cannot be loaded, in one line (with the nearest built-in when one is close); None for
+    anything else (a path: its own error when read)."""
+    if not _bare(name) or Path(name).exists():
         return None
     names = builtin_names(package)
     if name in names:
@@ -744,9 +757,9 @@ def unknown_name(name: str, what: str, package: str) -> str | None:
 
 def load(name_or_path: str) -> Scenario:
     """A built-in scenario by name, or a scenario file; raises ``ScenarioError``."""
-    builtin = resources.files("agc.hil.scenarios").joinpath(f"{name_or_path}.toml")
-    if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
-        return parse(builtin.read_text(), f"{name_or_path} (built-in)")
+    builtin = builtin_text(name_or_path, "agc.hil.scenarios")
+    if builtin is not None:
+        return parse(builtin, f"{name_or_path} (built-in)")
     why = unknown_name(name_or_path, "scenario", "agc.hil.scenarios")
     if why is not None:
         raise ScenarioError(why)

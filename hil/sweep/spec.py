@@ -33,14 +33,13 @@ import hashlib
 import itertools
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import TypedDict
 
 import tomli_w
 
 from agc.firmware.params import decode, shown, toml_tables, unknown
-from agc.hil.scenario import ScenarioError, parse, unknown_name
+from agc.hil.scenario import ScenarioError, builtin_text, parse, unknown_name
 from agc.hil.sweep import (
     MAX_SEEDS,
     TIMEOUT_BASE_S,
@@ -114,10 +113,9 @@ def load_sweep(name_or_path: str, **override) -> Sweep:
     """A built-in study by name, or a sweep file; ``seeds``, ``duration_s`` and
     ``timeout_s`` override the file's (a quick check of a long study). Raises
     ``SweepError``."""
-    builtin = resources.files("agc.hil.studies").joinpath(f"{name_or_path}.toml")
-    if "/" not in name_or_path and not name_or_path.endswith(".toml") and builtin.is_file():
-        return parse_sweep(builtin.read_text(), f"{name_or_path} (built-in study)", None,
-                           **override)
+    builtin = builtin_text(name_or_path, "agc.hil.studies")
+    if builtin is not None:
+        return parse_sweep(builtin, f"{name_or_path} (built-in study)", None, **override)
     why = unknown_name(name_or_path, "study", "agc.hil.studies")
     if why is not None:
         raise SweepError(why)
@@ -267,9 +265,9 @@ def _points(data: dict, source: str) -> tuple[list[dict], list[str]]:
 
 def _base(name: str, source: str, base_dir: Path | None) -> tuple[str, str, Path | None]:
     """The base scenario's text, its name for messages, and its folder."""
-    builtin = resources.files("agc.hil.scenarios").joinpath(f"{name}.toml")
-    if "/" not in name and not name.endswith(".toml") and builtin.is_file():
-        return builtin.read_text(), f"{name} (built-in)", None
+    builtin = builtin_text(name, "agc.hil.scenarios")
+    if builtin is not None:
+        return builtin, f"{name} (built-in)", None
     path = Path(name) if Path(name).is_absolute() else (base_dir or Path.cwd()) / name
     try:
         raw = path.read_bytes()
