@@ -89,22 +89,27 @@ _C = TypeVar("_C", bound=_Channel)
 class FoxgloveSink:
     def __init__(self, context: foxglove.Context) -> None:
         self.context = context
-        self._channels: dict[str, _Channel] = {}
+        self._channels: dict[str, tuple[object, _Channel]] = {}
+        """By topic: what it was made as (a channel class, a JSON kind), and the channel."""
 
     def _typed(self, topic: str, cls: Callable[..., _C]) -> _C:
         """``topic``'s channel, a ``cls`` (made on first use; a topic has one class)."""
-        ch = self._channels.get(topic)
-        if ch is None:
-            ch = self._channels[topic] = cls(topic, context=self.context)
-        return cast(_C, ch)
+        known = self._channels.get(topic)
+        if known is None:
+            known = self._channels[topic] = (cls, cls(topic, context=self.context))
+        elif known[0] is not cls:
+            raise TypeError(_made_as(topic, known[0], cls))
+        return cast(_C, known[1])
 
     def _json_channel(self, topic: str, kind: str) -> _Channel:
         """``topic``'s channel of JSON messages in the ``kind`` schema (made on first use)."""
-        ch = self._channels.get(topic)
-        if ch is None:
-            ch = self._channels[topic] = foxglove.Channel(topic, schema=SCHEMAS[kind],
-                                                          context=self.context)
-        return ch
+        known = self._channels.get(topic)
+        if known is None:
+            known = self._channels[topic] = (kind, foxglove.Channel(
+                topic, schema=SCHEMAS[kind], context=self.context))
+        elif known[0] != kind:
+            raise TypeError(_made_as(topic, known[0], kind))
+        return known[1]
 
     def _json(self, topic: str, kind: str, msg: dict, t_ns: int) -> None:
         self._json_channel(topic, kind).log(json.dumps(msg, separators=(",", ":")).encode(),
@@ -238,6 +243,13 @@ class FoxgloveSink:
                    message=text, name=process), log_time=t_ns)
 
     def close(self) -> None:
-        for ch in self._channels.values():
+        for _, ch in self._channels.values():
             ch.close()
         self._channels.clear()
+
+
+def _made_as(topic: str, made: object, asked: object) -> str:
+    """A topic asked for as another thing than it was made as (``open_channels`` and the
+    logging methods each name a topic's class or kind: they must agree)."""
+    return f"{topic}: made as {getattr(made, '__name__', made)}, asked as " \
+           f"{getattr(asked, '__name__', asked)}"
