@@ -31,11 +31,14 @@ import numpy as np
 
 from agc.firmware.control.odometry import wrap_angle
 from agc.firmware.control.slot import UnicycleTrack
+from agc.firmware.control.vision import CameraModel
+from agc.firmware.params import FollowerSection
 
 FPS = 60.0
-CAMERA_AHEAD_M = 0.18
-FOCAL_PX = 158.0 / math.tan(math.radians(30.0))
-BALL_M = 0.10
+_FOLLOWER = FollowerSection()  # the built-in follower's camera
+CAMERA = CameraModel(316, 208, _FOLLOWER.camera_hfov_rad, _FOLLOWER.marker_diameter_m)
+"""As the emulated Pixy2 (``hil/devices.py``) and the firmware see it."""
+CAMERA_AHEAD_M = _FOLLOWER.camera_offset_l_m
 EDGE_NOISE_PX = 0.3
 RANGE_JITTER_M, BEARING_JITTER_DEG = 0.01, 0.5
 REAR_LEVER_M = 1.2
@@ -67,8 +70,8 @@ def seen(rng: random.Random, p: dict, i: int, scale: float) -> tuple[float, floa
     bearing = math.atan2(p["ly"][i] - cy, p["lx"][i] - cx) \
         + math.radians(rng.gauss(0.0, BEARING_JITTER_DEG * scale))
     if scale > 0.0:
-        width_px = max(1, round(FOCAL_PX * BALL_M / z + rng.gauss(0.0, EDGE_NOISE_PX)))
-        z = FOCAL_PX * BALL_M / width_px
+        ideal_px = CAMERA.focal_px * CAMERA.marker_diameter_m / z
+        z = CAMERA.range_m(max(1, round(ideal_px + rng.gauss(0.0, EDGE_NOISE_PX))))
     return cx + z * math.cos(bearing), cy + z * math.sin(bearing)
 
 
