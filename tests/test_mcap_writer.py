@@ -44,6 +44,9 @@ class Calls:
 
 TELEMETRY = messages.Telemetry(1, 7, 1000, messages.RobotState.MOVING, 1, 1.0, 2.0, 0.5, 0.3,
                                0.0, 1.2, 0.1, 0.8, 1.0, 0.0, 0, 0)
+PSDU = mac.encode(mac.data_frame(5, 0x3332, 0x0001, mac.AddrMode.SHORT, 0x0010,
+                                 mac.AddrMode.SHORT, messages.encode(TELEMETRY), True))
+"""The air's frame carrying TELEMETRY."""
 
 
 def _fields(msg) -> tuple:
@@ -56,10 +59,8 @@ def test_records_become_their_messages(tmp_path):
     (tmp_path / "leader.log").write_text("leader firmware\n[   0.500] leader: waypoint 1\n")
     sink = Calls()
     writer = Writer(sink, HEADER, tmp_path)
-    psdu = mac.encode(mac.data_frame(5, 0x3332, 0x0001, mac.AddrMode.SHORT, 0x0010,
-                                     mac.AddrMode.SHORT, messages.encode(TELEMETRY), True))
     batch = [(wire.SAMPLE, 0.0, (0.0, 0.0, 0.0, 3.0, 4.0, math.pi, 0.25)),
-             (wire.RADIO, 0.01, psdu),
+             (wire.RADIO, 0.01, PSDU),
              (wire.TELEMETRY, 0.02, _fields(TELEMETRY)),
              (wire.EVENT, 0.03, {"t_s": 0.03, "event": "waypoint_reached", "waypoint": 1}),
              (wire.FILES, 0.04), (wire.END, 0.05)]
@@ -173,10 +174,8 @@ def test_a_live_server_advertises_the_headers_channels_at_connection(tmp_path):
         port = s.getsockname()[1]
     (tmp_path / "leader.log").write_text("[   0.500] leader: waypoint 1\n")
     leader_telemetry = dataclasses.replace(TELEMETRY, robot_id=0)
-    psdu = mac.encode(mac.data_frame(5, 0x3332, 0x0001, mac.AddrMode.SHORT, 0x0010,
-                                     mac.AddrMode.SHORT, messages.encode(TELEMETRY), True))
     data = _frames([(wire.SAMPLE, 0.0, (0.0, 0.0, 0.0, 3.0, 4.0, math.pi, 0.25)),
-                    (wire.RADIO, 0.01, psdu),
+                    (wire.RADIO, 0.01, PSDU),
                     (wire.TELEMETRY, 0.02, _fields(TELEMETRY)),
                     (wire.TELEMETRY, 0.02, _fields(leader_telemetry)),
                     (wire.FILES, 0.04), (wire.END, 0.05)])
