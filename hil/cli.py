@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from agc.firmware.cliutil import OneLineParser, integer, number
+from agc.hil.mcap import RATE_HZ
 from agc.hil.scenario import ScenarioError, load, with_ground_station
 from agc.hil.sweep.cli import add_parser as add_sweep_parser
 from agc.link.errors import AgcError
@@ -37,9 +38,8 @@ MAX_SEED = 2**63 - 1
 MAX_DURATION_S = 30 * 24 * 3600.0
 """As ``agc.hil.run.MAX_DURATION_S`` (not imported: that module loads OpenCV)."""
 COPTER_RATE_HZ = (1.0, 1000.0)
-MCAP_RATE_HZ = (0.0, 1000.0)
-"""As ``agc.hil.mcap.record.McapOptions``' camera and video rates (not imported: that module
-loads the recording's machinery)."""
+MCAP_RATE_HZ = RATE_HZ
+"""The recorded images' rates (``McapOptions``)."""
 
 
 def _foxglove_address(text: str) -> str:

@@ -42,7 +42,7 @@ from pathlib import Path
 
 from agc.firmware.drivers.pixy2_codec import Block
 from agc.hil import recorder as records
-from agc.hil.mcap import topics, wire
+from agc.hil.mcap import RATE_HZ, topics, wire
 from agc.hil.mcap.model import CameraModel
 from agc.hil.mcap.pipe import WriterProcess
 from agc.link.messages import Telemetry
@@ -73,8 +73,8 @@ class McapOptions:
                              f"got {self.profile!r}")
         for name in ("camera_rate_hz", "video_rate_hz"):
             rate = getattr(self, name)
-            if not 0 <= rate <= 1000:
-                raise ValueError(f"{name}: expected 0-1000 Hz, got {rate}")
+            if not RATE_HZ[0] <= rate <= RATE_HZ[1]:
+                raise ValueError(f"{name}: expected {RATE_HZ[0]:g}-{RATE_HZ[1]:g} Hz, got {rate}")
 
     @property
     def active(self) -> bool:
