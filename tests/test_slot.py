@@ -114,3 +114,31 @@ def test_the_leaders_track_filter_finds_its_heading_from_the_bends_of_its_track(
         still.update(i / 60, 2.0 + rnd.gauss(0, 0.01), 1.0 + rnd.gauss(0, 0.01))
     assert abs(still.motion(10.0).heading_rad - 0.3) < 0.05
     assert abs(still.motion(10.0).u_mps) < 0.05
+
+
+def test_the_leaders_heading_from_its_two_markers_cuts_the_tracks_error_and_a_wild_one_is_refused():
+    """The same turning leader seen with 1 cm of jitter, once from its marker alone and once
+    with the line of its two markers measured too (0.05 rad of noise a frame): the heading's
+    error is less than half; a heading 1 rad off what the filter expects is not taken."""
+    def heading_rms(with_heading: bool) -> float:
+        rnd = random.Random(2)
+        track = UnicycleTrack()
+        errors = []
+        for i in range(1200):  # 20 s at 60 frames a second
+            t = i / 60
+            h = 0.2 * t
+            track.update(t, math.sin(h) + rnd.gauss(0, 0.01), 1 - math.cos(h) + rnd.gauss(0, 0.01))
+            if with_heading:
+                track.update_heading(t, h + rnd.gauss(0, 0.05), 0.05)
+            if t > 5:
+                errors.append(wrap_angle(track.motion(t).heading_rad - h))
+        return math.sqrt(sum(e * e for e in errors) / len(errors))
+
+    assert heading_rms(True) < 0.5 * heading_rms(False)
+    track = UnicycleTrack(heading_rad=0.3)
+    track.update(0.0, 0.0, 0.0)
+    track.update_heading(0.1, 1.3, 0.05)
+    assert track.motion(0.1).heading_rad == pytest.approx(0.3)
+    track.update_heading(0.2, 0.32, 0.05)
+    assert 0.3 < track.motion(0.2).heading_rad < 0.32
+    assert UnicycleTrack().update_heading(0.0, 1.0, 0.05) is None  # before any position: nothing

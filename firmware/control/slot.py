@@ -102,6 +102,10 @@ def leader_frame_law(error_m: tuple[float, float], velocity_mps: tuple[float, fl
     return wx, wy / offset_l_m
 
 
+HEADING_GATE_SIGMAS = 3.0
+"""UnicycleTrack.update_heading: a heading this many sigmas off the filter's is refused."""
+
+
 @dataclass
 class UnicycleTrack:
     """The leader's pose, speed and curvature from the marker's positions alone, without
@@ -144,6 +148,24 @@ class UnicycleTrack:
         self.state[2] = wrap_angle(self.state[2])
         self.cov = [[p[i][j] - gain[i][0] * p[0][j] - gain[i][1] * p[1][j] for j in range(5)]
                     for i in range(5)]
+
+    def update_heading(self, t_s: float, heading_rad: float, noise_rad: float) -> None:
+        """A measurement of the leader's heading itself (its two markers' line), with
+        ``noise_rad``; none before the first position, none beyond ``HEADING_GATE_SIGMAS``
+        of what the filter expects."""
+        if self.state is None:
+            return
+        self._predict(t_s - self.t_s)
+        self.t_s = max(self.t_s, t_s)
+        x, p = self.state, self.cov
+        s = p[2][2] + noise_rad ** 2
+        innovation = wrap_angle(heading_rad - x[2])
+        if innovation ** 2 > HEADING_GATE_SIGMAS ** 2 * s:
+            return  # not the two markers (a blob mistaken): the track's heading stays
+        gain = [p[i][2] / s for i in range(5)]
+        self.state = [x[i] + gain[i] * innovation for i in range(5)]
+        self.state[2] = wrap_angle(self.state[2])
+        self.cov = [[p[i][j] - gain[i] * p[2][j] for j in range(5)] for i in range(5)]
 
     def _predict(self, dt_s: float) -> None:
         if dt_s <= 0 or self.state is None:
