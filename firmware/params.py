@@ -299,6 +299,12 @@ class LeaderSection(_Section):
     arc_accel_max_mps2: float = _key(0.0, Number(0.0, 100.0), "arcs: the forward speed rises "
                                      "by at most this per second (stops stay immediate); "
                                      "0: unbounded")
+    front_marker_m: float = _key(0.0, Number(0.0, 1.0), "hardware, beyond the paper: a "
+                                 "second marker ball (Pixy2 signature 2) this far ahead of "
+                                 "the main one on the leader's axis and 0.15 m lower, for the "
+                                 "followers' heading_marker_signature (the world draws it; "
+                                 "the leader's firmware does not use it); 0: none, the "
+                                 "paper's one marker")
 
 
 @_documented
@@ -371,6 +377,13 @@ class FollowerSection(_Section):
                                    "1/e gives no overshoot, pi/2 is the stability edge")
     marker_signature: int = _key(1, Number(1, 7), "the leader marker's Pixy2 colour signature")
     marker_diameter_m: float = _key(0.10, Number(0.01, 1.0), "the marker ball's diameter")
+    heading_marker_signature: int = _key(0, Number(0, 7), "slot_frame leader, beyond the "
+                                         "paper: the Pixy2 signature of the leader's second "
+                                         "marker (ahead of the main one: [leader] "
+                                         "front_marker_m); the leader's heading from the two "
+                                         "is fused into its track's filter; 0: none")
+    heading_marker_noise_rad: float = _key(0.1, Number(0.001, 3.0), "the same: the noise of "
+                                           "that heading it assumes, per frame")
     camera_hfov_rad: float = _key(math.radians(60), Number(0.1, 3.0), "camera horizontal "
                                   "field of view")
     pan_limit_rad: float = _key(math.pi / 2, Number(0.05, math.pi / 2), "pan servo limit, +-")
@@ -385,6 +398,14 @@ class FollowerSection(_Section):
                                 "this long")
 
     def _relations(self) -> None:
+        if self.heading_marker_signature == self.marker_signature:
+            raise _Invalid("heading_marker_signature", f"another signature than "
+                           f"marker_signature ({self.marker_signature})",
+                           self.heading_marker_signature)
+        if self.heading_marker_signature and self.slot_frame != "leader":
+            raise _Invalid("heading_marker_signature", '0 unless slot_frame = "leader" (the '
+                           "heading is fused into the leader's track there)",
+                           self.heading_marker_signature)
         if not self.z0_m < self.z1_m:
             raise _Invalid("z1_m", f"z1_m > z0_m ({self.z0_m:g})", self.z1_m)
         if not self.z0_m < self.z0_star_m < self.z1_m:

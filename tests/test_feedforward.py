@@ -244,3 +244,32 @@ def test_after_an_odometry_restart_the_broadcast_waits_until_the_offset_is_learn
     for n in range(10):
         radio.learn_offset(3.0 + n * 0.01, wrong, 0.01)
     assert radio.trusted and radio.offset_rad == pytest.approx(-1.2)
+
+
+def test_the_leaders_second_marker_turns_its_tracked_heading_and_a_cut_blob_is_not_taken():
+    """``heading_marker_signature``: a still leader whose marker is 0.8 m ahead of the camera
+    and whose second marker (signature 2, 0.3 m ahead of it, lower) says it heads 0.05 rad to
+    the left: the track's heading, booted at 0 (within 0.01 rad: the team boots aligned),
+    turns to it (told 0.02 rad a frame). Without the key, or with the
+    second blob cut by the image's edge, it stays at 0 (a still leader shows no heading).
+    (A heading much further off than the filter expects is refused: ``test_slot``.)"""
+    focal = 158 / math.tan(math.radians(30))
+    main = Block(1, 158, 104, round(focal * 0.1 / 0.8), round(focal * 0.1 / 0.8))
+    ahead = (0.8 + 0.3 * math.cos(0.05), 0.3 * math.sin(0.05))  # from the camera
+    z = math.hypot(*ahead)
+    x = 158 - focal * math.tan(math.atan2(ahead[1], ahead[0]))
+    side = round(focal * 0.1 / z)
+    second = Block(2, round(x), round(104 + focal * 0.15 / z), side, side)
+    cut = Block(2, 3, 130, 6, side)  # its left half outside the image
+
+    def heading_after(blocks, **keys):
+        ctl, s = _controller(feed_forward="estimate", slot_frame="leader", theta0_rad=0.0,
+                             **keys)
+        for n in range(90):
+            _frame(ctl, s, n / 60, (0.0, 0.0, 0.0), blocks=blocks)
+        return s.course.motion(90 / 60).heading_rad
+
+    assert heading_after((main, second), heading_marker_signature=2,
+                         heading_marker_noise_rad=0.02) == pytest.approx(0.05, abs=0.01)
+    assert abs(heading_after((main, second))) < 0.01
+    assert abs(heading_after((main, cut), heading_marker_signature=2)) < 0.01

@@ -44,6 +44,12 @@ def test_defaults_are_the_paper_scenario():
     (LEADER + '[leader]\nwatchdog_s = "fast"\n', "leader.watchdog_s: expected float, got 'fast'"),
     (LEADER + "[follower]\nz0_star_m = 0.7\n", "follower.z0_star_m: expected z0_m < z0_star_m "
                                                "< z1_m (0.8 < z0_star_m < 1.2), got 0.7"),
+    (LEADER + "[follower]\nheading_marker_signature = 1\n", "follower.heading_marker_signature:"
+                                                          " expected another signature than "
+                                                          "marker_signature (1), got 1"),
+    (LEADER + "[follower]\nheading_marker_signature = 2\n", "follower.heading_marker_"
+                                                          'signature: expected 0 unless '
+                                                          'slot_frame = "leader"'),
     (LEADER + "[motors]\naddress = 0x10\n", "motors.address: expected 0x80 <= address <= "
                                             "0x87, got 16"),
     (LEADER + "[radio]\naddr16 = true\n", "radio.addr16: expected int, got True"),

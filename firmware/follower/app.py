@@ -29,6 +29,11 @@ class FollowerApp:
         self._last_state = RobotState.NONE
         self._radio_fresh = False
         self._dt_s = 1.0 / params.scheduler.rate_hz
+        f = params.follower
+        self._sigmap = 1 << (f.marker_signature - 1)
+        """The signatures asked for: the leader's marker, and its second one if it has one."""
+        if f.heading_marker_signature:
+            self._sigmap |= 1 << (f.heading_marker_signature - 1)
 
     def boot(self) -> str:
         version, resolution = self.camera.get_version(), self.camera.get_resolution()
@@ -53,7 +58,7 @@ class FollowerApp:
         # camera and motor board are on two ports: both requests in flight at once (each
         # driver first reads what its device said to the command posted last tick), and the
         # radio's frames decoded and verified while the devices answer
-        self.camera.begin_get_blocks(1 << (self.params.follower.marker_signature - 1))
+        self.camera.begin_get_blocks(self._sigmap)
         if self.camera.posted_ok is False:
             self._servo = -1  # the servo command was not taken: send it again
         self.io.motors.begin_read_encoders()

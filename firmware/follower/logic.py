@@ -47,6 +47,12 @@ from agc.firmware.drivers.pixy2_codec import Block
 from agc.firmware.params import FollowerSection
 from agc.link.messages import FormationCommand, LeaderVelocity, RobotState, StopCommand
 
+MIN_MARKER_SEPARATION_M = 0.05
+EDGE_MARGIN_PX = 1.0
+ROUND_TOLERANCE_PX = 2
+"""heading_marker_signature: the second marker's blob is used only clear of the image's edge
+by this much and as wide as high within this (a ball's, whole)."""
+"""heading_marker_signature: two markers closer than this give no heading (a blob mistaken)."""
 ESTIMATE_MIN_SPEED_MPS = 0.1
 """slot_frame leader: below this estimated leader speed, beta is held (no broadcast)."""
 
@@ -195,6 +201,7 @@ class FollowerController:
             s.track.update(inputs.now_s, *seen)
             if s.course is not None:
                 s.course.update(inputs.now_s, *seen)
+                self._heading_from_markers(s, inputs, seen)
         s.gain_k_per_s = self._gain(s.gain_k_per_s, s.des_z.forecast(self.p.forecast_steps),
                                     te_s)
         if not self.every_tick:
@@ -203,6 +210,35 @@ class FollowerController:
                                               self.limits, self.p.exact_linearising)
         self._turn_pan(s, inputs.now_s, self.tracker.track(s.pan_rad,
                                                            self.camera.offset_rad(blob.x)))
+
+    def _heading_from_markers(self, s: FollowerState, inputs: FollowerInputs,
+                              main: tuple[float, float]) -> None:
+        """Beyond the paper (``heading_marker_signature``): the line from the leader's main
+        marker (``main``, odometry frame) to its second one, ahead of it, is the leader's
+        heading; fused into its track's filter. Only with the second's blob whole and
+        ``MIN_MARKER_SEPARATION_M`` or more from the main one."""
+        p = self.p
+        if not p.heading_marker_signature or s.course is None or inputs.pose is None:
+            return
+        front = [b for b in inputs.blocks or () if b.signature == p.heading_marker_signature]
+        if not front:
+            return
+        blob = max(front, key=lambda b: b.width * b.height)
+        if not self._whole(blob):
+            return
+        z, theta = self.camera.range_bearing(blob.x, blob.width, s.pan_rad)
+        fx, fy = marker_in_odometry(inputs.pose, p.camera_offset_l_m, z, theta)
+        dx, dy = fx - main[0], fy - main[1]
+        if math.hypot(dx, dy) < MIN_MARKER_SEPARATION_M:
+            return
+        s.course.update_heading(inputs.now_s, math.atan2(dy, dx), p.heading_marker_noise_rad)
+
+    def _whole(self, blob: Block) -> bool:
+        """A ball's blob, not cut by the image's edge: its range and centre are then true
+        (a cut one is narrower than high, or touches the edge)."""
+        left, right = blob.x - blob.width / 2, blob.x + blob.width / 2
+        return (left > EDGE_MARGIN_PX and right < self.camera.width_px - EDGE_MARGIN_PX
+                and abs(blob.width - blob.height) <= ROUND_TOLERANCE_PX)
 
     def _turn_pan(self, s: FollowerState, now_s: float, pan_rad: float) -> None:
         """Command the pan; beyond the paper, frames until the servo can be there are not used
