@@ -40,8 +40,12 @@ RED = Signature(1, (40, 40, 200), (((0, 130, 60), (10, 255, 255)),
                                    ((170, 130, 60), (180, 255, 255))))
 """The leader's ball. The saturation floor (130) sits at the half-blend of ball and floor, so a
 blob's edge is where the ball's edge is and its width gives an unbiased range."""
-SIGNATURES = {RED.number: RED}
-"""The colour signatures the camera is taught, by number (markers of others are not seen)."""
+BLUE = Signature(2, (200, 40, 40), (((110, 130, 60), (130, 255, 255)),))
+"""The leader's second ball, ahead of the first ([leader] front_marker_m): as RED, its
+half-blend with the floor at the saturation floor."""
+SIGNATURES = {RED.number: RED, BLUE.number: BLUE}
+"""The colour signatures there are, by number. A camera is taught RED, and BLUE where the
+leader carries its second ball (markers of others are not seen)."""
 
 
 @dataclass(frozen=True)

@@ -94,6 +94,8 @@ class Marker:
     x_m: float
     y_m: float
     diameter_m: float
+    drop_m: float = 0.0
+    """How far below the cameras' axis its centre is (the leader's main ball is on it)."""
 
 
 class EmulatedPixy:
@@ -110,12 +112,15 @@ class EmulatedPixy:
                  width_px: int = 316, height_px: int = 208, hfov_rad: float = math.radians(60),
                  fps: float = 60.0, range_noise_m: float = 0.01,
                  bearing_noise_rad: float = math.radians(0.5),
-                 servo_rate_radps: float = 6.0, renderer: PixyRenderer | None = None) -> None:
+                 servo_rate_radps: float = 6.0, renderer: PixyRenderer | None = None,
+                 taught: tuple[int, ...] = (1,)) -> None:
         self.robot, self.offset_m, self.rng = robot, camera_offset_m, rng
         self.width_px, self.height_px, self.hfov_rad, self.fps = width_px, height_px, hfov_rad, fps
         self.range_noise_m, self.bearing_noise_rad = range_noise_m, bearing_noise_rad
         self.servo_rate_radps = servo_rate_radps
         self.renderer = renderer
+        self.taught = taught
+        """The signatures it was taught (``agc.hil.camera.SIGNATURES``); others it does not see."""
         self.focal_px = (width_px / 2) / math.tan(hfov_rad / 2)
         self.decoder = px.PacketDecoder()
         self.markers: list[Marker] = []
@@ -169,7 +174,7 @@ class EmulatedPixy:
         out = []
         for m in self.markers:
             signature = SIGNATURES.get(m.signature)
-            if signature is None:
+            if signature is None or m.signature not in self.taught:
                 continue  # a colour this camera was not taught
             z = math.hypot(m.x_m - cx, m.y_m - cy)
             off = math.remainder(math.atan2(m.y_m - cy, m.x_m - cx) - axis, math.tau)
@@ -178,7 +183,8 @@ class EmulatedPixy:
             z = max(0.05, z + self.rng.gauss(0.0, self.range_noise_m))
             off += self.rng.gauss(0.0, self.bearing_noise_rad)
             x_px = self.width_px / 2 - self.focal_px * math.tan(off)
-            out.append(DiscInView(signature, x_px, self.height_px / 2,
+            out.append(DiscInView(signature, x_px,
+                                  self.height_px / 2 + self.focal_px * m.drop_m / z,
                                   self.focal_px * m.diameter_m / 2 / z))
         return out
 

@@ -19,6 +19,7 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from agc.hil.camera import BLUE, RED, SIGNATURES
 from agc.hil.devices import EmulatedPixy, EmulatedRoboClaw, Marker
 from agc.hil.events import EventQueue
 from agc.hil.load import CarriedLoad
@@ -31,6 +32,9 @@ from agc.hil.radio.pcap import PcapWriter
 from agc.hil.scenario import Scenario
 
 MARKER_DIAMETER_M = 0.10
+FRONT_MARKER_DROP_M = 0.15
+"""The leader's second ball ([leader] front_marker_m) is this far below its main one: seen
+from behind, the two never overlap in a follower's image (0.15 m > a ball's 0.10 m)."""
 SELECT_WAIT_S = 1.0
 PENDING_WAIT_S = 0.0005
 
@@ -81,6 +85,8 @@ class World:
         self.air = Air(self.events, random.Random(f"air:{self.seed}"), loss, self.pcap)
         self.rigs: dict[str, RobotRig] = {}
         self.by_path: dict[str, DevicePort] = {}
+        self.front_marker_m = scenario.leader.params().leader.front_marker_m
+        """The leader's second ball, this far ahead of its main one (0: none)."""
         for spec in scenario.robots:
             self._add_robot(spec)
         self._leader_robot = self.rigs[scenario.leader.name].robot
@@ -132,19 +138,22 @@ class World:
         camera = None
         if spec.role == "follower":
             s = self.scenario
+            taught = (RED.number, BLUE.number) if self.front_marker_m else (RED.number,)
             renderer = None
             if s.camera_render == "opencv":
                 from agc.hil.camera import PixyRenderer
 
                 renderer = PixyRenderer(316, 208, zlib.crc32(f"render:{self.seed}:{spec.name}"
                                                              .encode()),
-                                        noise_dn=s.pixel_noise_dn, lighting=s.lighting)
+                                        noise_dn=s.pixel_noise_dn, lighting=s.lighting,
+                                        signatures=tuple(SIGNATURES[n] for n in taught))
             f = params.follower
             camera = EmulatedPixy(robot, f.camera_offset_l_m,
                                   random.Random(f"camera:{self.seed}:{spec.name}"),
                                   hfov_rad=f.camera_hfov_rad, fps=s.camera_fps,
                                   range_noise_m=s.range_noise_m,
-                                  bearing_noise_rad=s.bearing_noise_rad, renderer=renderer)
+                                  bearing_noise_rad=s.bearing_noise_rad, renderer=renderer,
+                                  taught=taught)
             ports["camera"] = DevicePort(spec.name, "camera", PtyPort(), camera.handle)
         self.rigs[spec.name] = RobotRig(spec.name, robot, motors, radio, camera, ports)
         for port in ports.values():
@@ -415,11 +424,15 @@ class World:
                                    f"{self.load.dropped_s:.2f} s"
         self.physics_s = t
         leader = self._leader_robot
-        marker = Marker(1, leader.x_m, leader.y_m, MARKER_DIAMETER_M)
+        markers = [Marker(RED.number, leader.x_m, leader.y_m, MARKER_DIAMETER_M)]
+        if self.front_marker_m:
+            ahead_x, ahead_y = leader.point_ahead(self.front_marker_m)
+            markers.append(Marker(BLUE.number, ahead_x, ahead_y, MARKER_DIAMETER_M,
+                                  FRONT_MARKER_DROP_M))
         for rig in self.rigs.values():
             self.air.set_position(rig.spec_name, rig.robot.x_m, rig.robot.y_m)
             if rig.camera is not None:
-                rig.camera.markers = [marker]
+                rig.camera.markers = markers
 
     def check_collisions(self, now_s: float) -> None:
         hits = set(collisions([r.robot for r in self.rigs.values()],

@@ -9,7 +9,7 @@ import pytest
 from agc.firmware.drivers.pixy2 import PixyCamera
 from agc.firmware.drivers.roboclaw import MotorBoard
 from agc.firmware.params import MotorsSection
-from agc.hil.camera import RED, DiscInView, PixyRenderer, Signature
+from agc.hil.camera import BLUE, RED, DiscInView, PixyRenderer, Signature
 from agc.hil.devices import Marker
 from agc.hil.plant import Obstacle, Robot, collisions
 from tests.bench import Bench
@@ -108,3 +108,33 @@ def test_windowed_observation_equals_whole_frame_segmentation():
         window = PixyRenderer(316, 208, seed=trial)
         expected = whole.find_blocks(whole.render(discs), trial)
         assert window.observe(discs, trial) == expected, discs
+
+
+def test_the_leaders_second_ball_is_seen_ahead_of_and_below_the_first_by_a_camera_taught_it():
+    """[leader] front_marker_m: a blue ball (signature 2) 0.15 m below the red one; a camera
+    taught both reports it as its own block, lower in the image, its width the ball's at its
+    range; a camera taught only the red (the paper's) does not see it."""
+    import random as rnd
+
+    from agc.hil.devices import EmulatedPixy
+    from agc.hil.world import FRONT_MARKER_DROP_M
+
+    robot = Robot("f", 0.0, 0.0, 0.0, 0.381, 1e-4, 1.2)
+    markers = [Marker(1, 1.18, 0.0, 0.1), Marker(2, 1.48, 0.0, 0.1, FRONT_MARKER_DROP_M)]
+    f_px = 158 / math.tan(math.radians(30))
+    for taught in ((1, 2), (1,)):
+        renderer = PixyRenderer(316, 208, seed=5, signatures=(RED, BLUE)[:len(taught)])
+        cam = EmulatedPixy(robot, 0.18, rnd.Random(0), range_noise_m=0.0, bearing_noise_rad=0.0,
+                           renderer=renderer, taught=taught)
+        cam.markers = markers
+        cam._last_frame = 0
+        blocks = {b.signature: b for b in cam.blocks()}
+        assert set(blocks) == set(taught)
+        red = blocks[1]
+        assert abs(red.x - 158) <= 1 and abs(red.y - 104) <= 1
+        assert red.width == pytest.approx(f_px * 0.1 / 1.0, abs=1.5)
+        if 2 in taught:
+            blue = blocks[2]
+            assert abs(blue.x - 158) <= 1
+            assert blue.y == pytest.approx(104 + f_px * FRONT_MARKER_DROP_M / 1.3, abs=1.5)
+            assert blue.width == pytest.approx(f_px * 0.1 / 1.3, abs=1.5)
