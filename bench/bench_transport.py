@@ -2,7 +2,8 @@
 written (``transport_paper``), the built-in ``transport`` (the leader on arcs, the slots in
 the leader's frame from its broadcast: feed-forward (b), ``docs/control.md`` section 4), the
 same without communication (feed-forward (a): the leader's motion from a Kalman filter of its
-track), and, to show what the leader's arcs alone do, the arcs with the slots in each
+track; and with the leader's second marker, its heading from the two balls fused into that
+filter), and, to show what the leader's arcs alone do, the arcs with the slots in each
 follower's own frame (feed-forward (a)).
 
     python bench/bench_transport.py [--out DIR] [--only NAME ...] [--duration S] [--seed N]
@@ -48,6 +49,16 @@ def _steady_camera() -> str:
     return text
 
 
+def _two_markers() -> str:
+    """(a) with a second ball on the leader, 0.3 m ahead of its first and lower (signature 2,
+    ``[leader] front_marker_m``): each follower fuses the line between the two, the leader's
+    heading, into its track's filter (``heading_marker_signature``)."""
+    text = _estimate().replace("[robot.leader]\n", "[robot.leader]\nfront_marker_m = 0.3\n") \
+        .replace("[robot.follower]\n", "[robot.follower]\nheading_marker_signature = 2\n")
+    assert text.count("heading_marker_signature") == 3 and "front_marker_m" in text
+    return text
+
+
 def _own_frame() -> str:
     return _estimate().replace('slot_frame = "leader"', 'slot_frame = "own"')
 
@@ -57,6 +68,7 @@ VARIANTS = {
     "arcs_own_a": ("leader on arcs, slots in the own frame, (a)", _own_frame),
     "transport_a": ("arcs + slots in the leader's frame, (a) estimate", _estimate),
     "transport_a_steady": ("(a) estimate behind a camera of half the jitter", _steady_camera),
+    "transport_a_two_markers": ("(a) estimate with the leader's second marker", _two_markers),
     "transport_b": ("arcs + slots in the leader's frame, (b) broadcast (`transport`)",
                     lambda: load("transport").text),
 }

@@ -136,3 +136,27 @@ def test_the_transport_mission_carries_the_load_through_the_first_two_turns(agc_
     assert max(at_turns) < 0.02  # the issue's mark for (b)
     assert max(m["max_stretch_m"] for m in load_s["mount"].values()) < 0.02  # the start too
     print(json.dumps({"reached_s": reached, "load": load_s}, indent=1))
+
+
+def test_without_communication_the_leaders_second_marker_carries_the_load_through_a_turn(
+        agc_team):
+    """Feed-forward (a) with a second ball on the leader (``[leader] front_marker_m``, drawn
+    by the world in the followers' cameras, ``heading_marker_signature``: each follower fuses
+    the leader's heading from the two into its track's filter), through the first 90 degree
+    turn: every mount within 3 cm (the issue's mark for (a) is 4 cm; with the one marker this
+    seed's run reaches 3.27 cm by the same time, 2.13 with the two)."""
+    text = load("transport").text.replace('feed_forward = "radio"', 'feed_forward = "estimate"') \
+        .replace("broadcast_velocity = true", "broadcast_velocity = false") \
+        .replace("[robot.leader]\n", "[robot.leader]\nfront_marker_m = 0.3\n") \
+        .replace("[robot.follower]\n", "[robot.follower]\nheading_marker_signature = 2\n")
+    assert text.count("heading_marker_signature") == 3 and 'feed_forward = "estimate"' in text
+    result = agc_team("transport-two-markers", text=text, duration_s=32.0)
+    s = result.summary
+    assert s["load"]["dropped"] is False
+    reached = s["waypoints"]["times_s"]
+    assert len(reached) >= 1 and reached[0] < 20.0, reached
+    names = list(s["load"]["mount"])
+    after_turn = [max(float(r[f"{m}_stretch_m"]) for m in names)
+                  for r in _rows(result.run_dir / "mounts.csv") if float(r["t_s"]) >= reached[0]]
+    assert after_turn and max(after_turn) < 0.03
+    assert max(m["max_stretch_m"] for m in s["load"]["mount"].values()) < 0.03
