@@ -141,4 +141,23 @@ def test_the_leaders_heading_from_its_two_markers_cuts_the_tracks_error_and_a_wi
     assert track.motion(0.1).heading_rad == pytest.approx(0.3)
     track.update_heading(0.2, 0.32, 0.05)
     assert 0.3 < track.motion(0.2).heading_rad < 0.32
-    assert UnicycleTrack().update_heading(0.0, 1.0, 0.05) is None  # before any position: nothing
+    before = UnicycleTrack()
+    before.update_heading(0.0, 1.0, 0.05)
+    assert before.state is None  # before any position: nothing
+    across = UnicycleTrack(heading_rad=3.1)  # a heading across +-pi is not 6.2 rad off
+    across.update(0.0, 0.0, 0.0)
+    across.update_heading(0.1, -3.1, 0.05)
+    assert abs(wrap_angle(across.motion(0.1).heading_rad - 3.1)) < 0.09
+
+
+def test_a_track_booted_misaligned_takes_the_two_markers_heading_after_half_a_second():
+    """Refused as wild at first (the filter is sure of its boot heading, and a still leader
+    never tells it otherwise), the 30th refusal in a row is taken: the heading follows."""
+    track = UnicycleTrack(heading_rad=0.0)
+    for i in range(600):  # 10 s of a still leader at 60 frames a second, heading 0.4
+        t = i / 60
+        track.update(t, 2.0, 1.0)
+        track.update_heading(t, 0.4, 0.05)
+        if i == 28:
+            assert track.motion(t).heading_rad == pytest.approx(0.0, abs=1e-3)
+    assert track.motion(10.0).heading_rad == pytest.approx(0.4, abs=0.01)

@@ -103,7 +103,9 @@ def leader_frame_law(error_m: tuple[float, float], velocity_mps: tuple[float, fl
 
 
 HEADING_GATE_SIGMAS = 3.0
-"""UnicycleTrack.update_heading: a heading this many sigmas off the filter's is refused."""
+HEADING_REFUSALS = 30
+"""UnicycleTrack.update_heading: a heading this many sigmas off the filter's is refused, but
+for the HEADING_REFUSALS-th in a row (half a second of frames at 60 a second)."""
 
 
 @dataclass
@@ -125,6 +127,8 @@ class UnicycleTrack:
     state: list[float] | None = None
     cov: list[list[float]] = field(default_factory=list)
     t_s: float = 0.0
+    refused_headings: int = 0
+    """Heading measurements refused in a row (``update_heading``)."""
 
     def update(self, t_s: float, x_m: float, y_m: float) -> None:
         if self.state is None:
@@ -151,8 +155,10 @@ class UnicycleTrack:
 
     def update_heading(self, t_s: float, heading_rad: float, noise_rad: float) -> None:
         """A measurement of the leader's heading itself (its two markers' line), with
-        ``noise_rad``; none before the first position, none beyond ``HEADING_GATE_SIGMAS``
-        of what the filter expects."""
+        ``noise_rad``; none before the first position. One beyond ``HEADING_GATE_SIGMAS`` of
+        what the filter expects is refused (a blob mistaken), unless ``HEADING_REFUSALS``
+        came in a row: then the filter, confident and wrong (booted misaligned, a still
+        leader that turned), takes the heading as measured."""
         if self.state is None:
             return
         self._predict(t_s - self.t_s)
@@ -161,7 +167,14 @@ class UnicycleTrack:
         s = p[2][2] + noise_rad ** 2
         innovation = wrap_angle(heading_rad - x[2])
         if innovation ** 2 > HEADING_GATE_SIGMAS ** 2 * s:
-            return  # not the two markers (a blob mistaken): the track's heading stays
+            self.refused_headings += 1
+            if self.refused_headings < HEADING_REFUSALS:
+                return
+            for i in range(5):  # forget what the filter believed of the heading
+                p[i][2] = p[2][i] = 0.0
+            p[2][2] = 1.0  # rad^2: anything
+            s = p[2][2] + noise_rad ** 2
+        self.refused_headings = 0
         gain = [p[i][2] / s for i in range(5)]
         self.state = [x[i] + gain[i] * innovation for i in range(5)]
         self.state[2] = wrap_angle(self.state[2])
