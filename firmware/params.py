@@ -300,8 +300,9 @@ class LeaderSection(_Section):
                                      "by at most this per second (stops stay immediate); "
                                      "0: unbounded")
     front_marker_m: float = _key(0.0, Number(0.0, 1.0), "hardware, beyond the paper: a "
-                                 "second marker ball (Pixy2 signature 2) this far ahead of "
-                                 "the main one on the leader's axis and 0.15 m lower, for the "
+                                 "second marker ball like the main one (Pixy2 signature 2) "
+                                 "this far ahead of it on the leader's axis and 0.15 m "
+                                 "lower, for the "
                                  "followers' heading_marker_signature (the world draws it; "
                                  "the leader's firmware does not use it); 0: none, the "
                                  "paper's one marker")
@@ -383,7 +384,9 @@ class FollowerSection(_Section):
                                          "front_marker_m); the leader's heading from the two "
                                          "is fused into its track's filter; 0: none")
     heading_marker_noise_rad: float = _key(0.1, Number(0.001, 3.0), "the same: the noise of "
-                                           "that heading it assumes, per frame")
+                                           "that heading it assumes, per frame (it goes "
+                                           "as 1 / front_marker_m: 0.04-0.05 rad measured "
+                                           "at 0.3 m)")
     camera_hfov_rad: float = _key(math.radians(60), Number(0.1, 3.0), "camera horizontal "
                                   "field of view")
     pan_limit_rad: float = _key(math.pi / 2, Number(0.05, math.pi / 2), "pan servo limit, +-")

@@ -273,3 +273,16 @@ def test_the_leaders_second_marker_turns_its_tracked_heading_and_a_cut_blob_is_n
                          heading_marker_noise_rad=0.02) == pytest.approx(0.05, abs=0.01)
     assert abs(heading_after((main, second))) < 0.01
     assert abs(heading_after((main, cut), heading_marker_signature=2)) < 0.01
+
+
+def test_only_a_whole_round_blob_of_the_second_marker_is_taken():
+    """A ball's blob cut by the image's left or right edge, or cut at the top or bottom (less
+    high than wide) or stretched (narrower than high), gives a wrong range or centre."""
+    ctl, _ = _controller(feed_forward="estimate", slot_frame="leader",
+                         heading_marker_signature=2)
+    assert ctl._whole(Block(2, 158, 130, 20, 20))
+    assert ctl._whole(Block(2, 158, 130, 20, 22))  # within 2 px of round
+    assert not ctl._whole(Block(2, 10, 130, 20, 20))  # touches the left edge
+    assert not ctl._whole(Block(2, 306, 130, 20, 20))  # touches the right edge
+    assert not ctl._whole(Block(2, 158, 200, 20, 14))  # its bottom below the image
+    assert not ctl._whole(Block(2, 158, 130, 12, 20))  # narrower than high

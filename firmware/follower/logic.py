@@ -48,11 +48,12 @@ from agc.firmware.params import FollowerSection
 from agc.link.messages import FormationCommand, LeaderVelocity, RobotState, StopCommand
 
 MIN_MARKER_SEPARATION_M = 0.05
+"""heading_marker_signature: two markers closer than this give no heading (a blob mistaken)."""
 EDGE_MARGIN_PX = 1.0
 ROUND_TOLERANCE_PX = 2
-"""heading_marker_signature: the second marker's blob is used only clear of the image's edge
-by this much and as wide as high within this (a ball's, whole)."""
-"""heading_marker_signature: two markers closer than this give no heading (a blob mistaken)."""
+"""heading_marker_signature: the second marker's blob is used only clear of the image's left
+and right edges by this much and as wide as high within this (a ball's, whole: one cut by
+the top or bottom edge is less high than wide)."""
 ESTIMATE_MIN_SPEED_MPS = 0.1
 """slot_frame leader: below this estimated leader speed, beta is held (no broadcast)."""
 
@@ -234,8 +235,9 @@ class FollowerController:
         s.course.update_heading(inputs.now_s, math.atan2(dy, dx), p.heading_marker_noise_rad)
 
     def _whole(self, blob: Block) -> bool:
-        """A ball's blob, not cut by the image's edge: its range and centre are then true
-        (a cut one is narrower than high, or touches the edge)."""
+        """A ball's blob, not cut by the image's edges: its range and centre are then true
+        (one cut by a side touches it, or is narrower than high; by the top or bottom, it is
+        less high than wide)."""
         left, right = blob.x - blob.width / 2, blob.x + blob.width / 2
         return (left > EDGE_MARGIN_PX and right < self.camera.width_px - EDGE_MARGIN_PX
                 and abs(blob.width - blob.height) <= ROUND_TOLERANCE_PX)
