@@ -85,7 +85,8 @@ class PixyRenderer:
         """The blocks of the frame, rendering and segmenting only the window around the
         discs: elsewhere the frame is floor, which no signature accepts, so the blocks are
         those of the whole frame (a test checks it) at a fraction of the cost."""
-        inside = [d for d in discs if -d.radius_px < d.x_px < self.width_px + d.radius_px]
+        inside = [d for d in discs if -d.radius_px < d.x_px < self.width_px + d.radius_px
+                  and -d.radius_px < d.y_px < self.height_px + d.radius_px]
         if not inside:
             self.rng.integers(NOISE_BANK_FRAMES)  # the same draws as a whole frame
             return []

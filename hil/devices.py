@@ -194,7 +194,7 @@ class EmulatedPixy:
             return self.renderer.observe(discs, self._last_frame)
         out = []
         for d in discs:
-            if 0 <= d.x_px < self.width_px:
+            if 0 <= d.x_px < self.width_px and 0 <= d.y_px < self.height_px:
                 side = max(1, min(self.height_px, round(2 * d.radius_px)))
                 out.append(px.Block(d.signature.number, round(d.x_px), round(d.y_px), side,
                                     side, 0, 1, min(255, self._last_frame)))

@@ -113,7 +113,8 @@ def test_windowed_observation_equals_whole_frame_segmentation():
 def test_the_leaders_second_ball_is_seen_ahead_of_and_below_the_first_by_a_camera_taught_it():
     """[leader] front_marker_m: a blue ball (signature 2) 0.15 m below the red one; a camera
     taught both reports it as its own block, lower in the image, its width the ball's at its
-    range; a camera taught only the red (the paper's) does not see it."""
+    range; a camera taught only the red (the paper's) does not see it, rendered or projected;
+    a ball below the image is not seen."""
     import random as rnd
 
     from agc.hil.devices import EmulatedPixy
@@ -122,8 +123,8 @@ def test_the_leaders_second_ball_is_seen_ahead_of_and_below_the_first_by_a_camer
     robot = Robot("f", 0.0, 0.0, 0.0, 0.381, 1e-4, 1.2)
     markers = [Marker(1, 1.18, 0.0, 0.1), Marker(2, 1.48, 0.0, 0.1, FRONT_MARKER_DROP_M)]
     f_px = 158 / math.tan(math.radians(30))
-    for taught in ((1, 2), (1,)):
-        renderer = PixyRenderer(316, 208, seed=5, signatures=(RED, BLUE)[:len(taught)])
+    both = PixyRenderer(316, 208, seed=5, signatures=(RED, BLUE))
+    for taught, renderer in (((1, 2), both), ((1,), both), ((1, 2), None), ((1,), None)):
         cam = EmulatedPixy(robot, 0.18, rnd.Random(0), range_noise_m=0.0, bearing_noise_rad=0.0,
                            renderer=renderer, taught=taught)
         cam.markers = markers
@@ -138,3 +139,9 @@ def test_the_leaders_second_ball_is_seen_ahead_of_and_below_the_first_by_a_camer
             assert abs(blue.x - 158) <= 1
             assert blue.y == pytest.approx(104 + f_px * FRONT_MARKER_DROP_M / 1.3, abs=1.5)
             assert blue.width == pytest.approx(f_px * 0.1 / 1.3, abs=1.5)
+    cam.markers = [Marker(1, 1.18, 0.0, 0.1), Marker(2, 1.18, 0.0, 0.1, 0.5)]  # below the image
+    cam.taught = (1, 2)
+    for renderer in (both, None):
+        cam.renderer = renderer
+        cam._last_frame += 1
+        assert [b.signature for b in cam.blocks()] == [1]

@@ -4,6 +4,8 @@ body and devices the firmware meets, not only the firmware's model of them."""
 import math
 from importlib import resources
 
+import pytest
+
 from agc.firmware.params import MotorsSection
 from agc.hil.scenario import parse
 from agc.hil.world import World
@@ -42,6 +44,37 @@ def test_camera_overrides_change_the_camera(tmp_path):
         assert world.rigs["follower1"].camera.offset_m == 0.18
     finally:
         world.close()
+
+
+def test_the_leaders_second_ball_is_placed_ahead_and_below_and_the_cameras_taught_it(tmp_path):
+    """[leader] front_marker_m: the world puts a signature-2 ball that far ahead of the
+    leader's marker along its heading, FRONT_MARKER_DROP_M lower, in every follower camera's
+    scene, and teaches the cameras (and their renderers) both colours; without the key
+    (the paper) the scene and the teaching are the red ball's alone."""
+    from agc.hil.world import FRONT_MARKER_DROP_M
+
+    text = PAPER.replace('heading_deg = 0.0\naddr16 = 0x0010\n',
+                         'heading_deg = 0.0\naddr16 = 0x0010\n[robot.leader]\n'
+                         'front_marker_m = 0.3\n', 1)
+    assert "front_marker_m" in text
+    for scenario, balls in ((text, 2), (PAPER, 1)):
+        world = _world(tmp_path, scenario)
+        try:
+            leader = world.rigs["leader"].robot
+            leader.heading_rad = 0.5
+            world.sync_bodies(0.01)
+            for name in ("follower1", "follower2"):
+                cam = world.rigs[name].camera
+                assert [m.signature for m in cam.markers] == [1, 2][:balls]
+                assert cam.taught == (1, 2)[:balls]
+                assert [s.number for s in cam.renderer.signatures] == [1, 2][:balls]
+            if balls == 2:
+                red, blue = world.rigs["follower1"].camera.markers
+                assert (blue.x_m - red.x_m, blue.y_m - red.y_m) == (
+                    pytest.approx(0.3 * math.cos(0.5)), pytest.approx(0.3 * math.sin(0.5)))
+                assert (red.drop_m, blue.drop_m) == (0.0, FRONT_MARKER_DROP_M)
+        finally:
+            world.close()
 
 
 def test_a_deep_run_directory_still_gets_its_clock_socket(tmp_path, monkeypatch):
