@@ -34,7 +34,8 @@ from agc.hil.scenario import Scenario
 MARKER_DIAMETER_M = 0.10
 FRONT_MARKER_DROP_M = 0.15
 """The leader's second ball ([leader] front_marker_m) is this far below its main one: seen
-from behind, the two never overlap in a follower's image (0.15 m > a ball's 0.10 m)."""
+from right behind, their images are apart while the camera is farther from the main ball than
+front_marker_m (from 0.15 m > the balls' 0.10 m, with both sizes going as 1 / range)."""
 SELECT_WAIT_S = 1.0
 PENDING_WAIT_S = 0.0005
 
