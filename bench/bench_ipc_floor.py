@@ -23,6 +23,12 @@ each tick (physics, air, operator, recorder), its answer to each device request 
 camera frame), and each firmware's computing after its replies. With the world's and the
 firmware's measured CPU per tick it shows what a tick costs with that much computing on the
 critical path, and what a given cut of it would buy.
+
+``--servers`` measures a design the harness does not have (the proposal in ``docs/hil.md``,
+"How fast"): each robot's devices answered by a server process of its own instead of by the
+world, so the answers to several robots are computed on both cores at once; the world keeps
+the advance and the lockstep records, and a server tells it (one byte on a socket) when its
+robot's speed command is in, as shared poses and commands would need. The same ``--work``.
 """
 
 from __future__ import annotations
@@ -109,6 +115,63 @@ def world(socks: list[socket.socket], masters: list[list[int]], ticks: int,
     return (time.perf_counter() - start) / ticks
 
 
+def server(world_sock: socket.socket, fds: list[int], answer_s: float) -> None:
+    """``--servers``: one robot's devices, for ever: each request answered, each speed
+    command acknowledged and reported to the world."""
+    poller = select.epoll()
+    for fd in fds:
+        os.set_blocking(fd, False)
+        poller.register(fd, select.EPOLLIN)
+    pending = {fd: 0 for fd in fds}
+    served = 0
+    while True:
+        for fd, _ in poller.poll():
+            try:
+                data = os.read(fd, 4096)
+            except OSError:
+                return
+            pending[fd] += len(data)
+            while pending[fd] >= len(REQUEST):
+                pending[fd] -= len(REQUEST)
+                command = False
+                if fd == fds[0]:
+                    served += 1
+                    command = served % 2 == 0
+                spin(0.0 if command else answer_s)
+                os.write(fd, ACK if command else REPLY)
+                if command:
+                    world_sock.sendall(b"d")
+
+
+def world_of_servers(socks: list[socket.socket], servers: list[socket.socket], ticks: int,
+                     advance_s: float) -> float:
+    """``--servers``: the world's side: advance, wake, and wait for every firmware's wait
+    record and every server's word that its robot's command is in."""
+    poller = select.epoll()
+    kind = {}
+    for sock in socks:
+        poller.register(sock.fileno(), select.EPOLLIN)
+        kind[sock.fileno()] = (sock, WAIT.size)
+    for sock in servers:
+        poller.register(sock.fileno(), select.EPOLLIN)
+        kind[sock.fileno()] = (sock, 1)
+    start = None
+    for tick in range(ticks + 20):
+        if tick == 20:
+            start = time.perf_counter()
+        spin(advance_s)
+        for sock in socks:
+            sock.sendall(WAKE.pack(b"K", tick * 0.01, 0, 0, 0))
+        left = len(socks) + len(servers)
+        while left:
+            for fd, _ in poller.poll():
+                sock, size = kind[fd]
+                sock.recv(size)
+                left -= 1
+    assert start is not None
+    return (time.perf_counter() - start) / ticks
+
+
 _served: dict[int, int] = {}
 
 
@@ -128,8 +191,11 @@ def main() -> None:
                     metavar=("ADVANCE_MS", "ANSWER_MS", "FIRMWARE_MS"),
                     help="busy time standing for computing: the world's advance each tick, "
                          "its answer to each request, each firmware's after its replies")
+    ap.add_argument("--servers", action="store_true",
+                    help="each robot's devices answered by a process of its own (a design "
+                         "the harness does not have), not by the world")
     args = ap.parse_args()
-    socks, masters, pids = [], [], []
+    socks, masters, pids, servers = [], [], [], []
     for i in range(args.robots):
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         pairs = [os.openpty() for _ in range(1 if i == 0 else 2)]
@@ -148,15 +214,35 @@ def main() -> None:
         socks.append(parent)
         masters.append([m for m, _ in pairs])
         pids.append(pid)
+        if args.servers:
+            ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+            spid = os.fork()
+            if spid == 0:
+                ours.close()
+                try:
+                    server(theirs, masters[-1], args.work[1] / 1e3)
+                finally:
+                    os._exit(0)
+            theirs.close()
+            for m in masters[-1]:
+                os.close(m)
+            servers.append(ours)
+            pids.append(spid)
     try:
-        per_tick_s = world(socks, masters, args.ticks, args.work[0] / 1e3, args.work[1] / 1e3)
+        if args.servers:
+            per_tick_s = world_of_servers(socks, servers, args.ticks, args.work[0] / 1e3)
+        else:
+            per_tick_s = world(socks, masters, args.ticks, args.work[0] / 1e3,
+                               args.work[1] / 1e3)
     finally:
-        for sock in socks:
+        for sock in socks + servers:
             sock.close()
         for pid in pids:
+            os.kill(pid, 9) if args.servers else None
             os.waitpid(pid, 0)
-    print(f"{args.robots} robots, {args.ticks} ticks: {per_tick_s * 1e3:.3f} ms of wall time a "
-          f"tick: at most x{0.01 / per_tick_s:.1f} real time for a 10 ms tick")
+    how = "devices in a server per robot" if args.servers else "devices in the world"
+    print(f"{args.robots} robots, {how}, {args.ticks} ticks: {per_tick_s * 1e3:.3f} ms of wall "
+          f"time a tick: at most x{0.01 / per_tick_s:.1f} real time for a 10 ms tick")
 
 
 if __name__ == "__main__":
