@@ -44,6 +44,8 @@ import tty
 WAKE = struct.Struct("<cd" + "Q" * 3)  # 33 bytes: tag, now, three ports' totals
 WAIT = struct.Struct("<cd" + "QQ" * 3)  # 57 bytes
 REQUEST, REPLY, COMMAND, ACK = b"r" * 12, b"R" * 20, b"c" * 12, b"\xff"
+WARM_UP_TICKS = 20
+"""Ticks run before the clock starts (the processes' first wake-ups)."""
 
 
 def spin(seconds: float) -> None:
@@ -75,6 +77,13 @@ def firmware(sock: socket.socket, ports: list[int], work_s: float) -> None:
         sock.sendall(WAIT.pack(b"W", 0.0, *([0] * 6)))
 
 
+def _advance_and_wake(socks: list[socket.socket], tick: int, advance_s: float) -> None:
+    """The world's advance (busy time) and a wake record to each firmware."""
+    spin(advance_s)
+    for sock in socks:
+        sock.sendall(WAKE.pack(b"K", tick * 0.01, 0, 0, 0))
+
+
 def world(socks: list[socket.socket], masters: list[list[int]], ticks: int,
           advance_s: float, answer_s: float) -> float:
     """Serve the firmware for ``ticks`` ticks; the wall seconds per tick."""
@@ -89,12 +98,10 @@ def world(socks: list[socket.socket], masters: list[list[int]], ticks: int,
             owner[fd] = (i, k)
     pending = {fd: 0 for fds in masters for fd in fds}
     start = None
-    for tick in range(ticks + 20):
-        if tick == 20:
+    for tick in range(ticks + WARM_UP_TICKS):
+        if tick == WARM_UP_TICKS:
             start = time.perf_counter()
-        spin(advance_s)
-        for sock in socks:
-            sock.sendall(WAKE.pack(b"K", tick * 0.01, 0, 0, 0))
+        _advance_and_wake(socks, tick, advance_s)
         waiting = 0
         commands_left = len(socks)
         while waiting < len(socks) or commands_left:
@@ -156,12 +163,10 @@ def world_of_servers(socks: list[socket.socket], servers: list[socket.socket], t
         poller.register(sock.fileno(), select.EPOLLIN)
         kind[sock.fileno()] = (sock, 1)
     start = None
-    for tick in range(ticks + 20):
-        if tick == 20:
+    for tick in range(ticks + WARM_UP_TICKS):
+        if tick == WARM_UP_TICKS:
             start = time.perf_counter()
-        spin(advance_s)
-        for sock in socks:
-            sock.sendall(WAKE.pack(b"K", tick * 0.01, 0, 0, 0))
+        _advance_and_wake(socks, tick, advance_s)
         left = len(socks) + len(servers)
         while left:
             for fd, _ in poller.poll():
